@@ -1,0 +1,109 @@
+"""The ``sdec`` command line: a thin click group.
+
+Each command parses its arguments and calls one function of :mod:`sdec_cli.jobs`; nothing else
+happens here.  :class:`~sdec_cli.errors.SdecError` becomes a one-line (or one-block) message on
+stderr and its exit code: 0 ok, 1 run failure, 2 bad deck or usage.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from sdec_cli import __version__
+from sdec_cli.errors import SdecError
+
+DECK = click.Path(dir_okay=False, path_type=str)
+SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
+
+
+class _Group(click.Group):
+    """Turns sdec's own errors into clean messages and exit codes."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except SdecError as exc:
+            click.echo(f"sdec: error: {exc}", err=True)
+            ctx.exit(exc.exit_code)
+        except KeyboardInterrupt:
+            click.echo("sdec: interrupted", err=True)
+            ctx.exit(1)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="sdec")
+def cli():
+    """sdec: discrete element simulation of concrete (Hentz, Daudeville & Donze 2004).
+
+    Exit codes: 0 ok, 1 run failure, 2 bad deck or usage.
+    """
+
+
+@cli.command()
+@click.argument("deck", type=DECK)
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="Run folder (default: runs/<deck name>).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--force", is_flag=True, help="Replace an existing run folder.")
+@click.option("--resume", is_flag=True, help="Continue the run in OUTDIR from its state.h5.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar or messages on the terminal.")
+def run(deck, outdir, overrides, force, resume, quiet):
+    """Build the specimen of DECK and run its loading programme."""
+    from sdec_cli import jobs
+
+    jobs.run_job(deck, outdir, list(overrides), force=force, resume=resume, quiet=quiet)
+
+
+@cli.command()
+@click.argument("deck", type=DECK)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--no-build", is_flag=True,
+              help="Validate only; do not build the packing and links.")
+def check(deck, overrides, no_build):
+    """Validate DECK and print the resolved deck and derived quantities."""
+    from sdec_cli import jobs
+
+    click.echo(jobs.check_job(deck, list(overrides), build=not no_build))
+
+
+@cli.command()
+@click.argument("programme", type=click.Choice(["compression", "tension", "hopkinson"]))
+def new(programme):
+    """Print a commented template deck for PROGRAMME on stdout."""
+    from sdec_cli.deck import template
+
+    click.echo(template(programme))
+
+
+@cli.command()
+@click.argument("deck", type=DECK)
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default: runs/<deck name>-packing).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+def pack(deck, outdir, overrides, force):
+    """Build the packing of DECK: packing.h5, packing.vtu, size histogram, quality report."""
+    from sdec_cli import jobs
+
+    click.echo(jobs.pack_job(deck, outdir, list(overrides), force=force))
+
+
+@cli.command()
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+def plot(run_dir):
+    """Write PNG figures of a run folder (needs the optional extra sdec[plot])."""
+    from sdec_cli import jobs
+
+    for path in jobs.plot_job(run_dir):
+        click.echo(path)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry point."""
+    cli.main(args=argv, prog_name="sdec")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,536 @@
+"""The input deck: TOML -> frozen dataclasses, with one schema for validation, templates and docs.
+
+Every key is declared once below with its default, SI unit, allowed range and a one-line doc.
+That declaration drives:
+
+* validation (:func:`load_deck`, :func:`parse_deck`): *all* problems of a deck are gathered into
+  one :class:`~sdec_cli.errors.DeckError`, each naming the file, the dotted key, the value given
+  and what is expected; unknown keys get a did-you-mean;
+* ``--set key=value`` overrides (:func:`apply_overrides`), parsed as TOML values, never evaluated;
+* the commented templates of ``sdec new`` (:func:`template`);
+* the reference page ``docs/deck.md`` (:func:`reference_markdown`; a test fails when it is stale);
+* the resolved deck written into every run folder (:func:`resolved_dict`).
+
+Imports no numba, click, h5py or meshio.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import re
+import tomllib
+import types
+import typing
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from sdec_cli import __version__
+from sdec_cli.errors import DeckError, Problem
+
+PROGRAMMES = ("compression", "tension", "hopkinson")
+
+
+def key(default: Any, doc: str, unit: str = "", *, ge=None, gt=None, le=None, lt=None,
+        choices: tuple | None = None, file: bool = False, note: str = ""):
+    """Declare one deck key: default, documentation, SI unit and allowed values."""
+    meta = dict(doc=doc, unit=unit, ge=ge, gt=gt, le=le, lt=lt, choices=choices, file=file,
+                note=note)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Specimen:
+    """Specimen geometry and the packing of its elements (SPEC.md section 2)."""
+
+    shape: str = key("cylinder", "specimen shape", choices=("cylinder", "box"))
+    diameter: float | None = key(0.016, "cylinder diameter (shape = \"cylinder\")", "m", gt=0)
+    width: float | None = key(None, "box size along x (shape = \"box\")", "m", gt=0)
+    depth: float | None = key(None, "box size along y (shape = \"box\")", "m", gt=0)
+    height: float = key(0.032, "specimen height along z, between the platens", "m", gt=0)
+    radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", gt=0)
+    radius_max: float = key(1.1e-3, "largest element radius of the size law", "m", gt=0)
+    size_law: str = key("uniform", "element size law (number-weighted): uniform in radius, or "
+                        "Fuller grading (many small, few large)", choices=("uniform", "fuller"))
+    elements: int = key(2000, "number of specimen elements; 0 derives it from the radii and "
+                        "the compacity", ge=0)
+    compacity: float = key(0.62, "target global solid fraction of the growing technique",
+                           gt=0, le=0.74)
+    packing_file: str = key("", "read the packing from this HDF5 file (written by `sdec pack`) "
+                            "instead of generating it; empty: generate", file=True)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Local parameters of the paper's Table 1 and the macroscopic targets."""
+
+    young_modulus: float = key(30e9, "Young's modulus E (eq. 6)", "Pa", gt=0)
+    poisson_ratio: float = key(0.2, "Poisson's ratio nu (eq. 7 needs -1 < nu < 0.4)", gt=-1, lt=0.4)
+    density: float = key(2500.0, "macroscopic density rho of the specimen", "kg/m^3", gt=0)
+    interaction_range: float = key(1.4, "interaction range gamma: pairs with "
+                                   "gamma (R_a + R_b) >= D are linked (eq. 1)", ge=1)
+    unloading_factor: float = key(1.0, "alpha: unloading slope alpha K_n after compression "
+                                  "(Fig. 3); 1 is elastic", ge=1)
+    softening_factor: float = key(1.0, "beta: softening factor (eqs. 10-11); 0 is brittle", ge=0)
+    tensile_strength: float = key(7e6, "T: local tensile strength (eq. 9)", "Pa", gt=0)
+    cohesion: float = key(3.5e6, "c: local cohesion (eq. 13)", "Pa", gt=0)
+    internal_friction: float = key(4.0, "phi_i: internal friction angle of links (eq. 13)", "deg",
+                                   ge=0, lt=90)
+    contact_friction: float = key(40.0, "phi_c: friction angle of contacts (eq. 16)", "deg",
+                                  ge=0, lt=90)
+    stiffness_law: str = key("paper", "macro-micro relation: eqs. 6-7, or the affine (Voigt) "
+                             "inversion of SPEC.md section 3", choices=("paper", "affine"))
+    energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
+                               "(energy criterion, eq. 21)", gt=0)
+    platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
+                            "breakable", choices=("glued", "breakable"))
+
+
+@dataclass(frozen=True)
+class Loading:
+    """The loading programme (SPEC.md section 5)."""
+
+    programme: str = key("compression", "what is done to the specimen", choices=PROGRAMMES)
+    strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic) "
+                             "or target of the synthetic pulse (hopkinson)", "1/s", gt=0)
+    ramp_time: float = key(1e-4, "duration of the constant-acceleration phase", "s", ge=0)
+    hold_time: float = key(0.0, "duration of the final hold at constant position after the "
+                           "stop strain is reached", "s", ge=0)
+    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this", gt=0)
+    stop_post_peak: float = key(0.5, "stop when the stress falls below this fraction of the "
+                                "peak after the peak; 0 never", ge=0, lt=1)
+    damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
+                                "0.4 quasistatic, 0 for hopkinson", ge=0, lt=1)
+    duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0)
+    velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
+                             "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
+    pulse_rise_time: float = key(20e-6, "rise time of the synthetic pulse (hopkinson)", "s", gt=0)
+
+
+@dataclass(frozen=True)
+class Run:
+    """Time stepping and run control."""
+
+    seed: int = key(1, "seed of every random choice (packing); same seed, same result", ge=0)
+    max_steps: int = key(2_000_000, "hard limit on the number of time steps", ge=1)
+    timestep_safety: float = key(0.5, "time step as a fraction of the critical step 2/omega_max",
+                                 gt=0, le=1)
+    timestep: float = key(0.0, "explicit time step; 0 derives it from timestep_safety; above "
+                          "the critical step it is refused", "s", ge=0)
+    checkpoint_every: int = key(20000, "write state.h5 every this many steps; 0 only at the end",
+                                ge=0)
+    checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
+                                    "passed since the last one; 0 never", "min", ge=0)
+    threads: int = key(0, "numba threads for the step; 0 chooses: one thread below 200 000 links "
+                       "(starting a parallel region costs more than it gains), all cores above",
+                       ge=0)
+
+
+@dataclass(frozen=True)
+class Output:
+    """What the run writes."""
+
+    history_every: int = key(100, "write a history.csv row every this many steps", ge=1)
+    snapshot_every: int = key(5000, "write a VTU snapshot every this many steps; 0 only the "
+                              "first and last", ge=0)
+    snapshot_links: bool = key(False, "add the links as line cells (state, normal force) to "
+                               "the snapshots")
+
+
+@dataclass(frozen=True)
+class Deck:
+    """A whole deck."""
+
+    title: str = key("", "free text shown in logs and summaries")
+    sdec_version: str = key("", "informational: the sdec version that wrote a resolved deck")
+    specimen: Specimen = field(default_factory=Specimen)
+    material: Material = field(default_factory=Material)
+    loading: Loading = field(default_factory=Loading)
+    run: Run = field(default_factory=Run)
+    output: Output = field(default_factory=Output)
+
+    @property
+    def damping(self) -> float:
+        """The damping coefficient in force: the deck's, or the programme's default."""
+        if self.loading.damping is not None:
+            return self.loading.damping
+        return 0.0 if self.loading.programme == "hopkinson" else 0.4
+
+
+_SECTION_TYPES = {"specimen": Specimen, "material": Material, "loading": Loading, "run": Run,
+                  "output": Output}
+
+
+# --------------------------------------------------------------------------------------------
+# schema introspection
+
+def _hints(cls) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _base_type(tp) -> tuple[type, bool]:
+    """(python type, None allowed) of an annotation like ``float | None``."""
+    if isinstance(tp, types.UnionType) or typing.get_origin(tp) is typing.Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return args[0], True
+    return tp, False
+
+
+def _type_word(tp: type) -> str:
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}[tp]
+
+
+def _range_text(meta: dict) -> str:
+    parts = []
+    for op, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+        if meta.get(op) is not None:
+            parts.append(f"{sym} {meta[op]:g}")
+    return " and ".join(parts)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (dict, list)):
+        return "a table" if isinstance(value, dict) else "an array"
+    return str(value)
+
+
+def _check_value(dotted: str, value: Any, tp: type, nullable: bool, meta: dict,
+                 base_dir: Path | None) -> tuple[Any, list[str]]:
+    """Return (coerced value, problems) for one key."""
+    if value is None and nullable:
+        return None, []
+    if tp is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    ok = isinstance(value, tp) and not (tp is not bool and isinstance(value, bool))
+    if not ok:
+        return value, [f"{_fmt(value)} is not {_type_word(tp)}; expected {_type_word(tp)}"
+                       + (f" [{meta['unit']}]" if meta.get("unit") else "")]
+    problems = []
+    unit = f" [{meta['unit']}]" if meta.get("unit") else ""
+    if tp is float and not math.isfinite(value):
+        problems.append(f"{_fmt(value)} is not a finite number")
+    elif tp in (float, int):
+        bad = ((meta["gt"] is not None and not value > meta["gt"])
+               or (meta["ge"] is not None and not value >= meta["ge"])
+               or (meta["lt"] is not None and not value < meta["lt"])
+               or (meta["le"] is not None and not value <= meta["le"]))
+        if bad:
+            problems.append(f"must be {_range_text(meta)}{unit}, got {_fmt(value)}")
+    if meta.get("choices") and value not in meta["choices"]:
+        opts = ", ".join(f'"{c}"' for c in meta["choices"])
+        close = difflib.get_close_matches(str(value), meta["choices"], n=1)
+        hint = f' (did you mean "{close[0]}"?)' if close else ""
+        problems.append(f"must be one of {opts}, got {_fmt(value)}{hint}")
+    if meta.get("file") and value:
+        p = Path(value)
+        if not p.is_absolute() and base_dir is not None:
+            p = base_dir / p
+        if not p.is_file():
+            problems.append(f"file {_fmt(value)} does not exist (looked for {p})")
+        else:
+            value = str(p.resolve())
+    return value, problems
+
+
+def _unknown(dotted_prefix: str, name: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    hint = f' (did you mean "{close[0]}"?)' if close else ""
+    where = f"in [{dotted_prefix}]" if dotted_prefix else "at the top level"
+    return f"unknown key {where}{hint}; known keys: {', '.join(known)}"
+
+
+def _build(cls, raw: dict, prefix: str, file: str, base_dir: Path | None,
+           problems: list[Problem]):
+    hints = _hints(cls)
+    known = [f.name for f in fields(cls)]
+    for name in raw:
+        if name not in known:
+            dotted = f"{prefix}.{name}" if prefix else name
+            problems.append(Problem(dotted, _unknown(prefix, name, known), file))
+    values = {}
+    for f in fields(cls):
+        dotted = f"{prefix}.{f.name}" if prefix else f.name
+        tp = hints[f.name]
+        if isinstance(tp, type) and tp in _SECTION_TYPES.values():
+            sub = raw.get(f.name, {})
+            if not isinstance(sub, dict):
+                problems.append(Problem(dotted, f"must be a table [{dotted}], got {_fmt(sub)}",
+                                        file))
+                sub = {}
+            values[f.name] = _build(tp, sub, dotted, file, base_dir, problems)
+            continue
+        if f.name not in raw:
+            continue
+        base, nullable = _base_type(tp)
+        value, errs = _check_value(dotted, raw[f.name], base, nullable, f.metadata, base_dir)
+        for e in errs:
+            problems.append(Problem(dotted, e, file))
+        values[f.name] = value
+    try:
+        return cls(**values)
+    except TypeError:  # a wrong type already reported; fall back to defaults
+        return cls()
+
+
+def _cross_checks(deck: Deck, file: str) -> list[Problem]:
+    """Rules that involve more than one key."""
+    out = []
+    s = deck.specimen
+    if s.shape == "cylinder":
+        if s.diameter is None:
+            out.append(Problem("specimen.diameter", 'is required for shape = "cylinder"', file))
+        for k in ("width", "depth"):
+            if getattr(s, k) is not None:
+                out.append(Problem(f"specimen.{k}", 'applies only to shape = "box"; remove it '
+                                   'or set specimen.shape = "box"', file))
+    else:
+        for k in ("width", "depth"):
+            if getattr(s, k) is None:
+                out.append(Problem(f"specimen.{k}", 'is required for shape = "box"', file))
+    if s.radius_min > s.radius_max:
+        out.append(Problem("specimen.radius_min", f"must be <= specimen.radius_max "
+                           f"({s.radius_max:g} m), got {s.radius_min:g}", file))
+    sizes = [v for v in ((s.diameter if s.shape == "cylinder" else None), s.width, s.depth,
+                         s.height) if v is not None]
+    if sizes and 2 * s.radius_max >= min(sizes):
+        out.append(Problem("specimen.radius_max", f"an element of diameter {2 * s.radius_max:g} m "
+                           f"does not fit in the specimen (smallest size {min(sizes):g} m)", file))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+
+def read_toml(path: str | os.PathLike) -> dict:
+    """Parse a TOML file, turning every failure into a DeckError that names the file."""
+    p = Path(path)
+    name = str(path)
+    if not p.exists():
+        raise DeckError(Problem("", f"deck file does not exist", name))
+    if p.is_dir():
+        raise DeckError(Problem("", "is a folder, expected a TOML deck file", name))
+    data = p.read_bytes()
+    if not data.strip():
+        raise DeckError(Problem("", "the deck is empty; `sdec new compression` prints a "
+                                "template", name))
+    if b"\x00" in data:
+        raise DeckError(Problem("", "is a binary file, not a TOML deck", name))
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DeckError(Problem("", f"is not UTF-8 text (byte {exc.start}); a TOML deck must "
+                                "be UTF-8", name)) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DeckError(Problem("", f"TOML syntax error: {exc}", name)) from None
+
+
+def parse_deck(raw: dict, file: str = "", base_dir: Path | None = None) -> Deck:
+    """Validate a parsed TOML mapping into a Deck, or raise DeckError with every problem."""
+    problems: list[Problem] = []
+    deck = _build(Deck, raw, "", file, base_dir, problems)
+    if not problems:
+        problems.extend(_cross_checks(deck, file))
+    if problems:
+        raise DeckError(problems)
+    return deck
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``key.path=value`` -> (key path, value parsed as a TOML value; bare words are strings)."""
+    if "=" not in item:
+        raise DeckError(Problem("--set", f"expected KEY=VALUE, got {item!r}"))
+    dotted, text = item.split("=", 1)
+    dotted = dotted.strip()
+    text = text.strip()
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", dotted):
+        raise DeckError(Problem("--set", f"{dotted!r} is not a dotted deck key like "
+                                "material.tensile_strength"))
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", text):
+            value = text  # a bare word: a string, e.g. loading.programme=tension
+        else:
+            raise DeckError(Problem(dotted, f"--set value {text!r} is not a TOML value "
+                                    "(number, true/false, or quoted string)")) from None
+    return dotted, value
+
+
+def apply_overrides(raw: dict, overrides: list[str]) -> dict:
+    """Return a copy of ``raw`` with ``--set`` overrides applied (validated later, with the rest)."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    problems = []
+    for item in overrides:
+        try:
+            dotted, value = parse_override(item)
+        except DeckError as exc:
+            problems.extend(exc.problems)
+            continue
+        parts = dotted.split(".")
+        if len(parts) == 1:
+            out[parts[0]] = value
+            continue
+        section, name = parts[0], ".".join(parts[1:])
+        if section not in _SECTION_TYPES:
+            problems.append(Problem(dotted, "--set: " + _unknown("", section,
+                                                                 list(_SECTION_TYPES))))
+            continue
+        if len(parts) != 2:
+            problems.append(Problem(dotted, f"--set: [{section}] has no sub-tables"))
+            continue
+        sub = out.setdefault(section, {})
+        if not isinstance(sub, dict):
+            problems.append(Problem(section, "must be a table"))
+            continue
+        sub[name] = value
+    if problems:
+        raise DeckError(problems)
+    return out
+
+
+def load_deck(path: str | os.PathLike, overrides: list[str] | tuple = ()) -> Deck:
+    """Read, override and validate a deck file."""
+    raw = read_toml(path)
+    raw = apply_overrides(raw, list(overrides))
+    return parse_deck(raw, str(path), Path(path).resolve().parent)
+
+
+def _drop_none(d: dict) -> dict:
+    return {k: (_drop_none(v) if isinstance(v, dict) else v) for k, v in d.items()
+            if v is not None}
+
+
+def resolved_dict(deck: Deck) -> dict:
+    """The deck with every default filled, as a TOML-able dict (None values left out)."""
+    d = asdict(replace(deck, sdec_version=__version__))
+    d["loading"]["damping"] = deck.damping
+    return _drop_none(d)
+
+
+def section_dict(deck: Deck, name: str) -> dict:
+    return _drop_none(asdict(getattr(deck, name)))
+
+
+# --------------------------------------------------------------------------------------------
+# templates and documentation, generated from the schema
+
+_TEMPLATE_VALUES = {
+    "compression": {"loading": {"programme": "compression"}},
+    "tension": {"loading": {"programme": "tension", "stop_strain": 0.002,
+                            "stop_post_peak": 0.2}},
+    "hopkinson": {"specimen": {"diameter": 0.036, "height": 0.036, "radius_min": 0.45e-3,
+                               "radius_max": 2.35e-3, "size_law": "fuller", "elements": 6200},
+                  "loading": {"programme": "hopkinson", "strain_rate": 350.0},
+                  "output": {"snapshot_every": 1000}},
+}
+
+_SKIP_IN_TEMPLATE = {"sdec_version"}
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        r = repr(v)
+        if v != 0 and math.isfinite(v) and (abs(v) >= 1e5 or abs(v) < 1e-3):
+            mant, exp = f"{v:.15e}".split("e")
+            mant = mant.rstrip("0").rstrip(".")
+            short = f"{mant}e{int(exp)}"
+            if float(short) == v:
+                return short
+        return r if ("e" in r or "." in r or "inf" in r or "nan" in r) else r + ".0"
+    return str(v)
+
+
+def _key_comment(f, tp) -> str:
+    meta = f.metadata
+    bits = [meta["doc"]]
+    if meta.get("unit"):
+        bits.append(f"[{meta['unit']}]")
+    rng = _range_text(meta)
+    if rng:
+        bits.append(f"({rng})")
+    if meta.get("choices"):
+        bits.append("(" + " | ".join(meta["choices"]) + ")")
+    return " ".join(bits)
+
+
+def template(programme: str) -> str:
+    """A commented deck for a programme that passes ``sdec check``."""
+    values = _TEMPLATE_VALUES[programme]
+    lines = [f"# sdec deck: {programme} (generated by `sdec new {programme}`)",
+             "# Units are SI; angles in degrees. Every key is optional: defaults are shown.",
+             "# Reference: docs/deck.md", "",
+             f'title = "{programme} test, Table 1 of Hentz et al. (2004)"', ""]
+    for section, cls in _SECTION_TYPES.items():
+        lines.append(f"[{section}]  # {cls.__doc__.strip()}")
+        hints = _hints(cls)
+        for f in fields(cls):
+            value = values.get(section, {}).get(f.name, f.default)
+            if programme == "hopkinson" and section == "loading" and f.name in (
+                    "ramp_time", "hold_time", "stop_strain", "stop_post_peak"):
+                continue
+            if programme != "hopkinson" and f.name in ("duration", "velocity_file",
+                                                         "pulse_rise_time"):
+                continue
+            comment = _key_comment(f, hints[f.name])
+            if value is None:
+                lines.append(f"# {f.name} =   # {comment}")
+            else:
+                lines.append(f"{f.name} = {_toml_value(value)}  # {comment}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def reference_markdown() -> str:
+    """docs/deck.md, generated from the schema."""
+    out = ["# Deck reference", "",
+           "<!-- generated by `python -m sdec_cli.deck` from sdec_cli/deck.py: do not edit -->",
+           "", "A deck is a TOML file with the sections below; every key is optional and SI "
+           "units are used throughout (angles in degrees). Unknown keys are errors. Any key can "
+           "be overridden from the command line with `--set section.key=value` (the value is "
+           "read as a TOML value; bare words are strings).", "",
+           "Top-level keys: `title` (free text) and `sdec_version` (written into resolved "
+           "decks, informational).", ""]
+    for section, cls in _SECTION_TYPES.items():
+        out += [f"## [{section}]", "", cls.__doc__.strip(), "",
+                "| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+        hints = _hints(cls)
+        for f in fields(cls):
+            meta = f.metadata
+            base, _ = _base_type(hints[f.name])
+            allowed = _range_text(meta) or ("one of " + ", ".join(f"`{c}`" for c in
+                                                                   meta["choices"])
+                                            if meta.get("choices") else _type_word(base))
+            default = "(none)" if f.default is None else f"`{_toml_value(f.default)}`"
+            out.append(f"| `{f.name}` | {default} | {meta.get('unit') or ''} | {allowed} | "
+                       f"{meta['doc']} |")
+        out.append("")
+    out += ["## Rules across keys", "",
+            '- `specimen.shape = "cylinder"` needs `diameter` and forbids `width`, `depth`; '
+            '`"box"` needs `width` and `depth`.',
+            "- `specimen.radius_min <= specimen.radius_max`, and the largest element must fit "
+            "in the specimen.",
+            "- Files (`packing_file`, `velocity_file`) are relative to the deck's folder and "
+            "must exist.",
+            "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "
+            "`hopkinson`; the resolved deck states the value used.", ""]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # regenerate docs/deck.md
+    target = Path(__file__).resolve().parent.parent / "docs" / "deck.md"
+    target.write_text(reference_markdown())
+    print(f"wrote {target}")

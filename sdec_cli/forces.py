@@ -1,0 +1,162 @@
+"""[kernels] Pair loops: link and contact forces, then a race-free gather onto the elements.
+
+Each pair writes only its own slots (its force vector and history); each element then sums the
+forces of its pairs through a CSR adjacency in a fixed order.  No two threads ever write the same
+memory, so the result is bit-identical whatever the number of threads.  The ``*_one`` functions
+are the loop bodies; the step kernel (:mod:`sdec_cli.integrate`) inlines them in its own
+parallel loops, and the ``link_forces`` / ``contact_forces`` / ``gather`` wrappers run one pass
+for tests and benchmarks.  Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws` only.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sdec_cli._jit import njit, njit_inline, pjit, prange
+from sdec_cli.laws import BROKEN, limit_shear, link_update, pair_geometry, rotate_shear
+
+# indices into the law parameter vector (built by links.law_vector)
+KAPPA, XI, TENSILE, COHESION, TAN_I, TAN_C, BETA, ALPHA, EFAC = range(9)
+N_LAW = 9
+
+
+@njit_inline
+def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+             slip_work, rupture_work, fvec, breakable, kappa, xi, t_str, coh_s, tan_i, tan_c,
+             beta, alpha):
+    """Update link l at the current positions; returns 1 if it broke now, else 0."""
+    a = li[l]
+    b = lj[l]
+    de = d_eq[l]
+    ar = area[l]
+    kn = kappa * ar / de
+    rsum = radius[a] + radius[b]
+    d0 = de if de < rsum else rsum
+    was = state[l]
+    f_n, nx, ny, nz, f0, f1, f2, st, dmin, s, slip, rel = link_update(
+        pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
+        vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, de, kn, xi,
+        t_str * ar, coh_s * ar, tan_i, tan_c, d0, beta, alpha, breakable[l], was,
+        fs[l, 0], fs[l, 1], fs[l, 2], d_min[l], soft[l])
+    fs[l, 0] = f0
+    fs[l, 1] = f1
+    fs[l, 2] = f2
+    fn[l] = f_n
+    fvec[l, 0] = f_n * nx + f0
+    fvec[l, 1] = f_n * ny + f1
+    fvec[l, 2] = f_n * nz + f2
+    if dmin != d_min[l]:
+        d_min[l] = dmin
+    if s != soft[l]:
+        soft[l] = s
+    if slip != 0.0:
+        slip_work[l] += slip
+    if st != was:
+        state[l] = st
+        if st == BROKEN:
+            rupture_work[l] += rel
+            return 1
+    return 0
+
+
+@pjit
+def link_forces(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+                slip_work, rupture_work, fvec, breakable, law):
+    """One pass over all links; returns the number that broke."""
+    nbroke = 0
+    for l in prange(li.shape[0]):
+        nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+                           fn, slip_work, rupture_work, fvec, breakable, law[KAPPA], law[XI],
+                           law[TENSILE], law[COHESION], law[TAN_I], law[TAN_C], law[BETA],
+                           law[ALPHA])
+    return nbroke
+
+
+@njit
+def contact_stiffness(ra, rb, law):
+    """K_n of a contact between never-linked elements: D_eq := R_a + R_b (SPEC.md section 3)."""
+    rmin = ra if ra < rb else rb
+    return law[KAPPA] * law[EFAC] * math.pi * rmin * rmin / (ra + rb)
+
+
+@njit_inline
+def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
+    """Frictional contact c of a never-linked pair; returns 1 if the pair touches."""
+    a = ci[c]
+    b = cj[c]
+    d, nx, ny, nz = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1],
+                                  pos[b, 2])
+    d0 = radius[a] + radius[b]
+    if d >= d0:
+        if fn[c] != 0.0 or fs[c, 0] != 0.0 or fs[c, 1] != 0.0 or fs[c, 2] != 0.0:
+            fs[c, 0] = 0.0
+            fs[c, 1] = 0.0
+            fs[c, 2] = 0.0
+            fn[c] = 0.0
+            fvec[c, 0] = 0.0
+            fvec[c, 1] = 0.0
+            fvec[c, 2] = 0.0
+        return 0
+    kn = contact_stiffness(radius[a], radius[b], law)
+    ks = law[XI] * kn
+    _, ox, oy, oz = pair_geometry(pos[a, 0] - dt * vel[a, 0], pos[a, 1] - dt * vel[a, 1],
+                                  pos[a, 2] - dt * vel[a, 2], pos[b, 0] - dt * vel[b, 0],
+                                  pos[b, 1] - dt * vel[b, 1], pos[b, 2] - dt * vel[b, 2])
+    f0, f1, f2 = rotate_shear(fs[c, 0], fs[c, 1], fs[c, 2], ox, oy, oz, nx, ny, nz)
+    ux = (vel[b, 0] - vel[a, 0]) * dt
+    uy = (vel[b, 1] - vel[a, 1]) * dt
+    uz = (vel[b, 2] - vel[a, 2]) * dt
+    un = ux * nx + uy * ny + uz * nz
+    f0 -= ks * (ux - un * nx)
+    f1 -= ks * (uy - un * ny)
+    f2 -= ks * (uz - un * nz)
+    f_n = kn * (d0 - d)
+    f0, f1, f2, slip = limit_shear(f0, f1, f2, f_n * law[TAN_C], ks)
+    fs[c, 0] = f0
+    fs[c, 1] = f1
+    fs[c, 2] = f2
+    fn[c] = f_n
+    slip_work[c] += slip
+    fvec[c, 0] = f_n * nx + f0
+    fvec[c, 1] = f_n * ny + f1
+    fvec[c, 2] = f_n * nz + f2
+    return 1
+
+
+@pjit
+def contact_forces(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
+    """One pass over the contacts; returns the number of pairs touching."""
+    touching = 0
+    for c in prange(ci.shape[0]):
+        touching += contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law)
+    return touching
+
+
+@njit_inline
+def gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec):
+    """force[e] = sum of the forces of e's links and contacts, in CSR order."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    for q in range(lptr[e], lptr[e + 1]):
+        p = lpair[q]
+        s = lsign[q]
+        fx += s * lfvec[p, 0]
+        fy += s * lfvec[p, 1]
+        fz += s * lfvec[p, 2]
+    for q in range(cptr[e], cptr[e + 1]):
+        p = cpair[q]
+        s = csign[q]
+        fx += s * cfvec[p, 0]
+        fy += s * cfvec[p, 1]
+        fz += s * cfvec[p, 2]
+    force[e, 0] = fx
+    force[e, 1] = fy
+    force[e, 2] = fz
+
+
+@pjit
+def gather(force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec):
+    """Per-element sums of pair forces (no races)."""
+    for e in prange(force.shape[0]):
+        gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)

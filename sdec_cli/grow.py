@@ -1,0 +1,343 @@
+"""Geometric growing kernels: the force-biased packing of Moscinski & Bargiel (1989) and
+Bezrukov, Bargiel & Stoyan (2002), in the spirit of Jodrey & Tory (1985).
+
+Owns the relaxation sweeps only; the lattice, the radii and the schedule's parameters live in
+``packing.py``.  Kernel module: imports numpy and ``sdec_cli._jit`` only.
+
+Vocabulary (radii are the *target* radii ``r_i``; a common factor scales them all):
+- ``f_out`` the outer factor: spheres of radii ``f_out r_i`` are pushed apart where they overlap;
+  it contracts towards ``f_floor`` (just above 1) as the iterations go.
+- ``f_in`` the inner factor: the largest common factor at which no two spheres overlap and no
+  sphere crosses the container, ``min(D_ij / (r_i + r_j), wall clearance / r_i)``.
+The growth ends when ``f_in >= 1``: the target radii then fit without any overlap.
+
+One sweep (Jacobi, all pairs at once): every sphere moves by the sum over its overlapping
+neighbours of ``-w_ij * overlap_ij * n_ij`` (``n_ij`` from i to j, ``w_ij`` its share of the
+separation) and out of every wall it crosses by the full excess; the walls (a cylinder or box
+sides, and the platen faces z = 0 and z = H) never move.  A sphere gathers its own pushes from
+a full neighbour list in a fixed order, so the sweep is parallel and still bit-reproducible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sdec_cli._jit import njit, pjit, prange
+
+SHAPE_CYLINDER = 0
+SHAPE_BOX = 1
+
+STATUS_DONE = 0
+STATUS_REBUILD = 1
+STATUS_BUDGET = 2
+STATUS_JAMMED = 3
+
+
+@njit
+def neighbour_rows(n, pi, pj):
+    """Full neighbour list (both directions) from pairs ``i < j`` sorted by ``(i, j)``.
+
+    Returns ``start`` (n + 1,) and ``idx``: the neighbours of ``a`` are
+    ``idx[start[a]:start[a + 1]]``, in increasing order."""
+    m = pi.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(m):
+        start[pi[p] + 1] += 1
+        start[pj[p] + 1] += 1
+    for a in range(n):
+        start[a + 1] += start[a]
+    fill = start[:-1].copy()
+    idx = np.empty(2 * m, dtype=np.int64)
+    for p in range(m):
+        a = pi[p]
+        b = pj[p]
+        idx[fill[a]] = b
+        fill[a] += 1
+        idx[fill[b]] = a
+        fill[b] += 1
+    return start, idx
+
+
+@njit
+def _wall_clearance(x, y, z, r, shape, half_x, half_y, height):
+    """Largest factor f such that the sphere (x, r f) is inside the container."""
+    if shape == SHAPE_CYLINDER:
+        c = (half_x - np.sqrt(x * x + y * y)) / r
+    else:
+        c = (half_x - abs(x)) / r
+        cy = (half_y - abs(y)) / r
+        if cy < c:
+            c = cy
+    cz = z / r
+    if cz < c:
+        c = cz
+    cz = (height - z) / r
+    if cz < c:
+        c = cz
+    return c
+
+
+@njit
+def _project(x, y, z, r, shape, half_x, half_y, height):
+    """The nearest point to (x, y, z) where a sphere of radius r is inside the container
+    (its centre clamped to the container shrunk by r; to the axis if r exceeds the half-width)."""
+    if shape == SHAPE_CYLINDER:
+        lim = half_x - r
+        if lim < 0.0:
+            lim = 0.0
+        rho = np.sqrt(x * x + y * y)
+        if rho > lim:
+            if rho > 0.0:
+                x *= lim / rho
+                y *= lim / rho
+    else:
+        lim = half_x - r
+        if lim < 0.0:
+            lim = 0.0
+        x = min(max(x, -lim), lim)
+        lim = half_y - r
+        if lim < 0.0:
+            lim = 0.0
+        y = min(max(y, -lim), lim)
+    lo = r
+    hi = height - r
+    if hi < lo:
+        lo = hi = 0.5 * height
+    z = min(max(z, lo), hi)
+    return x, y, z
+
+
+@pjit
+def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio):
+    """Force-biased pushes at the outer factor: ``push[i]`` is the sum over the neighbours j
+    overlapping i of ``-overlap_ij / 2 * n_ij`` (the separation shared equally), less what a
+    wall blocks; ``ratio[i]`` is sphere i's own inner factor (pairs in the list and walls)."""
+    n = pos.shape[0]
+    for i in prange(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        ri = radius[i]
+        ux = 0.0
+        uy = 0.0
+        uz = 0.0
+        fmin = _wall_clearance(xi, yi, zi, ri, shape, half_x, half_y, height)
+        for k in range(start[i], start[i + 1]):
+            j = idx[k]
+            rj = radius[j]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            dz = pos[j, 2] - zi
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            s = ri + rj
+            q = d / s
+            if q < fmin:
+                fmin = q
+            ov = f_out * s - d
+            if ov > 0.0:
+                if d > 1e-12 * s:
+                    w = 0.5 * ov / d
+                    ux -= w * dx
+                    uy -= w * dy
+                    uz -= w * dz
+                else:
+                    # Coincident centres: a fixed direction, opposite for the two members.
+                    ux -= 0.5 * ov if j > i else -0.5 * ov
+        # A push into a wall is blocked: keep only the part of it the wall lets through.
+        x, y, z = _project(xi + ux, yi + uy, zi + uz, f_out * ri, shape, half_x, half_y, height)
+        push[i, 0] = x - xi
+        push[i, 1] = y - yi
+        push[i, 2] = z - zi
+        ratio[i] = fmin
+
+
+@pjit
+def _advance(pos, vel, push, dt, mix, radius, f_out, shape, half_x, half_y, height, pos_ref, drift):
+    """One accelerated step: v <- (1 - a) v + a |v| push / |push| (``mix`` holds
+    ``1 - a`` and ``a |v| / |push|``), v <- v + dt push, x <- project(x + dt v) and v is
+    reset to the move actually made (so a sphere stopped by a wall loses that component)."""
+    n = pos.shape[0]
+    keep = mix[0]
+    steer = mix[1]
+    for i in prange(n):
+        r = f_out * radius[i]
+        old0 = pos[i, 0]
+        old1 = pos[i, 1]
+        old2 = pos[i, 2]
+        v0 = keep * vel[i, 0] + steer * push[i, 0] + dt * push[i, 0]
+        v1 = keep * vel[i, 1] + steer * push[i, 1] + dt * push[i, 1]
+        v2 = keep * vel[i, 2] + steer * push[i, 2] + dt * push[i, 2]
+        x, y, z = _project(old0 + dt * v0, old1 + dt * v1, old2 + dt * v2, r, shape, half_x, half_y, height)
+        pos[i, 0] = x
+        pos[i, 1] = y
+        pos[i, 2] = z
+        vel[i, 0] = (x - old0) / dt
+        vel[i, 1] = (y - old1) / dt
+        vel[i, 2] = (z - old2) / dt
+        e0 = x - pos_ref[i, 0]
+        e1 = y - pos_ref[i, 1]
+        e2 = z - pos_ref[i, 2]
+        drift[i] = e0 * e0 + e1 * e1 + e2 * e2
+
+
+# FIRE constants (Bitzek et al. 2006), in units where a push is a length and dt is a number.
+FIRE_DT_MAX = 0.5
+FIRE_DT_START = 0.1
+FIRE_DT_MIN = 1e-3
+FIRE_N_MIN = 5
+FIRE_F_INC = 1.1
+FIRE_F_DEC = 0.5
+FIRE_ALPHA_START = 0.1
+FIRE_F_ALPHA = 0.99
+
+
+@njit
+def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, height,
+          f_out, f_floor, f_done, contraction, skin, max_iter, push_tol):
+    """Sweeps until the target radii fit with the outer factor down to ``f_done``
+    (``STATUS_DONE``), a sphere drifted half the skin
+    from ``pos_ref`` where the neighbour list was built (``STATUS_REBUILD``), ``max_iter``
+    sweeps were made (``STATUS_BUDGET``) or the outer factor reached ``f_floor`` and every push
+    fell below ``push_tol`` [m] while the target radii still overlap (``STATUS_JAMMED``: a
+    jammed state, the target compacity is beyond this packing's reach).
+
+    Each sweep moves the spheres along their force-biased pushes, accelerated with the FIRE
+    rule (``vel`` and ``fire = [dt, alpha, steps since the last reset]`` carry the memory from
+    call to call), then contracts the outer factor:
+    ``f_out <- f_floor + (f_out - f_floor)(1 - contraction)``.  The sums are serial, so the
+    result is bit-reproducible.  Returns ``(status, sweeps, f_out, f_in)``."""
+    n = pos.shape[0]
+    push = np.empty((n, 3))
+    ratio = np.empty(n)
+    drift = np.empty(n)
+    mix = np.empty(2)
+    limit = 0.25 * skin * skin
+    f_in = 0.0
+    dt = fire[0]
+    alpha = fire[1]
+    calm = fire[2]
+    for it in range(max_iter):
+        sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio)
+        f_in = ratio.min()
+        if f_in >= 1.0 and f_out <= f_done:
+            fire[0] = dt
+            fire[1] = alpha
+            fire[2] = calm
+            return STATUS_DONE, it, f_out, f_in
+        power = 0.0
+        vv = 0.0
+        pp = 0.0
+        for i in range(n):
+            for a in range(3):
+                power += push[i, a] * vel[i, a]
+                vv += vel[i, a] * vel[i, a]
+                pp += push[i, a] * push[i, a]
+        if f_out <= f_floor and pp <= n * push_tol * push_tol:
+            fire[0] = dt
+            fire[1] = alpha
+            fire[2] = calm
+            return STATUS_JAMMED, it, f_out, f_in
+        if power >= 0.0:
+            mix[0] = 1.0 - alpha
+            mix[1] = alpha * np.sqrt(vv / pp) if pp > 0.0 else 0.0
+            calm += 1
+            if calm > FIRE_N_MIN:
+                dt = min(dt * FIRE_F_INC, FIRE_DT_MAX)
+                alpha *= FIRE_F_ALPHA
+        else:
+            # Uphill: stop every sphere and take shorter steps.
+            mix[0] = 0.0
+            mix[1] = 0.0
+            dt = max(dt * FIRE_F_DEC, FIRE_DT_MIN)
+            alpha = FIRE_ALPHA_START
+            calm = 0
+        _advance(pos, vel, push, dt, mix, radius, f_out, shape, half_x, half_y, height, pos_ref, drift)
+        f_out = f_floor + (f_out - f_floor) * (1.0 - contraction)
+        if f_out - f_floor < 1e-9 * f_floor:
+            f_out = f_floor
+        if drift.max() > limit:
+            fire[0] = dt
+            fire[1] = alpha
+            fire[2] = calm
+            return STATUS_REBUILD, it + 1, f_out, f_in
+    fire[0] = dt
+    fire[1] = alpha
+    fire[2] = calm
+    return STATUS_BUDGET, max_iter, f_out, f_in
+
+
+# --- measuring kernels (the packing's quality report) ---------------------------------------
+
+
+@njit
+def wall_clearance_min(pos, radius, shape, half_x, half_y, height):
+    """min over spheres of (distance from the sphere's surface to the container's wall): a
+    negative value is the largest protrusion [m]."""
+    c = np.inf
+    for i in range(pos.shape[0]):
+        r = radius[i]
+        v = (_wall_clearance(pos[i, 0], pos[i, 1], pos[i, 2], r, shape, half_x, half_y, height) - 1.0) * r
+        if v < c:
+            c = v
+    return c
+
+
+@pjit
+def _region_parts(pos, radius, shape, half_x, half_y, z0, z1, m, part):
+    n = pos.shape[0]
+    for i in prange(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        z = pos[i, 2]
+        r = radius[i]
+        vol = 4.0 / 3.0 * np.pi * r * r * r
+        if shape == SHAPE_CYLINDER:
+            rho = np.sqrt(x * x + y * y)
+            depth = half_x - rho
+            gone = rho - half_x >= r
+        else:
+            depth = min(half_x - abs(x), half_y - abs(y))
+            gone = abs(x) - half_x >= r or abs(y) - half_y >= r
+        depth = min(depth, z - z0, z1 - z)
+        gone = gone or z0 - z >= r or z - z1 >= r
+        if depth >= r:
+            part[i] = vol
+            continue
+        if gone:
+            part[i] = 0.0
+            continue
+        # Cut by the region's boundary: share of a midpoint grid over the bounding cube.
+        h = 2.0 * r / m
+        cs = 0
+        cr = 0
+        for a in range(m):
+            px = x - r + (a + 0.5) * h
+            for b in range(m):
+                py = y - r + (b + 0.5) * h
+                for c in range(m):
+                    pz = z - r + (c + 0.5) * h
+                    ex = px - x
+                    ey = py - y
+                    ez = pz - z
+                    if ex * ex + ey * ey + ez * ez > r * r:
+                        continue
+                    cs += 1
+                    if pz < z0 or pz > z1:
+                        continue
+                    if shape == SHAPE_CYLINDER:
+                        if px * px + py * py > half_x * half_x:
+                            continue
+                    elif abs(px) > half_x or abs(py) > half_y:
+                        continue
+                    cr += 1
+        part[i] = vol * cr / cs if cs > 0 else 0.0
+
+
+def region_volume(pos, radius, shape, half_x, half_y, z0, z1, m):
+    """Volume [m^3] of the union of the spheres inside the region (a cylinder of radius
+    ``half_x`` or a box ``|x| <= half_x, |y| <= half_y``, with z0 <= z <= z1), taking the spheres
+    as disjoint (overlaps are < 1e-3 radii).  Spheres cut by the boundary are sampled on an
+    ``m^3`` midpoint grid; the share inside the region multiplies the exact sphere volume."""
+    part = np.empty(pos.shape[0])
+    _region_parts(pos, radius, shape, float(half_x), float(half_y), float(z0), float(z1), int(m), part)
+    return float(np.sum(part))

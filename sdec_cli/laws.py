@@ -1,0 +1,248 @@
+"""[kernels] The Hentz-Daudeville-Donze interaction law, one pair at a time.
+
+Scalar ``@njit`` functions: the normal force of a cohesive link with softening, rupture and
+irreversible compression (eqs. 4, 9-12, Fig. 3), the contact normal force after rupture, the
+incremental shear force carried with the rotating normal (eq. 5) and the Mohr-Coulomb limits
+(eqs. 13-18).  :func:`single_link` evaluates one link alone (like LAMMPS' ``single()``) so that
+every branch is testable on two elements.  Imports numba (via ``_jit``) and numpy only.
+
+Sign conventions (SPEC.md section 0): for a pair (a, b), ``n`` points from a to b, ``F`` is the
+force of a on b, ``F = F_n n + F_s`` and ``F_n > 0`` is compression.
+
+Symbols
+=======
+=========  ==========================================================  =====
+symbol     meaning                                                     unit
+=========  ==========================================================  =====
+D          current distance between the centres                        m
+D_eq       equilibrium distance, the distance when the link was made   m
+K_n, K_s   normal and shear stiffness (K_s = xi K_n)                   N/m
+F_max      |F_n_max| = T A_int, tensile force limit (eq. 9)            N
+beta       softening factor (eq. 10); 0 is brittle                     -
+alpha      unloading factor in compression (Fig. 3); 1 is elastic      -
+D_min      most compressed distance reached (history)                  m
+s          largest extension past the zero-force distance reached on
+           the softening branch; 0 while the link is undamaged          m
+=========  ==========================================================  =====
+
+Normal law of a cohesive link
+-----------------------------
+Compression side (D below the zero-force distance): loading along ``K_n (D_eq - D)``; unloading
+from ``D_min`` with slope ``alpha K_n``; the zero-force distance becomes
+``D_z = D_eq - (1 - 1/alpha)(D_eq - D_min)`` (``D_z = D_eq`` for alpha = 1).
+
+Tension side, extension ``x = D - D_z > 0``: elastic ``-K_n x`` up to ``x_p = F_max / K_n``
+(eq. 9); then the softening envelope ``F_n = K_n / beta (D - D_max)`` of eq. 11, i.e.
+``-K_n/beta (x_max - x)`` with ``x_max = (beta + 1) x_p`` (eq. 10, measured from ``D_z``, which is
+``D_eq`` unless the link was irreversibly compressed); ``x >= x_max`` breaks the link for good
+(eq. 12).  Unloading from the softening branch follows the secant to ``D_z`` and reloading the
+same secant (damage, no permanent opening); below ``D_z`` a damaged link is as stiff as a sound
+one (crack closure).  beta = 0 breaks the link when ``F_n`` reaches ``-F_max``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdec_cli._jit import njit
+
+INTACT = 0      # cohesive, never past the tensile peak
+SOFTENING = 1   # cohesive, damaged: on or below the softening envelope
+BROKEN = 2      # rupture happened: a frictional contact of the same pair now
+
+
+@njit
+def zero_force_distance(d_eq, d_min, alpha):
+    """D_z after irreversible compression down to d_min (Fig. 3)."""
+    return d_eq - (1.0 - 1.0 / alpha) * (d_eq - d_min)
+
+
+@njit
+def cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s):
+    """Normal force of a cohesive link and its updated history.
+
+    Returns ``(f_n, d_min, s, broken)``; ``f_n > 0`` is compression.  ``s`` is the largest
+    extension reached past the tensile peak (0 if never); ``broken`` is True when the link
+    reached D_max during this evaluation (then ``f_n`` is 0).
+    """
+    if d < d_min:
+        d_min = d
+    d_z = zero_force_distance(d_eq, d_min, alpha)
+    x = d - d_z
+    if x <= 0.0:
+        if d <= d_min:  # virgin compression
+            return kn * (d_eq - d), d_min, s, False
+        # unloading/reloading line of slope alpha K_n from (d_min, K_n (d_eq - d_min))
+        f = kn * (d_eq - d_min) - alpha * kn * (d - d_min)
+        return f, d_min, s, False
+    x_p = fmax / kn
+    x_max = (beta + 1.0) * x_p
+    if x >= x_max:
+        return 0.0, d_min, s, True
+    reached = s if s > x_p else x_p
+    if x <= reached:
+        if s > 0.0:  # secant of a damaged link: force at s scaled linearly to D_z
+            f_s = kn / beta * (x_max - s)
+            return -f_s * x / s, d_min, s, False
+        return -kn * x, d_min, s, False
+    # past everything reached so far: on the softening envelope (beta > 0 here, since
+    # beta = 0 gives x_max = x_p and was handled by the rupture test above)
+    return -kn / beta * (x_max - x), d_min, x, False
+
+
+@njit
+def contact_normal(d, d0, kn):
+    """Normal force of a frictional contact: pushes only below d0, never pulls (eq. 16 setting)."""
+    if d < d0:
+        return kn * (d0 - d)
+    return 0.0
+
+
+@njit
+def rotate_shear(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z):
+    """Rotate the shear vector by the rotation taking n0 to n1 (Rodrigues), project on n1.
+
+    With ``a = n0 x n1`` and ``c = n0 . n1``: ``R v = c v + a x v + a (a . v) / (1 + c)``,
+    which is Rodrigues' formula with sin(theta) = |a| folded in (no square root).
+    """
+    ax = n0y * n1z - n0z * n1y
+    ay = n0z * n1x - n0x * n1z
+    az = n0x * n1y - n0y * n1x
+    c = n0x * n1x + n0y * n1y + n0z * n1z
+    if c > -0.999999:
+        adv = (ax * fs0 + ay * fs1 + az * fs2) / (1.0 + c)
+        r0 = c * fs0 + (ay * fs2 - az * fs1) + ax * adv
+        r1 = c * fs1 + (az * fs0 - ax * fs2) + ay * adv
+        r2 = c * fs2 + (ax * fs1 - ay * fs0) + az * adv
+    else:  # the pair flipped: no meaningful rotation, keep and project
+        r0, r1, r2 = fs0, fs1, fs2
+    dn = r0 * n1x + r1 * n1y + r2 * n1z
+    return r0 - dn * n1x, r1 - dn * n1y, r2 - dn * n1z
+
+
+@njit
+def limit_shear(fs0, fs1, fs2, fs_max, ks):
+    """Scale the shear force back to fs_max (eqs. 14-15 / 17-18).
+
+    Returns the reduced vector and the energy dissipated by the slip, the elastic shear energy
+    the reduction removes, ``(|F_s|^2 - F_s_max^2) / (2 K_s)``: the energy bookkeeping stays
+    exact also when F_s_max drops at once (a contact that opens).
+    """
+    mag2 = fs0 * fs0 + fs1 * fs1 + fs2 * fs2
+    if fs_max <= 0.0:
+        return 0.0, 0.0, 0.0, 0.5 * mag2 / ks
+    if mag2 <= fs_max * fs_max:
+        return fs0, fs1, fs2, 0.0
+    k = fs_max / math.sqrt(mag2)
+    return fs0 * k, fs1 * k, fs2 * k, 0.5 * (mag2 - fs_max * fs_max) / ks
+
+
+@njit
+def pair_geometry(xa, ya, za, xb, yb, zb):
+    """Distance and unit normal from a to b."""
+    dx = xb - xa
+    dy = yb - ya
+    dz = zb - za
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv = 1.0 / d
+    return d, dx * inv, dy * inv, dz * inv
+
+
+@njit
+def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, d_eq, kn, xi,
+                fmax, coh, tan_i, tan_c, d0, beta, alpha, breakable, state, fs0, fs1, fs2,
+                d_min, s):
+    """Advance one link (cohesive or broken) by one step at the current positions.
+
+    ``pa, pb``: positions at the new time; ``va, vb``: velocities over the step just made (so the
+    previous positions are ``p - dt v``); ``fs``: shear force of the previous step.  Returns
+    ``(f_n, nx, ny, nz, fs0, fs1, fs2, state, d_min, s, slip_energy, released_energy)``; the
+    force of a on b is ``f_n n + fs``.  ``released_energy`` is the elastic energy the link held
+    when it broke during this call (0 otherwise).  Scalars only, so that the loop over links
+    compiles to straight code.
+    """
+    d, nx, ny, nz = pair_geometry(pax, pay, paz, pbx, pby, pbz)
+    _, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
+                                  pbx - dt * vbx, pby - dt * vby, pbz - dt * vbz)
+    f0, f1, f2 = rotate_shear(fs0, fs1, fs2, ox, oy, oz, nx, ny, nz)
+    # eq. 5: incremental shear from the tangential relative displacement of b over the step
+    ux = (vbx - vax) * dt
+    uy = (vby - vay) * dt
+    uz = (vbz - vaz) * dt
+    un = ux * nx + uy * ny + uz * nz
+    ks = xi * kn
+    f0 -= ks * (ux - un * nx)
+    f1 -= ks * (uy - un * ny)
+    f2 -= ks * (uz - un * nz)
+    if state != BROKEN:
+        fn, d_min, s, broke = cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
+        if broke and not breakable:  # glued platen link: elastic in tension beyond the limit
+            fn = kn * (d_eq - d)
+            broke = False
+        if broke:
+            x_max = (beta + 1.0) * fmax / kn
+            released = 0.5 * fmax * x_max + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
+            return 0.0, nx, ny, nz, 0.0, 0.0, 0.0, BROKEN, d_min, s, 0.0, released
+        if s > 0.0:
+            state = SOFTENING
+        fs_max = coh + fn * tan_i  # eq. 13
+        if not breakable:
+            fs_max = 1e300  # glued: no slip on the platens either
+    else:
+        fn = contact_normal(d, d0, kn)
+        fs_max = fn * tan_c  # eq. 16
+    f0, f1, f2, slip = limit_shear(f0, f1, f2, fs_max, ks)
+    return fn, nx, ny, nz, f0, f1, f2, state, d_min, s, slip, 0.0
+
+
+@njit
+def cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s):
+    """(stored, dissipated) normal energy of an unbroken link at distance d.
+
+    Stored: recoverable elastic energy (on the current unloading line or secant). Dissipated:
+    irreversible compression ``0.5 K_n (D_eq - D_min)^2 (1 - 1/alpha)`` plus softening
+    (area under the path up to ``s`` minus what the secant would give back).
+    """
+    d_z = zero_force_distance(d_eq, d_min, alpha)
+    comp = d_eq - d_min
+    diss = 0.5 * kn * comp * comp * (1.0 - 1.0 / alpha)
+    x = d - d_z
+    if x <= 0.0:
+        f = kn * (d_eq - d_min) - alpha * kn * (d - d_min) if d > d_min else kn * (d_eq - d)
+        stored = 0.5 * f * f / (alpha * kn)
+    elif s > 0.0:
+        x_max = (beta + 1.0) * fmax / kn
+        f_s = kn / beta * (x_max - s)
+        stored = 0.5 * f_s * x * x / s
+    else:
+        stored = 0.5 * kn * x * x
+    if s > 0.0:
+        x_p = fmax / kn
+        x_max = (beta + 1.0) * x_p
+        f_s = kn / beta * (x_max - s)
+        area = 0.5 * fmax * x_p + 0.5 * (fmax + f_s) * (s - x_p)
+        diss += area - 0.5 * f_s * s
+    return stored, diss
+
+
+def single_link(pa, pb, va, vb, dt, *, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0=None,
+                beta=1.0, alpha=1.0, breakable=True, state=INTACT, fs=(0.0, 0.0, 0.0),
+                d_min=None, s=0.0):
+    """Evaluate one link alone (plain Python, for tests and users); returns a dict.
+
+    Same arguments as :func:`link_update` with defaults; ``force_on_b`` is ``f_n n + f_s``.
+    """
+    d_min = d_eq if d_min is None else d_min
+    d0 = d_eq if d0 is None else d0
+    pa, pb, va, vb = (np.asarray(x, dtype=np.float64) for x in (pa, pb, va, vb))
+    out = link_update(pa[0], pa[1], pa[2], pb[0], pb[1], pb[2], va[0], va[1], va[2],
+                      vb[0], vb[1], vb[2], dt, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0,
+                      beta, alpha, breakable, state, float(fs[0]), float(fs[1]), float(fs[2]),
+                      d_min, s)
+    fn, nx, ny, nz, f0, f1, f2, state, d_min, s, slip, released = out
+    n = np.array([nx, ny, nz])
+    fs_arr = np.array([f0, f1, f2])
+    return dict(fn=fn, normal=n, fs=fs_arr, force_on_b=fn * n + fs_arr, state=state,
+                d_min=d_min, s=s, slip_energy=slip, released_energy=released)

@@ -1,0 +1,182 @@
+"""Cohesive links at t = 0 and their stiffness and strength (eqs. 1, 6-10; SPEC.md section 3).
+
+Every pair with ``gamma (R_a + R_b) >= D`` is linked (eq. 1), links to platen elements included
+(platen-platen pairs are not: both move as one).  ``D_eq`` is the initial distance, so the built
+specimen carries no force.  The interaction surface is ``A = e pi min(R_a, R_b)^2`` (eq. 8) and
+the stiffness ``K_n = kappa A / D_eq``, ``K_s = xi K_n``, with (xi, kappa) from
+
+* ``paper``: eqs. 6-7, ``xi = (1 - 2.5 nu)/(1 + nu)``,
+  ``kappa = E (2.5 + xi)/(0.825 + 2.65 xi)``;
+* ``affine``: the Voigt (affine) moduli of the actual link set inverted for the deck's E and nu.
+
+The Voigt moduli ``E_V, nu_V`` of the built specimen are computed either way from the full
+fourth-order affine stiffness of the link set (no isotropy assumed) and reported.
+Imports numpy and the neighbour search.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdec_cli.errors import DeckError, Problem
+from sdec_cli.neighbours import find_pairs
+from sdec_cli.state import SPECIMEN, LawParams, Links
+
+_VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
+
+
+def paper_stiffness(young: float, poisson: float) -> tuple[float, float]:
+    """(xi, kappa) of eqs. 6-7."""
+    xi = (1.0 - 2.5 * poisson) / (1.0 + poisson)
+    kappa = young * (2.5 + xi) / (0.825 + 2.65 * xi)
+    return xi, kappa
+
+
+def isotropic_voigt(s_sum: float, xi: float) -> tuple[float, float]:
+    """Voigt moduli for isotropic link normals: ``S = sum K_n D^2 / V`` (SPEC.md section 3)."""
+    return s_sum * (2 + 3 * xi) / (3 * (4 + xi)), (1 - xi) / (4 + xi)
+
+
+def affine_stiffness_tensor(normals: np.ndarray, d_eq: np.ndarray, kn: np.ndarray,
+                            ks: np.ndarray, weight: np.ndarray, volume: float) -> np.ndarray:
+    """6x6 Voigt stiffness (tension-positive) of the link set under an affine strain.
+
+    A link of length D along n under strain eps gets the relative displacement D eps n; its
+    tension ``K_n (n.eps.n) D`` along n and its shear ``K_s D (eps n - (n.eps.n) n)`` give the
+    stress ``sum D (K_n d_n n + K_s d_t) (x) n / V``, symmetrised.
+    """
+    c = np.zeros((6, 6))
+    w = weight * d_eq ** 2 / volume
+    for col, (p, q) in enumerate(_VOIGT):
+        eps = np.zeros((3, 3))
+        if p == q:
+            eps[p, p] = 1.0
+        else:  # engineering shear strain 1
+            eps[p, q] = eps[q, p] = 0.5
+        en = normals @ eps  # (m, 3) = eps n (eps symmetric)
+        nen = np.einsum("mi,mi->m", en, normals)
+        t = (kn * nen)[:, None] * normals + ks[:, None] * (en - nen[:, None] * normals)
+        sig = np.einsum("m,mi,mj->ij", w, t, normals)
+        sig = 0.5 * (sig + sig.T)
+        for row, (r, s) in enumerate(_VOIGT):
+            c[row, col] = sig[r, s]
+    return c
+
+
+def axial_moduli(c: np.ndarray) -> tuple[float, float]:
+    """(E_z, nu_z) of a uniaxial stress along z from a 6x6 stiffness (NaN if it is singular,
+    e.g. a chain or no links at all)."""
+    if not np.all(np.isfinite(c)) or np.linalg.cond(c) > 1e12:
+        return math.nan, math.nan
+    s = np.linalg.inv(c)
+    e_z = 1.0 / s[2, 2]
+    nu = -0.5 * (s[0, 2] + s[1, 2]) / s[2, 2]
+    return float(e_z), float(nu)
+
+
+@dataclass(frozen=True)
+class LinkReport:
+    links: int
+    platen_links: int
+    links_per_element: float
+    links_per_element_interior: float
+    xi: float
+    kappa: float
+    voigt_young_modulus: float
+    voigt_poisson_ratio: float
+    voigt_isotropic_young_modulus: float
+    voigt_isotropic_poisson_ratio: float
+    interaction_surface_sum: float
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _pairs(pos, radius, group, gamma):
+    i, j = find_pairs(pos, radius, gamma, 0.0)
+    keep = (group[i] == SPECIMEN) | (group[j] == SPECIMEN)
+    return i[keep].astype(np.int32), j[keep].astype(np.int32)
+
+
+def build_links(pos, radius, group, material, volume: float, interior_mask=None):
+    """Links, law parameters and the build report for a packing and a deck's [material]."""
+    gamma = material.interaction_range
+    i, j = _pairs(pos, radius, group, gamma)
+    d = pos[j] - pos[i]
+    d_eq = np.linalg.norm(d, axis=1)
+    normals = d / d_eq[:, None]
+    rmin = np.minimum(radius[i], radius[j])
+    area = material.energy_factor * math.pi * rmin ** 2
+    platen = (group[i] != SPECIMEN) | (group[j] != SPECIMEN)
+    weight = np.where(platen, 0.5, 1.0)  # a specimen-platen link is half inside the specimen
+
+    def voigt(xi, kappa):
+        kn = kappa * area / d_eq
+        return affine_stiffness_tensor(normals, d_eq, kn, xi * kn, weight, volume), kn
+
+    if material.stiffness_law == "paper":
+        xi, kappa = paper_stiffness(material.young_modulus, material.poisson_ratio)
+    else:
+        xi, kappa = _affine_inversion(voigt, material)
+    c, kn = voigt(xi, kappa)
+    e_v, nu_v = axial_moduli(c)
+    e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * d_eq ** 2)) / volume, xi)
+
+    m = len(i)
+    spec = group == SPECIMEN
+    per = np.bincount(i, minlength=len(radius)) + np.bincount(j, minlength=len(radius))
+    inner = spec if interior_mask is None else (spec & interior_mask)
+    report = LinkReport(
+        links=m, platen_links=int(platen.sum()),
+        links_per_element=float(per[spec].mean()) if spec.any() else 0.0,
+        links_per_element_interior=float(per[inner].mean()) if inner.any() else 0.0,
+        xi=float(xi), kappa=float(kappa), voigt_young_modulus=e_v, voigt_poisson_ratio=nu_v,
+        voigt_isotropic_young_modulus=float(e_iso), voigt_isotropic_poisson_ratio=float(nu_iso),
+        interaction_surface_sum=float(area[~platen].sum()))
+    breakable = np.ones(m, bool)
+    if material.platen_links == "glued":
+        breakable[platen] = False
+    links = Links(
+        i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
+        d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
+        rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), breakable=breakable)
+    law = LawParams(
+        xi=float(xi), kappa=float(kappa), tensile_strength=material.tensile_strength,
+        cohesion=material.cohesion,
+        tan_internal=math.tan(math.radians(material.internal_friction)),
+        tan_contact=math.tan(math.radians(material.contact_friction)),
+        beta=material.softening_factor, alpha=material.unloading_factor,
+        energy_factor=material.energy_factor)
+    return links, law, report
+
+
+def _affine_inversion(voigt, material):
+    """xi and kappa such that the Voigt moduli of the link set are the deck's E and nu."""
+    nu_t = material.poisson_ratio
+    if nu_t >= 0.25:
+        raise DeckError(Problem("material.poisson_ratio",
+                                f"the affine stiffness law reaches at most 0.25, got {nu_t:g}; "
+                                'use stiffness_law = "paper"'))
+
+    def nu_of(xi):
+        return axial_moduli(voigt(xi, 1.0)[0])[1]
+
+    xi0 = (1 - 4 * nu_t) / (1 + nu_t)  # isotropic inversion as the first guess
+    xi1 = xi0 * 1.05 + 1e-3
+    f0, f1 = nu_of(xi0) - nu_t, nu_of(xi1) - nu_t
+    for _ in range(8):  # secant on the actual fabric
+        if abs(f1) < 1e-10 or f1 == f0:
+            break
+        xi0, xi1 = xi1, max(1e-6, xi1 - f1 * (xi1 - xi0) / (f1 - f0))
+        f0, f1 = f1, nu_of(xi1) - nu_t
+    e1 = axial_moduli(voigt(xi1, 1.0)[0])[0]
+    return xi1, material.young_modulus / e1
+
+
+def law_vector(law: LawParams) -> np.ndarray:
+    """The parameter vector the kernels read (order: forces.KAPPA ... forces.EFAC)."""
+    return np.array([law.kappa, law.xi, law.tensile_strength, law.cohesion, law.tan_internal,
+                     law.tan_contact, law.beta, law.alpha, law.energy_factor], dtype=np.float64)

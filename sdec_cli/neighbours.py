@@ -1,0 +1,294 @@
+"""Neighbour search: every pair of spheres closer than a per-pair interaction distance.
+
+Owns the cell list and the space-filling-curve order.  Kernel module: imports numpy and
+``sdec_cli._jit`` only (never click, h5py, meshio or the deck).
+
+``find_pairs(pos, radius, factor, skin)`` returns all pairs ``i < j`` with
+``|x_j - x_i| <= factor (r_i + r_j) + skin`` (tested on squares: ``d^2 <= cut^2``), sorted by
+``(i, j)``.  The same call serves the packing (``factor = 1``), the cohesive links
+(``factor = gamma``) and the contact Verlet list (``factor = 1``, ``skin > 0``).
+
+Polydispersity.  A single cell size of the largest interaction distance makes every small
+sphere scan 27 big cells full of other small spheres; with a radius ratio of 5 that is most of
+the work.  Instead each pair is found by its *larger* member only (rank: radius, then index):
+sphere ``i`` scans the cells within ``2 factor r_i + skin``, which covers every partner that is
+not larger than itself.  Small spheres scan a small neighbourhood, the few large ones a larger
+one, and the cell size is chosen by a cost estimate among a few quantiles of the radii.
+
+Determinism.  Two passes (count, then fill) over the spheres in parallel, each sphere writing
+its own segment in a fixed scan order; then a serial transpose to rows of the smaller index
+and a sort of each row.  The result does not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sdec_cli._jit import njit, pjit, prange
+
+# Cells are capped at this many per sphere (plus a constant) so that sparse inputs stay cheap.
+_MAX_CELLS_PER_ELEMENT = 4
+_MAX_CELLS_MIN = 4096
+
+
+@njit
+def _cell_index(pos, origin, inv_h, dims):
+    n = pos.shape[0]
+    cell = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = np.empty(3, dtype=np.int64)
+        for a in range(3):
+            k = int(np.floor((pos[i, a] - origin[a]) * inv_h))
+            if k < 0:
+                k = 0
+            elif k >= dims[a]:
+                k = dims[a] - 1
+            c[a] = k
+        cell[i] = (c[2] * dims[1] + c[1]) * dims[0] + c[0]
+    return cell
+
+
+@njit
+def _bin_cells(cell, ncell):
+    """Counting sort of the spheres by cell (stable: index order within a cell)."""
+    n = cell.shape[0]
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        start[cell[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return start, order
+
+
+@njit
+def _scan_range(x, e, origin, inv_h, dim):
+    lo = int(np.floor((x - e - origin) * inv_h))
+    hi = int(np.floor((x + e - origin) * inv_h))
+    if lo < 0:
+        lo = 0
+    if hi >= dim:
+        hi = dim - 1
+    return lo, hi
+
+
+@pjit
+def _scan(spos, srad, order, factor, skin, origin, inv_h, dims, start, offsets, partners, fill):
+    """Pass 1 (``fill`` False): count the smaller partners of the sphere in sorted slot q into
+    ``offsets[q + 1]``.  Pass 2 (``fill`` True): write their original indices into
+    ``partners[offsets[q]:offsets[q + 1]]``.  Arrays prefixed ``s`` are in cell order."""
+    n = spos.shape[0]
+    for q in prange(n):
+        i = order[q]
+        ri = srad[q]
+        xi = spos[q, 0]
+        yi = spos[q, 1]
+        zi = spos[q, 2]
+        # The reach of i towards partners no larger than itself, a hair wider than needed so
+        # that rounding in the cell index can never drop a pair at the exact cut-off.
+        e = (2.0 * factor * ri + skin) * (1.0 + 1e-9) + 1e-300
+        x0, x1 = _scan_range(xi, e, origin[0], inv_h, dims[0])
+        y0, y1 = _scan_range(yi, e, origin[1], inv_h, dims[1])
+        z0, z1 = _scan_range(zi, e, origin[2], inv_h, dims[2])
+        k = 0
+        if fill:
+            k = offsets[q]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = (cz * dims[1] + cy) * dims[0]
+                # The cells x0..x1 of one row are contiguous in cell order.
+                for p in range(start[row + x0], start[row + x1 + 1]):
+                    rj = srad[p]
+                    j = order[p]
+                    # j must rank below i: smaller radius, or equal radius and lower index.
+                    if rj > ri or (rj == ri and j >= i):
+                        continue
+                    dx = spos[p, 0] - xi
+                    dy = spos[p, 1] - yi
+                    dz = spos[p, 2] - zi
+                    d2 = dx * dx + dy * dy + dz * dz
+                    cut = factor * (ri + rj) + skin
+                    if d2 <= cut * cut:
+                        if fill:
+                            partners[k] = j
+                        k += 1
+        if not fill:
+            offsets[q + 1] = k
+
+
+@njit
+def _transpose(offsets, partners, order, n):
+    """Pairs (finder, partner) -> rows of the smaller original index (CSR ``rows``, ``pj``)."""
+    m = partners.shape[0]
+    rows = np.zeros(n + 1, dtype=np.int64)
+    for q in range(n):
+        f = order[q]
+        for p in range(offsets[q], offsets[q + 1]):
+            a = partners[p]
+            if f < a:
+                a = f
+            rows[a + 1] += 1
+    for a in range(n):
+        rows[a + 1] += rows[a]
+    fill = rows[:-1].copy()
+    pj = np.empty(m, dtype=np.int64)
+    for q in range(n):
+        f = order[q]
+        for p in range(offsets[q], offsets[q + 1]):
+            a = partners[p]
+            b = f
+            if f < a:
+                b = a
+                a = f
+            pj[fill[a]] = b
+            fill[a] += 1
+    return rows, pj
+
+
+@pjit
+def _sort_rows(rows, pj, pi):
+    n = rows.shape[0] - 1
+    for a in prange(n):
+        s = rows[a]
+        e = rows[a + 1]
+        if e - s > 32:
+            pj[s:e].sort()
+        else:
+            # Insertion sort: rows are short, and this allocates nothing.
+            for p in range(s + 1, e):
+                v = pj[p]
+                k = p - 1
+                while k >= s and pj[k] > v:
+                    pj[k + 1] = pj[k]
+                    k -= 1
+                pj[k + 1] = v
+        for p in range(s, e):
+            pi[p] = a
+
+
+def _choose_cell(lo, hi, radius, factor, skin, n):
+    """Cell size minimising an estimate of the work: candidates scanned plus cells visited."""
+    span = np.maximum(hi - lo, 0.0)
+    reach = 2.0 * factor * radius + skin
+    rmax_reach = float(reach.max())
+    tiny = max(float(span.max()) * 1e-9, 1e-300)
+    if rmax_reach <= tiny:
+        # Only coincident points can pair: any cell size works, make cells ~ one per sphere.
+        vol = float(np.prod(np.maximum(span, tiny)))
+        return max((vol / max(n, 1)) ** (1.0 / 3.0), tiny)
+    sample = reach if n <= 20000 else reach[:: max(1, n // 20000)]
+    quantiles = np.quantile(sample, [0.5, 0.75, 0.9, 0.97])
+    candidates = sorted({float(q) for q in quantiles} | {rmax_reach})
+    max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
+    best_h, best_cost = rmax_reach, np.inf
+    for h in candidates:
+        if h <= tiny:
+            continue
+        dims = np.floor(span / h) + 1.0
+        ncell = float(np.prod(dims))
+        if ncell > max_cells:
+            continue
+        per_cell = n / ncell
+        cells_scanned = np.prod(np.minimum(2.0 * sample[:, None] / h + 1.0, dims[None, :]), axis=1)
+        cost = n * float(np.mean(cells_scanned)) * (1.0 + per_cell) + ncell
+        if cost < best_cost:
+            best_h, best_cost = h, cost
+    # A sparse cloud may exceed the cell budget even at the largest reach: widen the cells.
+    while float(np.prod(np.floor(span / best_h) + 1.0)) > max_cells:
+        best_h *= 1.5
+    return best_h
+
+
+def find_pairs(pos, radius, factor: float = 1.0, skin: float = 0.0):
+    """All pairs ``i < j`` with ``|x_j - x_i| <= factor (r_i + r_j) + skin``.
+
+    pos: (n, 3) float [m]; radius: (n,) float >= 0 [m]; factor >= 0; skin >= 0 [m].
+    Returns ``(i, j)``, two int64 arrays sorted lexicographically by ``(i, j)``.
+    """
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"find_pairs: pos must have shape (n, 3), got {pos.shape}")
+    n = pos.shape[0]
+    if radius.shape != (n,):
+        raise ValueError(f"find_pairs: radius must have shape ({n},), got {radius.shape}")
+    factor = float(factor)
+    skin = float(skin)
+    if not (np.isfinite(factor) and factor >= 0.0 and np.isfinite(skin) and skin >= 0.0):
+        raise ValueError(f"find_pairs: factor and skin must be finite and >= 0, got {factor}, {skin}")
+    empty = np.empty(0, dtype=np.int64)
+    if n < 2:
+        return empty, empty.copy()
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(radius)) and radius.min() >= 0.0):
+        raise ValueError("find_pairs: positions and radii must be finite, radii >= 0")
+    lo = pos.min(axis=0)
+    hi = pos.max(axis=0)
+    h = _choose_cell(lo, hi, radius, factor, skin, n)
+    dims = (np.floor((hi - lo) / h) + 1.0).astype(np.int64)
+    dims = np.maximum(dims, 1)
+    inv_h = 1.0 / h
+    cell = _cell_index(pos, lo, inv_h, dims)
+    start, order = _bin_cells(cell, int(np.prod(dims)))
+    spos = pos[order]
+    srad = radius[order]
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int64)
+    _scan(spos, srad, order, factor, skin, lo, inv_h, dims, start, offsets, dummy, False)
+    np.cumsum(offsets, out=offsets)
+    partners = np.empty(offsets[-1], dtype=np.int64)
+    _scan(spos, srad, order, factor, skin, lo, inv_h, dims, start, offsets, partners, True)
+    rows, pj = _transpose(offsets, partners, order, n)
+    pi = np.empty_like(pj)
+    _sort_rows(rows, pj, pi)
+    return pi, pj
+
+
+@njit
+def _spread_bits(v):
+    # Interleave the 21 low bits of v with two zero bits each (3-D Morton code).
+    v = v & 0x1FFFFF
+    v = (v | (v << 32)) & 0x1F00000000FFFF
+    v = (v | (v << 16)) & 0x1F0000FF0000FF
+    v = (v | (v << 8)) & 0x100F00F00F00F00F
+    v = (v | (v << 4)) & 0x10C30C30C30C30C3
+    v = (v | (v << 2)) & 0x1249249249249249
+    return v
+
+
+@njit
+def _morton_codes(pos, lo, scale):
+    n = pos.shape[0]
+    code = np.empty(n, dtype=np.int64)
+    top = (1 << 21) - 1
+    for i in range(n):
+        c = np.int64(0)
+        for a in range(3):
+            q = int((pos[i, a] - lo[a]) * scale)
+            if q < 0:
+                q = 0
+            elif q > top:
+                q = top
+            c |= _spread_bits(np.int64(q)) << a
+        code[i] = c
+    return code
+
+
+def morton_order(pos) -> np.ndarray:
+    """Permutation (int64) putting the points in Z-order (Morton curve, 21 bits per axis over
+    the bounding cube).  Ties keep index order, so the permutation is deterministic."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"morton_order: pos must have shape (n, 3), got {pos.shape}")
+    n = pos.shape[0]
+    if n == 0:
+        return np.empty(0, dtype=np.int64)
+    lo = pos.min(axis=0)
+    span = float((pos.max(axis=0) - lo).max())
+    scale = ((1 << 21) - 1) / span if span > 0.0 else 0.0
+    code = _morton_codes(pos, lo, scale)
+    return np.argsort(code, kind="stable").astype(np.int64)

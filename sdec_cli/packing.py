@@ -1,0 +1,725 @@
+"""The specimen's packing: FCC lattice, size law, geometric growth, quality, files.
+
+Owns: turning the deck's specimen parameters and a seed into element positions, radii and
+groups (0 specimen, 1 bottom platen, 2 top platen); measuring the packing's quality; reading
+and writing a packing (HDF5, no pickle), a VTU view (meshio) and the radius histogram (CSV).
+Plain Python over numpy; the compiled loops are in ``grow.py`` and ``neighbours.py``.
+Must not import click or the deck module: ``spec`` is any object with the attributes
+``shape, diameter, width, depth, height, radius_min, radius_max, size_law, elements,
+compacity`` (see ``docs/packing.md``).
+
+Coordinates: the specimen occupies z in [0, height]; a cylinder's axis is the z axis, a box
+spans x in [-width/2, width/2] and y in [-depth/2, depth/2].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sdec_cli import grow
+from sdec_cli.errors import DeckError, PackingError, Problem
+from sdec_cli.neighbours import find_pairs, morton_order
+
+GROUP_SPECIMEN = 0
+GROUP_BOTTOM = 1
+GROUP_TOP = 2
+
+FORMAT_NAME = "sdec-packing"
+FORMAT_VERSION = 1
+
+# --- growth schedule (see docs/packing.md for the measurements behind these numbers) -------
+INITIAL_NOMINAL = 0.85  # nominal solid fraction of the outer spheres at the first sweep
+F_FLOOR = 1.0 + 2e-3  # the outer factor contracts to this, just above the target radii
+CONTRACTION = 0.002  # per sweep, the outer factor closes this share of its gap to F_FLOOR
+PERTURBATION = 0.5  # lattice sites moved by up to this share of the lattice spacing (per axis)
+SKIN = 0.3  # Verlet skin of the growth, in mean radii
+CHUNK = 400  # sweeps between two progress checks
+JAM_PUSH = 1e-9  # jammed: the outer factor at its floor and the rms push below this [mean radii]
+MAX_SWEEPS = 40000
+STALL_WINDOW = 8  # chunks: the growth stalls when f_in gains less than STALL_GAIN over them
+STALL_GAIN = 1e-4
+
+# --- quality measures --------------------------------------------------------------------
+CONTACT_TOLERANCE = 1e-2  # a contact: D <= (1 + tol)(R_a + R_b)
+Q6_TOLERANCE = 0.2  # a bond for Q6: D <= (1 + tol)(R_a + R_b)
+HISTOGRAM_BINS = 20
+INTERIOR_GRID = 24  # points per axis of a sphere's bounding cube, for spheres cut by the region
+
+MAX_ELEMENTS = 20_000_000
+MAX_COMPACITY = 0.74
+
+SIZE_LAWS = ("uniform", "fuller")
+SHAPES = ("cylinder", "box")
+SPEC_KEYS = (
+    "shape", "diameter", "width", "depth", "height",
+    "radius_min", "radius_max", "size_law", "elements", "compacity",
+)
+
+
+@dataclass(frozen=True)
+class Packing:
+    """A packed specimen with its platens.  Specimen elements first (Morton order), then the
+    bottom platen, then the top platen."""
+
+    pos: np.ndarray  # (n, 3) float64 [m]
+    radius: np.ndarray  # (n,) float64 [m]
+    group: np.ndarray  # (n,) int8: 0 specimen, 1 bottom platen, 2 top platen
+    seed: int
+    specimen: dict = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
+    histogram: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+# ----------------------------------------------------------------------------------------
+# Specimen geometry and validation
+# ----------------------------------------------------------------------------------------
+
+
+def _get(spec, name, default=None):
+    return getattr(spec, name, default)
+
+
+def _positive(value) -> bool:
+    try:
+        return value is not None and math.isfinite(float(value)) and float(value) > 0.0
+    except (TypeError, ValueError):
+        return False
+
+
+def _geometry(spec):
+    """(shape code, half_x, half_y, height) of the container; raises on a malformed shape."""
+    problems = []
+    shape = _get(spec, "shape")
+    if shape not in SHAPES:
+        problems.append(Problem("specimen.shape", f"got {shape!r}; expected one of {', '.join(SHAPES)}"))
+    height = _get(spec, "height")
+    if not _positive(height):
+        problems.append(Problem("specimen.height", f"got {height!r}; expected a length > 0 [m]"))
+    if shape == "cylinder":
+        d = _get(spec, "diameter")
+        if not _positive(d):
+            problems.append(Problem("specimen.diameter", f"got {d!r}; expected a length > 0 [m] for a cylinder"))
+    elif shape == "box":
+        for key in ("width", "depth"):
+            v = _get(spec, key)
+            if not _positive(v):
+                problems.append(Problem(f"specimen.{key}", f"got {v!r}; expected a length > 0 [m] for a box"))
+    if problems:
+        raise PackingError(problems)
+    if shape == "cylinder":
+        r = 0.5 * float(spec.diameter)
+        return grow.SHAPE_CYLINDER, r, r, float(height)
+    return grow.SHAPE_BOX, 0.5 * float(spec.width), 0.5 * float(spec.depth), float(height)
+
+
+def specimen_volume(spec) -> float:
+    """Nominal volume of the specimen [m^3]."""
+    return specimen_section(spec) * float(_geometry(spec)[3])
+
+
+def specimen_section(spec) -> float:
+    """Nominal cross-section normal to z [m^2]."""
+    code, hx, hy, _ = _geometry(spec)
+    if code == grow.SHAPE_CYLINDER:
+        return math.pi * hx * hx
+    return 4.0 * hx * hy
+
+
+def _min_dimension(code, hx, hy, height) -> float:
+    return min(2.0 * hx, 2.0 * hy, height)
+
+
+def _dimension_text(spec) -> str:
+    if spec.shape == "cylinder":
+        return f"specimen.diameter = {spec.diameter} m, specimen.height = {spec.height} m"
+    return f"specimen.width = {spec.width} m, specimen.depth = {spec.depth} m, specimen.height = {spec.height} m"
+
+
+def _check_sizes(spec):
+    problems = []
+    rmin, rmax = _get(spec, "radius_min"), _get(spec, "radius_max")
+    if not _positive(rmin):
+        problems.append(Problem("specimen.radius_min", f"got {rmin!r}; expected a radius > 0 [m]"))
+    if not _positive(rmax):
+        problems.append(Problem("specimen.radius_max", f"got {rmax!r}; expected a radius > 0 [m]"))
+    if _positive(rmin) and _positive(rmax) and float(rmin) > float(rmax):
+        problems.append(Problem(
+            "specimen.radius_min",
+            f"{rmin} m is larger than specimen.radius_max = {rmax} m; expected radius_min <= radius_max"))
+    law = _get(spec, "size_law")
+    if law not in SIZE_LAWS:
+        problems.append(Problem("specimen.size_law", f"got {law!r}; expected one of {', '.join(SIZE_LAWS)}"))
+    phi = _get(spec, "compacity")
+    try:
+        ok = phi is not None and math.isfinite(float(phi)) and 0.0 < float(phi) <= MAX_COMPACITY
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        problems.append(Problem(
+            "specimen.compacity",
+            f"got {phi!r}; expected a solid fraction in (0, {MAX_COMPACITY}] (FCC is 0.7405)"))
+    n = _get(spec, "elements", 0)
+    if n is None:
+        n = 0
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        problems.append(Problem("specimen.elements", f"got {n!r}; expected an integer >= 0 (0: from the sizes)"))
+    if problems:
+        raise PackingError(problems)
+
+
+# ----------------------------------------------------------------------------------------
+# Size laws
+# ----------------------------------------------------------------------------------------
+
+
+def _inverse_cdf(law, rmin, rmax, u):
+    """Radii at number quantiles u (number-weighted laws, see docs/packing.md)."""
+    if rmax <= rmin:
+        return np.full_like(u, rmin)
+    if law == "uniform":
+        return rmin + u * (rmax - rmin)
+    # fuller: volume passing ~ sqrt(r) -> volume density ~ r^-1/2 -> number density ~ r^-7/2.
+    t = rmin / rmax
+    a = t ** -2.5
+    return rmax * (a - u * (a - 1.0)) ** (-0.4)
+
+
+def mean_element_volume(law, rmin, rmax) -> float:
+    """E[4/3 pi r^3] over the number distribution of the law [m^3]."""
+    rmin, rmax = float(rmin), float(rmax)
+    if rmax <= rmin:
+        m3 = rmin ** 3
+    elif law == "uniform":
+        m3 = (rmax ** 4 - rmin ** 4) / (4.0 * (rmax - rmin))
+    else:
+        t = rmin / rmax
+        m3 = rmax ** 3 * 5.0 * (1.0 - math.sqrt(t)) / (t ** -2.5 - 1.0)
+    return 4.0 / 3.0 * math.pi * m3
+
+
+def _draw_radii(law, rmin, rmax, n, rng):
+    """Stratified draw: one radius per number quantile stratum ((k + U_k) / n), shuffled.
+    The sample then follows the law closely, so the common factor stays near 1."""
+    u = (np.arange(n) + rng.random(n)) / n
+    return _inverse_cdf(law, rmin, rmax, u[rng.permutation(n)])
+
+
+# ----------------------------------------------------------------------------------------
+# Lattice and platens
+# ----------------------------------------------------------------------------------------
+
+_FCC_BASIS = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]])
+
+
+def _fcc_sites(code, hx, hy, height, a):
+    """FCC sites (cubic cell edge a) whose sphere of radius a / (2 sqrt 2) lies inside."""
+    r = a / (2.0 * math.sqrt(2.0))
+    nx = int(math.ceil(hx / a)) + 1
+    ny = int(math.ceil(hy / a)) + 1
+    nz = int(math.ceil(0.5 * height / a)) + 1
+    ix = np.arange(-nx, nx + 1, dtype=np.float64)
+    iy = np.arange(-ny, ny + 1, dtype=np.float64)
+    iz = np.arange(-nz, nz + 1, dtype=np.float64)
+    out = []
+    for b in _FCC_BASIS:
+        x = (ix + b[0]) * a
+        y = (iy + b[1]) * a
+        z = (iz + b[2]) * a + 0.5 * height
+        x = x[np.abs(x) <= hx - r]
+        y = y[np.abs(y) <= hy - r]
+        z = z[(z >= r) & (z <= height - r)]
+        if x.size == 0 or y.size == 0 or z.size == 0:
+            continue
+        gz, gy, gx = np.meshgrid(z, y, x, indexing="ij")
+        p = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+        if code == grow.SHAPE_CYLINDER:
+            p = p[p[:, 0] ** 2 + p[:, 1] ** 2 <= (hx - r) ** 2]
+        out.append(p)
+    if not out:
+        return np.zeros((0, 3))
+    p = np.concatenate(out)
+    # A fixed order (z, y, x) independent of the basis loop.
+    return p[np.lexsort((p[:, 0], p[:, 1], p[:, 2]))]
+
+
+def _fcc_lattice(code, hx, hy, height, n):
+    """The largest FCC spacing holding at least n sites, and those sites."""
+    vol = (math.pi * hx * hx if code == grow.SHAPE_CYLINDER else 4.0 * hx * hy) * height
+    a_ok = (4.0 * vol / n) ** (1.0 / 3.0)
+    for _ in range(200):
+        if len(_fcc_sites(code, hx, hy, height, a_ok)) >= n:
+            break
+        a_ok *= 0.97
+    else:  # pragma: no cover - a container that holds nothing
+        return a_ok, np.zeros((0, 3))
+    a_bad = a_ok / 0.97
+    while len(_fcc_sites(code, hx, hy, height, a_bad)) >= n:
+        a_ok, a_bad = a_bad, a_bad / 0.97
+    for _ in range(40):
+        mid = 0.5 * (a_ok + a_bad)
+        if len(_fcc_sites(code, hx, hy, height, mid)) >= n:
+            a_ok = mid
+        else:
+            a_bad = mid
+        if a_bad - a_ok < 1e-9 * a_ok:
+            break
+    return a_ok, _fcc_sites(code, hx, hy, height, a_ok)
+
+
+def _platen_layer(code, hx, hy, r):
+    """One hexagonal layer of touching spheres of radius r, centres covering the end face."""
+    dx = 2.0 * r
+    dy = math.sqrt(3.0) * r
+    ny = int(math.ceil(hy / dy)) + 1
+    nx = int(math.ceil(hx / dx)) + 2
+    pts = []
+    for j in range(-ny, ny + 1):
+        y = j * dy
+        shift = 0.5 * dx if j % 2 else 0.0
+        x = np.arange(-nx, nx + 1) * dx + shift
+        if code == grow.SHAPE_CYLINDER:
+            x = x[x * x + y * y <= hx * hx * (1.0 + 1e-12)]
+        else:
+            if abs(y) > hy * (1.0 + 1e-12):
+                continue
+            x = x[np.abs(x) <= hx * (1.0 + 1e-12)]
+        pts.append(np.stack([x, np.full_like(x, y)], axis=1))
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
+# ----------------------------------------------------------------------------------------
+# Building
+# ----------------------------------------------------------------------------------------
+
+
+def _specimen_dict(spec) -> dict:
+    out = {}
+    for k in SPEC_KEYS:
+        v = _get(spec, k)
+        if v is None:
+            continue
+        if isinstance(v, (np.integer,)):
+            v = int(v)
+        elif isinstance(v, (np.floating,)):
+            v = float(v)
+        out[k] = v
+    return out
+
+
+def _element_count(spec) -> int:
+    n = int(_get(spec, "elements", 0) or 0)
+    if n > 0:
+        return n
+    vol = specimen_volume(spec)
+    n = int(round(float(spec.compacity) * vol / mean_element_volume(spec.size_law, spec.radius_min, spec.radius_max)))
+    if n < 1:
+        raise PackingError(Problem(
+            "specimen.radius_max",
+            f"radii {spec.radius_min}..{spec.radius_max} m at specimen.compacity = {spec.compacity} give "
+            f"no element in the specimen ({_dimension_text(spec)}); expected smaller radii"))
+    return n
+
+
+def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
+    """Force-biased growth of the target radii from the perturbed lattice; positions in place.
+    Returns (sweeps, f_in, rebuilds)."""
+    n = len(radius)
+    rmean = float(radius.mean())
+    skin = SKIN * rmean
+    f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
+    sweeps = 0
+    rebuilds = 0
+    history = []
+    f_in = 0.0
+    vel = np.zeros_like(pos)
+    fire = np.array([grow.FIRE_DT_START, grow.FIRE_ALPHA_START, 0.0])
+    while True:
+        pi, pj = find_pairs(pos, radius, f_out, skin)
+        start, idx = grow.neighbour_rows(n, pi, pj)
+        rebuilds += 1
+        ref = pos.copy()
+        while True:
+            budget = min(CHUNK, MAX_SWEEPS - sweeps)
+            status, done, f_out, f_in = grow.relax(
+                pos, vel, fire, radius, ref, start, idx, code, hx, hy, height,
+                f_out, F_FLOOR, 1.0 + CONTACT_TOLERANCE, CONTRACTION, skin, budget, JAM_PUSH * rmean)
+            sweeps += int(done)
+            if status == grow.STATUS_DONE:
+                return sweeps, f_in, rebuilds
+            if status == grow.STATUS_JAMMED:
+                return sweeps, f_in, -rebuilds
+            if status == grow.STATUS_BUDGET:
+                history.append(f_in)
+                if log is not None:
+                    log(f"sweeps {sweeps}: f_in {f_in:.6f} f_out {f_out:.6f}")
+                stalled = (len(history) > STALL_WINDOW and f_out <= F_FLOOR * (1 + 1e-6)
+                           and history[-1] - history[-1 - STALL_WINDOW] < STALL_GAIN)
+                if sweeps >= MAX_SWEEPS or stalled:
+                    return sweeps, f_in, -rebuilds
+                continue
+            break  # rebuild the neighbour list
+
+
+def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
+    """Pack the specimen described by ``spec`` with the random stream of ``seed``.
+
+    Raises PackingError (naming the deck key) for an impossible specimen.  ``gamma`` is only
+    used for the coordination number in the quality report."""
+    code, hx, hy, height = _geometry(spec)
+    _check_sizes(spec)
+    seed = int(seed)
+    law = spec.size_law
+    rmin, rmax = float(spec.radius_min), float(spec.radius_max)
+    compacity = float(spec.compacity)
+    vol = specimen_volume(spec)
+    n = _element_count(spec)
+    if n > MAX_ELEMENTS:
+        raise PackingError(Problem(
+            "specimen.elements",
+            f"{n} elements asked (or implied by the radii and compacity); expected at most {MAX_ELEMENTS}"))
+    rng = np.random.Generator(np.random.PCG64(seed))
+
+    # Radii: the law's draw times a common factor that gives the target compacity exactly.
+    drawn = _draw_radii(law, rmin, rmax, n, rng)
+    scale = (compacity * vol / float(np.sum(4.0 / 3.0 * math.pi * drawn ** 3))) ** (1.0 / 3.0)
+    radius = drawn * scale
+    dmin = _min_dimension(code, hx, hy, height)
+    if 2.0 * float(radius.max()) >= dmin:
+        key = "specimen.elements" if int(_get(spec, "elements", 0) or 0) > 0 else "specimen.radius_max"
+        raise PackingError(Problem(
+            key,
+            f"{n} elements at specimen.compacity = {compacity} need radii up to {radius.max():.4g} m "
+            f"(common factor {scale:.4g} on {rmin}..{rmax} m), larger than the container "
+            f"({_dimension_text(spec)}); expected 2 x radius < {dmin} m"))
+
+    # Identical spheres on an FCC lattice, then disorder: radii shuffled onto the sites,
+    # positions perturbed, then the geometric growth.
+    a, sites = _fcc_lattice(code, hx, hy, height, n)
+    if len(sites) < n:
+        raise PackingError(Problem("specimen.elements", f"{n} elements do not fit on a lattice in {_dimension_text(spec)}"))
+    if len(sites) > n:
+        keep = np.sort(rng.choice(len(sites), size=n, replace=False))
+        sites = sites[keep]
+    pos = sites + rng.uniform(-PERTURBATION * a, PERTURBATION * a, size=sites.shape)
+    _clamp_inside(pos, radius, code, hx, hy, height)
+
+    sweeps, f_in, rebuilds = _grow(pos, radius, code, hx, hy, height, compacity, log)
+    if rebuilds < 0:
+        reach = compacity * min(f_in, 1.0) ** 3
+        raise PackingError(Problem(
+            "specimen.compacity",
+            f"{compacity} is out of reach for the {law} law with radii {rmin}..{rmax} m in "
+            f"{_dimension_text(spec)}: the geometric growth stalled after {sweeps} sweeps with the "
+            f"radii fitting up to a compacity of {reach:.4f}; expected a lower compacity"))
+
+    order = morton_order(pos)
+    pos = pos[order]
+    radius = radius[order]
+
+    # Platens: one hexagonal layer each, of the specimen's mean radius, tangent to the faces.
+    rp = float(radius.mean())
+    layer = _platen_layer(code, hx, hy, rp)
+    m = len(layer)
+    bottom = np.column_stack([layer, np.full(m, -rp)])
+    top = np.column_stack([layer, np.full(m, height + rp)])
+    all_pos = np.ascontiguousarray(np.concatenate([pos, bottom, top]))
+    all_rad = np.concatenate([radius, np.full(2 * m, rp)])
+    group = np.concatenate([
+        np.full(n, GROUP_SPECIMEN, np.int8), np.full(m, GROUP_BOTTOM, np.int8), np.full(m, GROUP_TOP, np.int8)])
+
+    quality = packing_quality(all_pos, all_rad, group, spec, gamma)
+    quality.update({
+        "radius_scale": float(scale),
+        "lattice_spacing_m": float(a),
+        "growth_sweeps": int(sweeps),
+        "growth_inner_factor": float(f_in),
+    })
+    packing = Packing(
+        pos=all_pos, radius=all_rad, group=group, seed=seed, specimen=_specimen_dict(spec),
+        quality=quality, histogram=radius_histogram(radius))
+    return packing
+
+
+def _clamp_inside(pos, radius, code, hx, hy, height):
+    """Put perturbed centres back inside the container (at least a tenth of a radius in)."""
+    m = 0.1 * radius
+    if code == grow.SHAPE_CYLINDER:
+        rho = np.hypot(pos[:, 0], pos[:, 1])
+        lim = hx - m
+        out = rho > lim
+        pos[out, 0] *= lim[out] / rho[out]
+        pos[out, 1] *= lim[out] / rho[out]
+    else:
+        pos[:, 0] = np.clip(pos[:, 0], -hx + m, hx - m)
+        pos[:, 1] = np.clip(pos[:, 1], -hy + m, hy - m)
+    pos[:, 2] = np.clip(pos[:, 2], m, height - m)
+
+
+# ----------------------------------------------------------------------------------------
+# Quality
+# ----------------------------------------------------------------------------------------
+
+
+def radius_histogram(radius, bins: int = HISTOGRAM_BINS) -> np.ndarray:
+    """(bins, 3): lower edge, upper edge [m], number of elements (equal-width bins)."""
+    radius = np.asarray(radius, dtype=np.float64)
+    if radius.size == 0:
+        return np.zeros((0, 3))
+    lo, hi = float(radius.min()), float(radius.max())
+    if hi <= lo:
+        return np.array([[lo, hi, float(radius.size)]])
+    counts, edges = np.histogram(radius, bins=bins, range=(lo, hi))
+    return np.column_stack([edges[:-1], edges[1:], counts.astype(np.float64)])
+
+
+def _ylm_sums(n, l):
+    """|sum_a Y_lm(n_a)|^2 summed over m = -l..l, for unit vectors n (k, 3)."""
+    z = np.clip(n[:, 2], -1.0, 1.0)
+    s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = np.arctan2(n[:, 1], n[:, 0])
+    total = 0.0
+    for m in range(0, l + 1):
+        # Associated Legendre P_l^m(z) by the standard upward recurrence.
+        pmm = np.ones_like(z)
+        if m > 0:
+            fact = 1.0
+            for _ in range(m):
+                pmm = -pmm * fact * s
+                fact += 2.0
+        if l == m:
+            plm = pmm
+        else:
+            pm1 = z * (2 * m + 1) * pmm
+            if l == m + 1:
+                plm = pm1
+            else:
+                p_prev, p_cur = pmm, pm1
+                for ll in range(m + 2, l + 1):
+                    p_next = ((2 * ll - 1) * z * p_cur - (ll + m - 1) * p_prev) / (ll - m)
+                    p_prev, p_cur = p_cur, p_next
+                plm = p_cur
+        norm = math.sqrt((2 * l + 1) / (4 * math.pi) * math.factorial(l - m) / math.factorial(l + m))
+        re = float(np.sum(norm * plm * np.cos(m * phi)))
+        im = float(np.sum(norm * plm * np.sin(m * phi)))
+        total += (re * re + im * im) * (1.0 if m == 0 else 2.0)
+    return total
+
+
+def bond_order(normals, l: int = 6) -> float:
+    """Global bond-orientational order Q_l of a set of bond directions (Steinhardt et al. 1983):
+    Q_l = sqrt(4 pi / (2l + 1) sum_m |<Y_lm>|^2), the average over all bonds."""
+    normals = np.asarray(normals, dtype=np.float64)
+    k = len(normals)
+    if k == 0:
+        return 0.0
+    return math.sqrt(4.0 * math.pi / (2 * l + 1) * _ylm_sums(normals, l)) / k
+
+
+def _fabric(branch, dist):
+    """Eigenvalues (descending) of the fabric tensor <n n> of the given branch vectors."""
+    if len(branch) == 0:
+        return float("nan"), float("nan"), float("nan")
+    nrm = branch / dist[:, None]
+    ev = np.sort(np.linalg.eigvalsh(nrm.T @ nrm / len(nrm)))[::-1]
+    return float(ev[0]), float(ev[1]), float(ev[2])
+
+
+def _interior_box(code, hx, hy, height, layer):
+    """Inner region: the container less ``layer`` from every wall and face; None if empty."""
+    ix, iy, z0, z1 = hx - layer, hy - layer, layer, height - layer
+    if ix <= 0 or iy <= 0 or z1 <= z0:
+        return None
+    return ix, iy, z0, z1
+
+
+def packing_quality(pos, radius, group, spec, gamma: float) -> dict:
+    """Quality of a packing: flat dict of python floats/ints (definitions in docs/packing.md)."""
+    code, hx, hy, height = _geometry(spec)
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    group = np.asarray(group)
+    sel = group == GROUP_SPECIMEN
+    ps, rs = np.ascontiguousarray(pos[sel]), np.ascontiguousarray(radius[sel])
+    n = int(sel.sum())
+    q: dict = {"elements": n, "platen_elements": int((~sel).sum())}
+    if n == 0:
+        return q
+    vol = specimen_volume(spec)
+    vols = 4.0 / 3.0 * math.pi * rs ** 3
+    rmean = float(rs.mean())
+    rmax = float(rs.max())
+    q["compacity_global"] = float(vols.sum() / vol)
+
+    layer = 2.0 * rmax
+    region = _interior_box(code, hx, hy, height, layer)
+    q["interior_layer_m"] = float(layer)
+    if region is None:
+        q["compacity_interior"] = float("nan")
+    else:
+        ix, iy, z0, z1 = region
+        inside = grow.region_volume(ps, rs, code, ix, iy, z0, z1, INTERIOR_GRID)
+        rvol = (math.pi * ix * ix if code == grow.SHAPE_CYLINDER else 4.0 * ix * iy) * (z1 - z0)
+        q["compacity_interior"] = float(inside / rvol)
+
+    # Overlaps: every pair with at least one specimen element (platens included).
+    pi, pj = find_pairs(pos, radius, 1.0, 0.0)
+    keep = sel[pi] | sel[pj]
+    pi, pj = pi[keep], pj[keep]
+    d = np.linalg.norm(pos[pj] - pos[pi], axis=1)
+    ov = radius[pi] + radius[pj] - d
+    ov = ov[ov > 0.0]
+    q["overlap_max_rel"] = float(ov.max() / rmean) if ov.size else 0.0
+    q["overlap_mean_rel"] = float(ov.mean() / rmean) if ov.size else 0.0
+    q["overlapping_pairs"] = int(ov.size)
+    clear = np.array([grow.wall_clearance_min(ps, rs, code, hx, hy, height)])
+    q["container_excess_rel"] = float(max(0.0, -clear[0]) / rmean)
+
+    # Specimen-specimen pairs up to the widest distance needed below.
+    widest = max(1.0 + Q6_TOLERANCE, float(gamma), 1.0 + CONTACT_TOLERANCE)
+    si, sj = find_pairs(ps, rs, widest, 0.0)
+    br = ps[sj] - ps[si]
+    d = np.linalg.norm(br, axis=1)
+    rel = d / (rs[si] + rs[sj])
+    contact = rel <= 1.0 + CONTACT_TOLERANCE
+    q["contact_tolerance"] = CONTACT_TOLERANCE
+    q["coordination_contact"] = float(2.0 * contact.sum() / n)
+    q["gamma"] = float(gamma)
+    linked = rel <= gamma
+    q["coordination_gamma"] = float(2.0 * linked.sum() / n)
+    if region is not None:
+        ix, iy, z0, z1 = region
+        if code == grow.SHAPE_CYLINDER:
+            inner = np.hypot(ps[:, 0], ps[:, 1]) <= ix
+        else:
+            inner = (np.abs(ps[:, 0]) <= ix) & (np.abs(ps[:, 1]) <= iy)
+        inner &= (ps[:, 2] >= z0) & (ps[:, 2] <= z1)
+        if inner.any():
+            deg = np.bincount(si[linked], minlength=n) + np.bincount(sj[linked], minlength=n)
+            q["coordination_gamma_interior"] = float(deg[inner].mean())
+            deg = np.bincount(si[contact], minlength=n) + np.bincount(sj[contact], minlength=n)
+            q["coordination_contact_interior"] = float(deg[inner].mean())
+    q["fabric_1"], q["fabric_2"], q["fabric_3"] = _fabric(br[contact], d[contact])
+    if region is not None:
+        both = contact & inner[si] & inner[sj]
+        q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric(br[both], d[both])
+    bonds = rel <= 1.0 + Q6_TOLERANCE
+    q["q6_tolerance"] = Q6_TOLERANCE
+    q["q6"] = float(bond_order(br[bonds] / d[bonds, None], 6))
+
+    q["radius_min"] = float(rs.min())
+    q["radius_max"] = rmax
+    q["radius_mean"] = rmean
+    q["radius_volume_mean"] = float(np.mean(rs ** 3) ** (1.0 / 3.0))
+    return q
+
+
+# ----------------------------------------------------------------------------------------
+# Files
+# ----------------------------------------------------------------------------------------
+
+_FILE_KEY = "specimen.packing_file"
+
+
+def _plain(v):
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, bytes):
+        v = v.decode()
+    return v
+
+
+def write_packing_h5(path, packing: Packing) -> None:
+    """HDF5: datasets pos, radius, group, histogram; attributes format, version, seed;
+    groups ``specimen`` and ``quality`` holding their dicts as attributes."""
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["version"] = FORMAT_VERSION
+        f.attrs["seed"] = int(packing.seed)
+        f.create_dataset("pos", data=np.asarray(packing.pos, dtype=np.float64))
+        f.create_dataset("radius", data=np.asarray(packing.radius, dtype=np.float64))
+        f.create_dataset("group", data=np.asarray(packing.group, dtype=np.int8))
+        f.create_dataset("histogram", data=np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3))
+        for name, d in (("specimen", packing.specimen), ("quality", packing.quality)):
+            g = f.create_group(name)
+            for k, v in d.items():
+                if v is not None:
+                    g.attrs[k] = v
+
+
+def read_packing_h5(path) -> Packing:
+    """Read a packing written by :func:`write_packing_h5`; DeckError naming
+    ``specimen.packing_file`` if the file is not one."""
+    import h5py
+
+    def bad(msg):
+        return DeckError(Problem(_FILE_KEY, f"{path}: {msg}"))
+
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise bad("no such file") from None
+    except OSError as e:
+        raise bad(f"not a readable HDF5 file ({e}); expected a packing written by sdec") from None
+    with f:
+        missing = [k for k in ("pos", "radius", "group") if k not in f or not isinstance(f[k], h5py.Dataset)]
+        if missing:
+            raise bad(f"missing dataset(s) {', '.join(missing)}; expected pos (n, 3), radius (n,), group (n,)")
+        pos = np.asarray(f["pos"][()], dtype=np.float64)
+        radius = np.asarray(f["radius"][()], dtype=np.float64)
+        group_raw = np.asarray(f["group"][()])
+        hist = np.asarray(f["histogram"][()], dtype=np.float64) if "histogram" in f else np.zeros((0, 3))
+        seed = int(_plain(f.attrs.get("seed", 0)))
+        specimen = {k: _plain(v) for k, v in f["specimen"].attrs.items()} if "specimen" in f else {}
+        quality = {k: _plain(v) for k, v in f["quality"].attrs.items()} if "quality" in f else {}
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise bad(f"dataset pos has shape {pos.shape}; expected (n, 3)")
+    n = pos.shape[0]
+    if radius.shape != (n,):
+        raise bad(f"dataset radius has shape {radius.shape}; expected ({n},)")
+    if group_raw.shape != (n,):
+        raise bad(f"dataset group has shape {group_raw.shape}; expected ({n},)")
+    if not (np.issubdtype(group_raw.dtype, np.integer) and np.isin(group_raw, (0, 1, 2)).all()):
+        raise bad("dataset group must hold integers 0 (specimen), 1 (bottom platen), 2 (top platen)")
+    if not (np.isfinite(pos).all() and np.isfinite(radius).all() and (radius > 0).all()):
+        raise bad("positions and radii must be finite, radii > 0")
+    if hist.ndim != 2 or hist.shape[1] != 3:
+        raise bad(f"dataset histogram has shape {hist.shape}; expected (nbins, 3)")
+    return Packing(pos=pos, radius=radius, group=group_raw.astype(np.int8), seed=seed,
+                   specimen=specimen, quality=quality, histogram=hist)
+
+
+def write_packing_vtu(path, packing: Packing) -> None:
+    """VTU of the elements as points (vertex cells) with radius, group and id."""
+    import meshio
+
+    n = len(packing.radius)
+    mesh = meshio.Mesh(
+        points=np.asarray(packing.pos, dtype=np.float64),
+        cells=[("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
+        point_data={
+            "radius": np.asarray(packing.radius, dtype=np.float64),
+            "group": np.asarray(packing.group, dtype=np.int32),
+            "id": np.arange(n, dtype=np.int64),
+        },
+    )
+    meshio.write(str(path), mesh, file_format="vtu")
+
+
+def write_histogram_csv(path, packing: Packing) -> None:
+    """Radius histogram of the specimen elements: number and volume fraction per bin."""
+    h = np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3)
+    r = np.asarray(packing.radius)[np.asarray(packing.group) == GROUP_SPECIMEN]
+    vol = r ** 3
+    total = float(vol.sum()) or 1.0
+    lines = ["radius_lower_m,radius_upper_m,count,volume_fraction"]
+    for k, (lo, hi, c) in enumerate(h):
+        last = k == len(h) - 1
+        m = (r >= lo) & ((r <= hi) if last else (r < hi))
+        lines.append(f"{lo:.9e},{hi:.9e},{int(c)},{float(vol[m].sum()) / total:.6f}")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")

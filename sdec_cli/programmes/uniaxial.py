@@ -1,0 +1,188 @@
+"""Quasistatic uniaxial compression and tension (SPEC.md sections 5-6, the paper's Monitoring).
+
+The bottom platen is fixed; the top platen follows the three-phase law: constant acceleration
+over ``loading.ramp_time`` up to the speed ``strain_rate * height``, constant speed, then rest
+(hold) once the strain limit is reached.  Stops: strain limit (after the hold), the stress falling
+below ``stop_post_peak`` of the peak after the peak, or the step limit.
+
+Measured (SPEC.md section 6): axial stress = mean platen force / nominal section
+(tension-positive in the history; the summary gives magnitudes); axial strain = platen gap change /
+initial gap; radial strain = mean relative radial displacement of the outer elements (surface
+within 0.3 mean radii of the lateral face, |z - H/2| < H/8); E and nu from a linear fit over
+10-40 % of the peak on the rising branch.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdec_cli import integrate
+from sdec_cli.observables import energies, kinetic_energy, link_counts
+from sdec_cli.packing import specimen_section
+from sdec_cli.state import SPECIMEN, TOP
+
+COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "axial_stress_Pa",
+           "force_bottom_N", "force_top_N", "force_imbalance", "kinetic_J", "elastic_J",
+           "external_work_J", "damping_J", "slip_J", "softening_J", "rupture_J", "compaction_J",
+           "energy_error", "kinetic_to_elastic", "links_intact", "links_softening",
+           "links_broken", "contacts_touching")
+
+FIT_RANGE = (0.10, 0.40)
+END_FRACTION = 0.05  # G_f counts dissipation until the stress is below 5 % of the peak
+
+
+class Uniaxial:
+    columns = COLUMNS
+
+    def __init__(self, deck, sim, spec):
+        self.deck = deck
+        self.sim = sim
+        self.sign = -1.0 if deck.loading.programme == "compression" else 1.0
+        self.height = spec.height
+        self.section = specimen_section(spec)
+        self.speed = deck.loading.strain_rate * spec.height
+        e = sim.state.elements
+        top = e.group == TOP
+        self.top_z0 = float(e.pos0[top, 2].mean())
+        bottom = np.arange(sim.n_spec, sim.n_spec + sim.n_bottom)
+        self.bottom_z0 = float(e.pos0[bottom, 2].mean())
+        self._lateral(spec)
+        self.peak = 0.0
+        self.peak_strain = 0.0
+        self.peak_row: dict | None = None
+        self.hold_from: float | None = None
+        self.stop_reason = ""
+        sim.set_kinematics(integrate.THREE_PHASE,
+                           [self.sign * self.speed, deck.loading.ramp_time, math.inf])
+
+    def _lateral(self, spec):
+        """Outer elements for the radial strain and their outward unit normals at t = 0."""
+        e = self.sim.state.elements
+        spec_el = e.group == SPECIMEN
+        r_mean = float(e.radius[spec_el].mean())
+        p = e.pos0
+        mid = np.abs(p[:, 2] - spec.height / 2) < spec.height / 8
+        if spec.shape == "cylinder":
+            r = np.hypot(p[:, 0], p[:, 1])
+            outer = spec_el & mid & (spec.diameter / 2 - (r + e.radius) < 0.3 * r_mean)
+            nrm = np.zeros_like(p)
+            nrm[outer, :2] = p[outer, :2] / r[outer, None]
+            self.lateral_ref = r
+        else:
+            hx, hy = spec.width / 2, spec.depth / 2
+            gx = hx - (np.abs(p[:, 0]) + e.radius) < 0.3 * r_mean
+            gy = hy - (np.abs(p[:, 1]) + e.radius) < 0.3 * r_mean
+            outer = spec_el & mid & (gx | gy)
+            nrm = np.zeros_like(p)
+            nrm[outer & gx, 0] = np.sign(p[outer & gx, 0])
+            nrm[outer & gy & ~gx, 1] = np.sign(p[outer & gy & ~gx, 1])
+            self.lateral_ref = np.where(gx, np.abs(p[:, 0]), np.abs(p[:, 1]))
+        self.outer = np.flatnonzero(outer)
+        self.outer_normal = nrm[self.outer]
+
+    def observe(self) -> dict:
+        sim = self.sim
+        st = sim.state
+        e = st.elements
+        top_dz = float(e.pos[sim.n_spec + sim.n_bottom:, 2].mean()) - self.top_z0
+        bot_dz = float(e.pos[sim.n_spec:sim.n_spec + sim.n_bottom, 2].mean()) - self.bottom_z0
+        gap = self.height + top_dz - bot_dz
+        strain = (top_dz - bot_dz) / self.height
+        if len(self.outer):
+            u = e.pos[self.outer] - e.pos0[self.outer]
+            ur = np.einsum("ij,ij->i", u, self.outer_normal)
+            radial = float(np.mean(ur / self.lateral_ref[self.outer]))
+        else:
+            radial = 0.0
+        fb = float(sim.acc[integrate.F_BOTTOM])
+        ft = float(sim.acc[integrate.F_TOP])
+        stress = (fb - ft) / (2.0 * self.section)
+        imbalance = abs(fb + ft) / max(abs(fb), abs(ft), 1e-300)
+        en = energies(st, sim.law_vec)
+        kin = kinetic_energy(st, sim.dt)
+        damp = float(e.damp_work.sum())
+        work = float(sim.acc[integrate.EXT_WORK])
+        accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
+                     + en["compaction"])
+        counts = link_counts(st)
+        return dict(
+            time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
+            radial_strain=radial, axial_stress_Pa=stress, force_bottom_N=fb, force_top_N=ft,
+            force_imbalance=imbalance, kinetic_J=kin, elastic_J=en["elastic"],
+            external_work_J=work, damping_J=damp, slip_J=en["slip"],
+            softening_J=en["softening"], rupture_J=en["rupture"],
+            compaction_J=en["compaction"],
+            energy_error=(work - accounted) / max(abs(work), 1e-300),
+            kinetic_to_elastic=kin / max(en["elastic"], 1e-300),
+            links_intact=counts["intact"], links_softening=counts["softening"],
+            links_broken=counts["broken"], contacts_touching=int(sim.acc[integrate.TOUCHING]))
+
+    def update(self, row: dict) -> str:
+        """Track the peak and decide whether to stop; returns a stop reason or ''."""
+        load = self.sign * row["axial_stress_Pa"]
+        if load > self.peak:
+            self.peak = load
+            self.peak_strain = self.sign * row["axial_strain"]
+            self.peak_row = row
+        lp = self.deck.loading
+        if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None
+                and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
+            return f"stress fell below {lp.stop_post_peak:g} of the peak"
+        if self.hold_from is None and self.sign * row["axial_strain"] >= lp.stop_strain:
+            self.hold_from = row["time_s"]
+            self.sim.prog[2] = row["time_s"]  # the platen stops: hold phase
+        if self.hold_from is not None and row["time_s"] - self.hold_from >= lp.hold_time:
+            return f"strain limit {lp.stop_strain:g} reached"
+        return ""
+
+    def summary(self, rows: list[dict]) -> dict:
+        """Moduli, peak, fracture energy and equilibrium from the history rows."""
+        out: dict = {"programme": self.deck.loading.programme,
+                     "strength_sign_convention": "magnitudes (positive)"}
+        if not rows:
+            return out
+        s = self.sign
+        load = np.array([s * r["axial_stress_Pa"] for r in rows])
+        strain = np.array([s * r["axial_strain"] for r in rows])
+        radial = np.array([r["radial_strain"] for r in rows])
+        ipk = int(np.argmax(load))
+        peak = float(load[ipk])
+        out.update(peak_stress_Pa=peak, strain_at_peak=float(strain[ipk]),
+                   peak_time_s=float(rows[ipk]["time_s"]))
+        rise = np.arange(ipk + 1)
+        sel = rise[(load[rise] >= FIT_RANGE[0] * peak) & (load[rise] <= FIT_RANGE[1] * peak)]
+        out["fit_range_of_peak"] = list(FIT_RANGE)
+        out["fit_points"] = int(len(sel))
+        if len(sel) >= 3 and peak > 0:
+            e_fit = np.polyfit(strain[sel], load[sel], 1)[0]
+            nu_fit = -np.polyfit(s * strain[sel], radial[sel], 1)[0]
+            out["young_modulus_Pa"] = float(e_fit)
+            out["poisson_ratio"] = float(nu_fit)
+        pk = rows[ipk]
+        out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
+        out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
+        out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)
+        # post-peak: fracture energy until the stress falls below END_FRACTION of the peak
+        after = np.arange(ipk, len(rows))
+        below = after[load[after] < END_FRACTION * peak]
+        end = int(below[0]) if len(below) else len(rows) - 1
+        er = rows[end]
+        diss = er["softening_J"] + er["rupture_J"] + er["slip_J"] + er["compaction_J"]
+        out["dissipated_J"] = float(diss)
+        out["damping_dissipated_J"] = float(er["damping_J"])
+        out["fracture_energy_J_per_m2"] = float(diss / self.section)
+        out["fracture_energy_end"] = (f"stress below {END_FRACTION:g} of the peak"
+                                      if len(below) else
+                                      f"end of run (stress still {load[-1] / peak:.2f} of peak)")
+        half = after[load[after] < 0.5 * peak]
+        if len(half) and strain[ipk] > 0:
+            ratio = float((strain[half[0]] - strain[ipk]) / strain[ipk])
+            out["post_peak_strain_to_half_peak_over_peak_strain"] = ratio
+            out["post_peak"] = "snap-back (sudden drop)" if ratio < 0.1 else "softening"
+        else:
+            out["post_peak"] = "not reached"
+        out["final_energy_error"] = float(rows[-1]["energy_error"])
+        out["stop_reason"] = self.stop_reason
+        return out

@@ -1,0 +1,179 @@
+"""Composition root: a deck and a packing become a :class:`Simulation`; ``advance`` steps it.
+
+``build`` makes the element arrays (mass from the macroscopic density, SPEC.md section 1), the
+cohesive links and their law, the critical time step and the first contact list.
+``Simulation.advance`` calls the step kernel for many steps at a time, rebuilding the Verlet list
+when the kernel asks and raising :class:`~sdec_cli.errors.UnstableError` on non-finite values.
+The loading programmes (``sdec_cli.programmes``) drive it.  No I/O here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sdec_cli import integrate
+from sdec_cli._jit import use_threads
+from sdec_cli.errors import DeckError, Problem, UnstableError
+from sdec_cli.links import LinkReport, build_links, law_vector
+from sdec_cli.neighbours import find_pairs
+from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Adjacency, Clock, Contacts, Elements,
+                            Energy, State)
+
+
+@dataclass
+class Simulation:
+    state: State
+    law_vec: np.ndarray
+    dt: float
+    dt_crit: float
+    dt_crit_bound: float
+    link_adj: Adjacency
+    contact_adj: Adjacency
+    n_spec: int
+    n_bottom: int
+    phi_g: float
+    skin: float
+    report: LinkReport
+    damping: float
+    mode: int = integrate.THREE_PHASE
+    prog: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, math.inf]))
+    table: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
+    rebuilds: int = 0
+    threads: int = 1
+    snapshot_links: bool = False
+    _link_keys: np.ndarray | None = None
+
+    @property
+    def time(self) -> float:
+        return self.state.clock.time
+
+    @property
+    def step(self) -> int:
+        return self.state.clock.step
+
+    def set_kinematics(self, mode: int, prog, table=None) -> None:
+        self.mode = int(mode)
+        self.prog = np.asarray(prog, dtype=np.float64)
+        if table is not None:
+            self.table = np.ascontiguousarray(table, dtype=np.float64)
+
+    def advance(self, nsteps: int) -> None:
+        """Make exactly ``nsteps`` steps (rebuilding contacts as needed)."""
+        st = self.state
+        e, lk, c = st.elements, st.links, st.contacts
+        left = int(nsteps)
+        while left > 0:
+            status, made, info = integrate.advance(
+                left, self.dt, st.clock.time, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
+                e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
+                lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
+                self.link_adj.ptr, self.link_adj.pair, self.link_adj.sign,
+                c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_adj.ptr,
+                self.contact_adj.pair, self.contact_adj.sign, c.ref_pos, 0.45 * self.skin,
+                self.law_vec, self.damping, self.n_spec, self.n_bottom, self.mode, self.prog,
+                self.table, self.acc)
+            st.clock.step += made
+            st.clock.time += made * self.dt
+            left -= made
+            if status == integrate.NONFINITE:
+                el = int(info)
+                raise UnstableError(
+                    f"non-finite velocity at step {st.clock.step}, time {st.clock.time:.6g} s, "
+                    f"element {el} (radius {e.radius[el]:.3g} m): the time step "
+                    f"{self.dt:.3g} s is probably too large for the stiffness "
+                    f"(critical step {self.dt_crit:.3g} s)")
+            if status == integrate.REBUILD:
+                self.rebuild_contacts()
+        st.energy.external_work = float(self.acc[integrate.EXT_WORK])
+
+    def rebuild_contacts(self) -> None:
+        """New Verlet list of never-linked pairs within R_a + R_b + skin; shear history kept."""
+        st = self.state
+        e = st.elements
+        old = st.contacts
+        n = e.n
+        i, j = find_pairs(e.pos, e.radius, 1.0, self.skin)
+        keep = (e.group[i] == SPECIMEN) | (e.group[j] == SPECIMEN)
+        i, j = i[keep], j[keep]
+        keys = i.astype(np.int64) * n + j
+        if self._link_keys is None:
+            lk = st.links
+            self._link_keys = np.sort(lk.i.astype(np.int64) * n + lk.j)
+        lk_keys = self._link_keys
+        if len(lk_keys):
+            pos_ = np.searchsorted(lk_keys, keys)
+            linked = (pos_ < len(lk_keys)) & (lk_keys[np.minimum(pos_, len(lk_keys) - 1)] == keys)
+            i, j, keys = i[~linked], j[~linked], keys[~linked]
+        k = len(i)
+        fs = np.zeros((k, 3))
+        slip = np.zeros(k)
+        retired = old.retired_slip + float(old.slip_work.sum())
+        if old.k:
+            old_keys = old.i.astype(np.int64) * n + old.j  # sorted: find_pairs is lexicographic
+            p = np.searchsorted(old_keys, keys)
+            pc = np.minimum(p, len(old_keys) - 1)
+            hit = (p < len(old_keys)) & (old_keys[pc] == keys)
+            fs[hit] = old.fs[pc[hit]]
+            slip[hit] = old.slip_work[pc[hit]]
+            retired -= float(slip.sum())
+        st.contacts = Contacts(i.astype(np.int32), j.astype(np.int32), fs, np.zeros(k), slip,
+                               np.zeros((k, 3)), e.pos.copy(), retired)
+        self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, n)
+        self.rebuilds += 1
+
+
+def element_masses(radius, group, density: float, phi_g: float) -> np.ndarray:
+    """m = rho_p 4/3 pi R^3 with rho_p = rho / phi_g: the specimen weighs rho V exactly."""
+    return (density / phi_g) * 4.0 / 3.0 * np.pi * radius ** 3
+
+
+def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulation:
+    """A ready-to-step Simulation from a validated deck and a packing."""
+    pos = np.ascontiguousarray(packing.pos, dtype=np.float64)
+    radius = np.ascontiguousarray(packing.radius, dtype=np.float64)
+    group = np.ascontiguousarray(packing.group, dtype=np.int8)
+    n = len(radius)
+    spec = group == SPECIMEN
+    n_spec = int(spec.sum())
+    n_bottom = int(np.sum(group == BOTTOM))
+    if not (np.all(spec[:n_spec]) and np.all(group[n_spec:n_spec + n_bottom] == BOTTOM)
+            and np.all(group[n_spec + n_bottom:] == TOP)):
+        raise DeckError(Problem("specimen.packing_file", "elements must be ordered specimen, "
+                                "bottom platen, top platen"))
+    phi_g = float(np.sum(4.0 / 3.0 * np.pi * radius[spec] ** 3) / specimen_volume)
+    mass = element_masses(radius, group, deck.material.density, phi_g)
+    elements = Elements(pos=pos.copy(), vel=np.zeros((n, 3)), force=np.zeros((n, 3)),
+                        pos0=pos.copy(), radius=radius, mass=mass, group=group,
+                        damp_work=np.zeros(n))
+    links, law, report = build_links(pos, radius, group, deck.material, specimen_volume,
+                                     interior_mask)
+    kn = law.kappa * links.area / links.d_eq
+    dt_crit, dt_bound = integrate.critical_timestep(pos, mass, group, links.i, links.j, kn,
+                                                    law.xi * kn, law.alpha)
+    if not math.isfinite(dt_crit):  # no links at all: bound by 12 contacts per element
+        kn_c = law.kappa * law.energy_factor * math.pi * radius / 2.0
+        dt_crit = dt_bound = float(2.0 / np.sqrt(np.max(2.0 * 12.0 * kn_c / mass)))
+    if deck.run.timestep > 0:
+        if deck.run.timestep > dt_crit:
+            raise DeckError(Problem("run.timestep", f"{deck.run.timestep:g} s is above the "
+                                    f"critical time step {dt_crit:.4g} s of this specimen; use "
+                                    f"at most {0.5 * dt_crit:.4g} s or set it to 0"))
+        dt = deck.run.timestep
+    else:
+        dt = deck.run.timestep_safety * dt_crit
+    state = State(elements, links, Contacts.empty(pos), law, Clock(), Energy())
+    r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
+    sim = Simulation(state=state, law_vec=law_vector(law), dt=dt, dt_crit=dt_crit,
+                     dt_crit_bound=dt_bound,
+                     link_adj=Adjacency.build(links.i, links.j, n),
+                     contact_adj=Adjacency.build(np.zeros(0, np.int32), np.zeros(0, np.int32), n),
+                     n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=0.25 * r_mean,
+                     report=report, damping=deck.damping)
+    sim.threads = use_threads(deck.run.threads, links.m)
+    sim.rebuild_contacts()
+    sim.rebuilds = 0
+    return sim

@@ -1,0 +1,173 @@
+"""Each class of deck error: a bad deck, the message it must give, exit code 2, nothing written."""
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from sdec_cli.cli import cli
+
+GOOD = """
+[specimen]
+diameter = 0.008
+height = 0.012
+radius_min = 0.3e-3
+radius_max = 0.7e-3
+elements = 300
+compacity = 0.56
+"""
+
+
+def run(args, cwd=None):
+    return CliRunner().invoke(cli, args, catch_exceptions=False)
+
+
+def deck(tmp_path: Path, text: str, name="deck.toml") -> str:
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+CASES = [
+    # (deck text appended to GOOD or replacing it, expected fragments of the message)
+    ("[material]\ntensile_strenght = 6e6\n",
+     ["material.tensile_strenght", "unknown key", 'did you mean "tensile_strength"']),
+    ("[materail]\n", ["materail", "unknown key", 'did you mean "material"']),
+    ("[material]\nyoung_modulus = \"30 GPa\"\n",
+     ["material.young_modulus", '"30 GPa" is not a number', "[Pa]"]),
+    ("[run]\nmax_steps = 1.5\n", ["run.max_steps", "1.5 is not an integer"]),
+    ("[output]\nsnapshot_links = 1\n", ["output.snapshot_links", "not true or false"]),
+    ("[material]\ninteraction_range = 0.9\n", ["material.interaction_range", ">= 1", "0.9"]),
+    ("[material]\npoisson_ratio = 0.45\n", ["material.poisson_ratio", "< 0.4", "0.45"]),
+    ("[material]\npoisson_ratio = -1.0\n", ["material.poisson_ratio", "> -1"]),
+    ("[material]\ntensile_strength = 0\n", ["material.tensile_strength", "> 0", "[Pa]"]),
+    ("[material]\ncohesion = -3e6\n", ["material.cohesion", "> 0"]),
+    ("[material]\ninternal_friction = 90\n", ["material.internal_friction", "< 90", "[deg]"]),
+    ("[material]\ncontact_friction = -1\n", ["material.contact_friction", ">= 0"]),
+    ("[material]\nsoftening_factor = -0.5\n", ["material.softening_factor", ">= 0"]),
+    ("[material]\nunloading_factor = 0.5\n", ["material.unloading_factor", ">= 1"]),
+    ("[material]\nstiffness_law = \"affin\"\n",
+     ["material.stiffness_law", 'one of "paper", "affine"', 'did you mean "affine"']),
+    ("[run]\ntimestep_safety = 1.5\n", ["run.timestep_safety", "<= 1", "1.5"]),
+    ("[run]\ntimestep_safety = 0\n", ["run.timestep_safety", "> 0"]),
+    ("[loading]\nstrain_rate = -1e-5\n", ["loading.strain_rate", "must be > 0 [1/s], got -1e-05"]),
+    ("[loading]\nprogramme = \"shear\"\n", ["loading.programme", "one of"]),
+    ("[material]\ndensity = nan\n", ["material.density", "not a finite number"]),
+]
+
+REPLACING = [
+    (GOOD.replace("radius_min = 0.3e-3", "radius_min = 0.0"), ["specimen.radius_min", "> 0"]),
+    (GOOD.replace("radius_min = 0.3e-3", "radius_min = 0.9e-3"),
+     ["specimen.radius_min", "must be <= specimen.radius_max"]),
+    (GOOD.replace("compacity = 0.56", "compacity = 0.8"), ["specimen.compacity", "<= 0.74"]),
+    (GOOD.replace("radius_max = 0.7e-3", "radius_max = 5e-3"),
+     ["specimen.radius_max", "does not fit"]),
+    (GOOD + "width = 0.01\n", ["specimen.width", 'applies only to shape = "box"']),
+    (GOOD.replace("diameter = 0.008", 'shape = "box"\nwidth = 0.01'),
+     ["specimen.depth", 'is required for shape = "box"']),
+    (GOOD + 'packing_file = "nowhere.h5"\n', ["specimen.packing_file", "does not exist"]),
+    (GOOD + "elements = 5\n", ["TOML syntax error", "line 9"]),
+    ("[specimen\n", ["TOML syntax error", "line 1", "column"]),
+]
+
+
+@pytest.mark.parametrize("extra,fragments", CASES)
+def test_bad_key_values(tmp_path, extra, fragments):
+    path = deck(tmp_path, GOOD + extra)
+    r = run(["check", "--no-build", path])
+    assert r.exit_code == 2, r.output
+    for frag in fragments:
+        assert frag in r.output, (frag, r.output)
+    assert path in r.output  # the file is named
+    assert "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("text,fragments", REPLACING)
+def test_bad_decks(tmp_path, text, fragments):
+    path = deck(tmp_path, text)
+    r = run(["check", "--no-build", path])
+    assert r.exit_code == 2, r.output
+    for frag in fragments:
+        assert frag in r.output, (frag, r.output)
+    assert "Traceback" not in r.output
+
+
+def test_all_problems_reported_at_once(tmp_path):
+    path = deck(tmp_path, GOOD + "[material]\npoisson_ratio = 0.5\ncohesion = 0\nfoo = 1\n"
+                "[loading]\nstrain_rate = 0\n")
+    r = run(["check", "--no-build", path])
+    assert r.exit_code == 2
+    for key in ("material.poisson_ratio", "material.cohesion", "material.foo",
+                "loading.strain_rate"):
+        assert key in r.output
+
+
+def test_empty_binary_missing_and_folder(tmp_path):
+    empty = deck(tmp_path, "   \n", "empty.toml")
+    r = run(["check", empty])
+    assert r.exit_code == 2 and "empty" in r.output
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\x00\x01\x02\xff")
+    r = run(["check", str(binary)])
+    assert r.exit_code == 2 and "binary" in r.output
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b'title = "b\xe9ton"\n')
+    r = run(["check", str(latin)])
+    assert r.exit_code == 2 and "UTF-8" in r.output
+    r = run(["check", str(tmp_path / "missing.toml")])
+    assert r.exit_code == 2 and "does not exist" in r.output
+    r = run(["check", str(tmp_path)])
+    assert r.exit_code == 2
+
+
+def test_set_overrides_go_through_the_schema(tmp_path):
+    path = deck(tmp_path, GOOD)
+    r = run(["check", "--no-build", path, "--set", "material.tensile_strength=6e6",
+             "--set", "loading.programme=tension"])
+    assert r.exit_code == 0, r.output
+    assert "tensile_strength = 6000000.0" in r.output and 'programme = "tension"' in r.output
+    r = run(["check", "--no-build", path, "--set", "material.tensile_strength=-1"])
+    assert r.exit_code == 2 and "material.tensile_strength" in r.output
+    r = run(["check", "--no-build", path, "--set", "material.tensile_strenght=6e6"])
+    assert r.exit_code == 2 and 'did you mean "tensile_strength"' in r.output
+    r = run(["check", "--no-build", path, "--set", "materials.cohesion=1"])
+    assert r.exit_code == 2 and 'did you mean "material"' in r.output
+    r = run(["check", "--no-build", path, "--set", "material.cohesion"])
+    assert r.exit_code == 2 and "KEY=VALUE" in r.output
+    # never evaluated as code
+    r = run(["check", "--no-build", path, "--set", "material.cohesion=__import__('os')"])
+    assert r.exit_code == 2 and "not a TOML value" in r.output
+
+
+def test_bad_deck_writes_nothing(tmp_path):
+    path = deck(tmp_path, GOOD + "[material]\ncohesion = 0\n")
+    out = tmp_path / "run"
+    r = run(["run", path, "-o", str(out)])
+    assert r.exit_code == 2
+    assert not out.exists()
+
+
+def test_existing_output_folder_refused(tmp_path):
+    path = deck(tmp_path, GOOD)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    r = run(["run", path, "-o", str(out)])
+    assert r.exit_code == 2 and "--force" in r.output
+    assert (out / "keep.txt").read_text() == "x"
+
+
+def test_missing_programme_exits_1_without_writing(tmp_path):
+    path = deck(tmp_path, GOOD + '[loading]\nprogramme = "hopkinson"\n')
+    out = tmp_path / "run"
+    r = run(["run", path, "-o", str(out)])
+    assert r.exit_code == 1
+    assert "not implemented yet" in r.output
+    assert not out.exists()
+
+
+def test_usage_errors_exit_2(tmp_path):
+    r = run(["new", "shear"])
+    assert r.exit_code == 2
+    r = run(["frobnicate"])
+    assert r.exit_code == 2

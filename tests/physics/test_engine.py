@@ -1,0 +1,144 @@
+"""The whole engine: free flight, energy conservation, wave speed, element stress, moduli."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sdec_cli import forces, integrate
+from sdec_cli.deck import parse_deck
+from sdec_cli.observables import element_stress, energies, kinetic_energy
+from sdec_cli.simulation import build
+
+STRONG = {"tensile_strength": 1e15, "cohesion": 1e15}
+
+
+def make_sim(pos, radius, group, material=None, volume=None, damping=0.0, safety=0.5):
+    deck = parse_deck({"material": dict(material or {}),
+                       "loading": {"damping": damping},
+                       "run": {"timestep_safety": safety}})
+    pos = np.asarray(pos, float)
+    radius = np.asarray(radius, float)
+    group = np.asarray(group, np.int8)
+    if volume is None:
+        volume = float(np.sum(4 / 3 * np.pi * radius[group == 0] ** 3)) / 0.6
+    return build(deck, SimpleNamespace(pos=pos, radius=radius, group=group), volume)
+
+
+def cubic_lattice(nx, ny, nz, r):
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1)
+    return g.reshape(-1, 3) * 2.0 * r
+
+
+def test_free_element_keeps_its_velocity():
+    r = 1e-3
+    pos = [[0, 0, 0], [0.1, 0, 0]]  # far apart: no link, no contact
+    sim = make_sim(pos, [r, r], [0, 0])
+    assert sim.state.links.m == 0
+    v = np.array([[1.5, -0.5, 0.25], [0.0, 0.0, -2.0]])
+    sim.state.elements.vel[:] = v
+    x0 = sim.state.elements.pos.copy()
+    sim.advance(1000)
+    np.testing.assert_array_equal(sim.state.elements.vel, v)
+    np.testing.assert_allclose(sim.state.elements.pos, x0 + 1000 * sim.dt * v, rtol=1e-12)
+
+
+def test_undamped_energy_drift_is_small():
+    """A vibrating bonded block (a smooth initial velocity field), no damping: E_kin + E_el
+    constant."""
+    r = 0.5e-3
+    rng = np.random.default_rng(7)
+    pos = cubic_lattice(6, 6, 6, r) + rng.uniform(-0.05 * r, 0.05 * r, (216, 3))
+    radius = r * rng.uniform(0.9, 1.1, 216)
+    sim = make_sim(pos, radius, np.zeros(216), material=dict(STRONG, interaction_range=1.5))
+    z = pos[:, 2]
+    sim.state.elements.vel[:, 2] = 0.05 * np.cos(np.pi * (z - z.min()) / np.ptp(z))
+    sim.state.elements.vel[:, 0] = 0.02 * np.sin(np.pi * (z - z.min()) / np.ptp(z))
+    e0 = kinetic_energy(sim.state, sim.dt)
+    totals = []
+    for _ in range(50):
+        sim.advance(200)  # 10 000 steps in all
+        en = energies(sim.state, sim.law_vec)
+        totals.append(kinetic_energy(sim.state, sim.dt) + en["elastic"])
+    totals = np.array(totals)
+    assert sim.state.clock.step == 10_000
+    assert np.all(np.abs(totals - e0) / e0 < 5e-3), (totals.min() / e0, totals.max() / e0)
+    # energy really moved between kinetic and elastic, so the test could fail
+    assert energies(sim.state, sim.law_vec)["elastic"] > 0.1 * e0
+
+
+def test_compression_wave_speed_in_a_bonded_chain():
+    """A chain of equal spheres driven at one end: the front travels at c = D sqrt(K_n / m)."""
+    r = 1e-3
+    n = 301
+    pos = np.zeros((n, 3))
+    pos[:, 2] = np.arange(n) * 2 * r
+    group = np.zeros(n, np.int8)
+    # element 0 is the driven platen; it must come after the specimen elements
+    order = np.r_[1:n, 0]
+    pos, group = pos[order], group[order]
+    group[-1] = 1
+    sim = make_sim(pos, np.full(n, r), group, material=dict(STRONG, interaction_range=1.2),
+                   volume=n * 8 * r ** 3, safety=0.3)
+    lk = sim.state.links
+    assert lk.m == n - 1  # nearest neighbours only
+    kn = sim.law_vec[forces.KAPPA] * lk.area[0] / lk.d_eq[0]
+    m = sim.state.elements.mass[0]
+    c = 2 * r * math.sqrt(kn / m)
+    v0 = 1e-3
+    sim.set_kinematics(integrate.TABULATED, [0.0], np.array([[0.0, v0, 0.0], [1.0, v0, 0.0]]))
+    z0 = sim.state.elements.pos0[:, 2]
+    probes = [100, 200]  # distance in elements from the driven end
+    idx = [int(np.argmin(np.abs(z0 - k * 2 * r))) for k in probes]
+    arrival = {}
+    while len(arrival) < 2 and sim.state.clock.step < 200_000:
+        sim.advance(5)
+        for k, e in zip(probes, idx):
+            if k not in arrival and sim.state.elements.vel[e, 2] > 0.5 * v0:
+                arrival[k] = sim.state.clock.time
+    speed = (probes[1] - probes[0]) * 2 * r / (arrival[probes[1]] - arrival[probes[0]])
+    assert speed == pytest.approx(c, rel=0.05)
+
+
+def test_uniform_stretch_gives_eq19_element_stress():
+    r = 1e-3
+    pos = cubic_lattice(5, 5, 5, r)
+    n = len(pos)
+    sim = make_sim(pos, np.full(n, r), np.zeros(n), material=dict(STRONG, interaction_range=1.2))
+    e, lk = sim.state.elements, sim.state.links
+    strain = 1e-4
+    e.pos[:, 2] *= 1 + strain
+    forces.link_forces(e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state,
+                       lk.fs, lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
+                       lk.breakable, sim.law_vec)
+    sig = element_stress(sim.state, sim.phi_g)
+    centre = int(np.argmin(np.linalg.norm(pos - pos.mean(0), axis=1)))
+    # by hand: two z links, each with tension T = K_n * strain * 2r and lever arm D/2
+    kn = sim.law_vec[forces.KAPPA] * math.pi * r ** 2 / (2 * r)
+    d = 2 * r * (1 + strain)
+    tension = kn * (d - 2 * r)
+    vol = 4 / 3 * math.pi * r ** 3 / sim.phi_g
+    expected = 2 * tension * (d / 2) / vol
+    assert sig[centre, 2, 2] == pytest.approx(expected, rel=1e-9)
+    assert abs(sig[centre, 0, 0]) < 1e-9 * expected and abs(sig[centre, 0, 2]) < 1e-9 * expected
+
+
+def test_critical_timestep_of_a_two_mass_spring():
+    """Two free equal masses on one link: omega^2 = 2 K_n / m exactly."""
+    r = 1e-3
+    sim = make_sim([[0, 0, 0], [0, 0, 2 * r]], [r, r], [0, 0])
+    kn = sim.law_vec[forces.KAPPA] * math.pi * r ** 2 / (2 * r)
+    m = sim.state.elements.mass[0]
+    assert sim.dt_crit == pytest.approx(2 / math.sqrt(2 * kn / m), rel=1e-6)
+    assert sim.dt_crit_bound <= sim.dt_crit * (1 + 1e-12)
+
+
+def test_deck_timestep_above_critical_is_refused():
+    from sdec_cli.errors import DeckError
+
+    r = 1e-3
+    deck = parse_deck({"run": {"timestep": 1.0}})
+    with pytest.raises(DeckError, match="run.timestep"):
+        build(deck, SimpleNamespace(pos=np.array([[0, 0, 0], [0, 0, 2 * r]], float),
+                                    radius=np.array([r, r]), group=np.zeros(2, np.int8)), 1e-8)
