@@ -107,6 +107,17 @@ class Loading:
     velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
                              "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
     pulse_rise_time: float = key(20e-6, "rise time of the synthetic pulse (hopkinson)", "s", gt=0)
+    pulse_duration: float = key(0.0, "length of the synthetic pulse, rise included (hopkinson); "
+                                "0 lasts the whole run", "s", ge=0)
+    bars: bool = key(False, "hopkinson: couple the specimen to elastic input and output bars "
+                     "(reflected and transmitted waves computed) instead of prescribing the "
+                     "face velocities")
+    bar_young_modulus: float = key(200e9, "Young's modulus E_B of the bars", "Pa", gt=0)
+    bar_density: float = key(7800.0, "density rho_B of the bars", "kg/m^3", gt=0)
+    bar_diameter: float = key(0.04, "diameter of the bars", "m", gt=0)
+    incident_strain_file: str = key("", "CSV of the incident strain pulse eps_i(t) at the input "
+                                    "face (bars = true): columns time_s, incident_strain; "
+                                    "empty: synthetic pulse for the strain rate", file=True)
 
 
 @dataclass(frozen=True)
@@ -137,6 +148,9 @@ class Output:
                               "first and last", ge=0)
     snapshot_links: bool = key(False, "add the links as line cells (state, normal force) to "
                                "the snapshots")
+    axial_cut: float = key(0.0, "also write the elements within this distance of the plane "
+                           "y = 0 through the axis as snapshots/cut_*.vtu with cut.pvd (the paper's axial "
+                           "cuts); 0 none", "m", ge=0)
 
 
 @dataclass(frozen=True)
@@ -482,8 +496,10 @@ def template(programme: str) -> str:
             if programme == "hopkinson" and section == "loading" and f.name in (
                     "ramp_time", "hold_time", "stop_strain", "stop_post_peak"):
                 continue
-            if programme != "hopkinson" and f.name in ("duration", "velocity_file",
-                                                         "pulse_rise_time"):
+            if programme != "hopkinson" and (f.name in ("duration", "velocity_file",
+                                                          "pulse_rise_time", "pulse_duration",
+                                                          "bars", "incident_strain_file")
+                                             or f.name.startswith("bar_")):
                 continue
             comment = _key_comment(f, hints[f.name])
             if value is None:
@@ -523,7 +539,7 @@ def reference_markdown() -> str:
             '`"box"` needs `width` and `depth`.',
             "- `specimen.radius_min <= specimen.radius_max`, and the largest element must fit "
             "in the specimen.",
-            "- Files (`packing_file`, `velocity_file`) are relative to the deck's folder and "
+            "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
             "must exist.",
             "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "
             "`hopkinson`; the resolved deck states the value used.", ""]

@@ -278,7 +278,8 @@ def _run(deck: Deck, out: Path, log: RunLog) -> None:
             f"{res.get('post_peak')}")
 
 
-def _snapshot(writer, sim) -> None:
+def _snapshot(writers, sim, programme, deck: Deck) -> None:
+    """One snapshot: all elements (and links), plus the axial cut when asked."""
     from sdec_cli.observables import damage, element_strain, element_stress
 
     st = sim.state
@@ -286,12 +287,18 @@ def _snapshot(writer, sim) -> None:
     data = {"radius": e.radius, "group": e.group.astype(np.int32),
             "displacement": e.pos - e.pos0, "velocity": e.vel, "damage": damage(st),
             "stress": element_stress(st, sim.phi_g), "strain": element_strain(st)}
+    if hasattr(programme, "snapshot_extra"):
+        data.update(programme.snapshot_extra())
     lk = st.links
     links = link_data = None
-    if sim.snapshot_links:
+    if deck.output.snapshot_links:
         links = np.column_stack([lk.i, lk.j])
         link_data = {"link_state": lk.state.astype(np.int32), "normal_force": lk.fn}
-    writer.write(st.clock.step, st.clock.time, e.pos, data, links, link_data)
+    writers[0].write(st.clock.step, st.clock.time, e.pos, data, links, link_data)
+    if len(writers) > 1:
+        keep = np.flatnonzero(np.abs(e.pos0[:, 1]) <= deck.output.axial_cut)
+        writers[1].write(st.clock.step, st.clock.time, e.pos[keep],
+                         {k: v[keep] for k, v in data.items()})
 
 
 def _checkpoint(path: Path, sim, deck: Deck) -> None:
@@ -319,8 +326,9 @@ def _step_loop(deck: Deck, sim, programme, out: Path, log: RunLog):
     from sdec_cli.writers import HistoryWriter, SnapshotWriter
 
     o, r = deck.output, deck.run
-    sim.snapshot_links = o.snapshot_links
-    snaps = SnapshotWriter(out)
+    snaps = [SnapshotWriter(out)]
+    if o.axial_cut > 0:
+        snaps.append(SnapshotWriter(out, prefix="cut"))
     rows: list[dict] = []
     reason = ""
     wall = 0.0
@@ -329,7 +337,7 @@ def _step_loop(deck: Deck, sim, programme, out: Path, log: RunLog):
         row = programme.observe()
         hist.write([row[c] for c in programme.columns])
         rows.append(row)
-        _snapshot(snaps, sim)
+        _snapshot(snaps, sim, programme, deck)
         while not reason:
             step = sim.step
             events = [o.history_every - step % o.history_every, r.max_steps - step]
@@ -346,22 +354,20 @@ def _step_loop(deck: Deck, sim, programme, out: Path, log: RunLog):
                 hist.write([row[c] for c in programme.columns])
                 rows.append(row)
                 reason = programme.update(row)
-                frac = min(1.0, abs(row["axial_strain"]) / deck.loading.stop_strain)
+                frac = programme.progress(row)
                 eta = wall / frac * (1 - frac) if frac > 0 else float("nan")
-                log.bar(f"step {step}  strain {row['axial_strain']:+.3e}  stress "
-                        f"{row['axial_stress_Pa'] / 1e6:+8.3f} MPa  broken {row['links_broken']}"
-                        f"  ETA <= {eta:.0f} s")
+                log.bar(f"step {step}  {programme.status(row)}  ETA <= {eta:.0f} s")
             if not reason and step >= r.max_steps:
                 reason = f"step limit run.max_steps = {r.max_steps} reached"
             if o.snapshot_every and step % o.snapshot_every == 0:
-                _snapshot(snaps, sim)
+                _snapshot(snaps, sim, programme, deck)
             if (r.checkpoint_every and step % r.checkpoint_every == 0) or (
                     r.checkpoint_minutes and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes):
                 _checkpoint(out / "state.h5", sim, deck)
                 last_ckpt = time.monotonic()
         programme.stop_reason = reason
         if not (o.snapshot_every and sim.step % o.snapshot_every == 0):
-            _snapshot(snaps, sim)
+            _snapshot(snaps, sim, programme, deck)
         _checkpoint(out / "state.h5", sim, deck)
     log.clear_bar()
     return rows, wall, reason

@@ -39,7 +39,7 @@ SKIN = 0.3  # Verlet skin of the growth, in mean radii
 CHUNK = 400  # sweeps between two progress checks
 JAM_PUSH = 1e-9  # jammed: the outer factor at its floor and the rms push below this [mean radii]
 MAX_SWEEPS = 40000
-STALL_WINDOW = 8  # chunks: the growth stalls when f_in gains less than STALL_GAIN over them
+STALL_SWEEPS = 3000  # the growth stalls when f_in gains less than STALL_GAIN in this many sweeps
 STALL_GAIN = 1e-4
 
 # --- quality measures --------------------------------------------------------------------
@@ -325,42 +325,40 @@ def _element_count(spec) -> int:
 
 def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     """Force-biased growth of the target radii from the perturbed lattice; positions in place.
-    Returns (sweeps, f_in, rebuilds)."""
+    Returns (done, sweeps, f_in)."""
     n = len(radius)
     rmean = float(radius.mean())
     skin = SKIN * rmean
     f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
-    sweeps = 0
-    rebuilds = 0
-    history = []
-    f_in = 0.0
+    f_done = 1.0 + CONTACT_TOLERANCE
     vel = np.zeros_like(pos)
     fire = np.array([grow.FIRE_DT_START, grow.FIRE_ALPHA_START, 0.0])
+    sweeps = 0
+    f_in = 0.0
+    best, best_at = -np.inf, 0
     while True:
         pi, pj = find_pairs(pos, radius, f_out, skin)
         start, idx = grow.neighbour_rows(n, pi, pj)
-        rebuilds += 1
         ref = pos.copy()
-        while True:
+        status = grow.STATUS_BUDGET
+        while status == grow.STATUS_BUDGET:
             budget = min(CHUNK, MAX_SWEEPS - sweeps)
             status, done, f_out, f_in = grow.relax(
                 pos, vel, fire, radius, ref, start, idx, code, hx, hy, height,
-                f_out, F_FLOOR, 1.0 + CONTACT_TOLERANCE, CONTRACTION, skin, budget, JAM_PUSH * rmean)
+                f_out, F_FLOOR, f_done, CONTRACTION, skin, budget, JAM_PUSH * rmean)
             sweeps += int(done)
+            if log is not None:
+                log(f"sweeps {sweeps}: status {status} f_in {f_in:.6f} f_out {f_out:.6f}")
             if status == grow.STATUS_DONE:
-                return sweeps, f_in, rebuilds
-            if status == grow.STATUS_JAMMED:
-                return sweeps, f_in, -rebuilds
-            if status == grow.STATUS_BUDGET:
-                history.append(f_in)
-                if log is not None:
-                    log(f"sweeps {sweeps}: f_in {f_in:.6f} f_out {f_out:.6f}")
-                stalled = (len(history) > STALL_WINDOW and f_out <= F_FLOOR * (1 + 1e-6)
-                           and history[-1] - history[-1 - STALL_WINDOW] < STALL_GAIN)
-                if sweeps >= MAX_SWEEPS or stalled:
-                    return sweeps, f_in, -rebuilds
-                continue
-            break  # rebuild the neighbour list
+                return True, sweeps, f_in
+            if status == grow.STATUS_JAMMED or sweeps >= MAX_SWEEPS:
+                return False, sweeps, f_in
+            # Stalled: the outer factor at its floor and the worst overlap no longer shrinking.
+            if f_out <= F_FLOOR:
+                if f_in > best + STALL_GAIN:
+                    best, best_at = f_in, sweeps
+                elif sweeps - best_at > STALL_SWEEPS:
+                    return False, sweeps, f_in
 
 
 def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
@@ -406,8 +404,8 @@ def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
     pos = sites + rng.uniform(-PERTURBATION * a, PERTURBATION * a, size=sites.shape)
     _clamp_inside(pos, radius, code, hx, hy, height)
 
-    sweeps, f_in, rebuilds = _grow(pos, radius, code, hx, hy, height, compacity, log)
-    if rebuilds < 0:
+    ok, sweeps, f_in = _grow(pos, radius, code, hx, hy, height, compacity, log)
+    if not ok:
         reach = compacity * min(f_in, 1.0) ** 3
         raise PackingError(Problem(
             "specimen.compacity",
@@ -601,11 +599,12 @@ def packing_quality(pos, radius, group, spec, gamma: float) -> dict:
             q["coordination_gamma_interior"] = float(deg[inner].mean())
             deg = np.bincount(si[contact], minlength=n) + np.bincount(sj[contact], minlength=n)
             q["coordination_contact_interior"] = float(deg[inner].mean())
-    q["fabric_1"], q["fabric_2"], q["fabric_3"] = _fabric(br[contact], d[contact])
-    if region is not None:
-        both = contact & inner[si] & inner[sj]
-        q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric(br[both], d[both])
     bonds = rel <= 1.0 + Q6_TOLERANCE
+    q["fabric_1"], q["fabric_2"], q["fabric_3"] = _fabric(br[bonds], d[bonds])
+    q["fabric_contact_1"], q["fabric_contact_2"], q["fabric_contact_3"] = _fabric(br[contact], d[contact])
+    if region is not None:
+        both = bonds & inner[si] & inner[sj]
+        q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric(br[both], d[both])
     q["q6_tolerance"] = Q6_TOLERANCE
     q["q6"] = float(bond_order(br[bonds] / d[bonds, None], 6))
 

@@ -44,7 +44,6 @@ class Simulation:
     acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
     rebuilds: int = 0
     threads: int = 1
-    snapshot_links: bool = False
     _link_keys: np.ndarray | None = None
 
     @property

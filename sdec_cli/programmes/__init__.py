@@ -1,9 +1,16 @@
 """Loading programmes: what is done to the specimen, what is recorded, when to stop.
 
-A programme sets the platen kinematics of a :class:`~sdec_cli.simulation.Simulation`, turns its
-state into one history row (:meth:`observe`), decides when to stop (:meth:`update`) and
-condenses the history into the summary (:meth:`summary`).  The step loop lives in
-:mod:`sdec_cli.jobs`.
+A programme sets the platen kinematics of a :class:`~sdec_cli.simulation.Simulation` in its
+constructor ``Programme(deck, sim, spec)`` and provides
+
+* ``columns``: the history.csv column names (units in the names);
+* ``observe() -> dict``: one history row of the current state;
+* ``update(row) -> str``: track the run, return a stop reason or ``""``;
+* ``progress(row) -> float`` (0..1) and ``status(row) -> str``: the progress bar;
+* ``summary(rows) -> dict``: the ``[result]`` table of summary.toml.
+
+The step loop lives in :mod:`sdec_cli.jobs`; snapshots add ``programme.snapshot_extra()`` arrays
+if the programme has that method.
 """
 
 from __future__ import annotations

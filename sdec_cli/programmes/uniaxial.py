@@ -137,6 +137,14 @@ class Uniaxial:
             return f"strain limit {lp.stop_strain:g} reached"
         return ""
 
+    def progress(self, row: dict) -> float:
+        """Fraction of the run done (an upper bound on what is left: the strain limit)."""
+        return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)
+
+    def status(self, row: dict) -> str:
+        return (f"strain {row['axial_strain']:+.3e}  stress {row['axial_stress_Pa'] / 1e6:+8.3f} "
+                f"MPa  broken {row['links_broken']}")
+
     def summary(self, rows: list[dict]) -> dict:
         """Moduli, peak, fracture energy and equilibrium from the history rows."""
         out: dict = {"programme": self.deck.loading.programme,
