@@ -1,6 +1,7 @@
 """The ``sdec`` command line: a thin click group.
 
-Each command parses its arguments and calls one function of :mod:`sdec_cli.jobs`; nothing else
+Each command parses its arguments and calls one function of :mod:`sdec_cli.jobs` (``run``:
+:mod:`sdec_cli.runner`); nothing else
 happens here.  :class:`~sdec_cli.errors.SdecError` becomes a one-line (or one-block) message on
 stderr and its exit code: 0 ok, 1 run failure, 2 bad deck or usage.
 """
@@ -51,9 +52,9 @@ def cli():
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or messages on the terminal.")
 def run(deck, outdir, overrides, force, resume, quiet):
     """Build the specimen of DECK and run its loading programme."""
-    from sdec_cli import jobs
+    from sdec_cli import runner
 
-    jobs.run_job(deck, outdir, list(overrides), force=force, resume=resume, quiet=quiet)
+    runner.run_deck(deck, outdir, list(overrides), force=force, resume=resume, quiet=quiet)
 
 
 @cli.command()

@@ -134,12 +134,15 @@ def platen_sums(force, vel, n_spec, n_bot):
 
 
 @pjit
-def advance(nsteps, dt, t, pos, vel, force, radius, mass, group, damp_work,
+def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
             li, lj, d_eq, area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec, breakable,
             lptr, lpair, lsign,
             ci, cj, cfs, cfn, cslip, cfvec, cptr, cpair, csign, ref_pos, trigger,
             law, damping, n_spec, n_bot, mode, prog, table, acc):
-    """Make up to ``nsteps`` steps from time ``t``; returns ``(status, steps_made, info)``.
+    """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
+
+    The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
+    how a run is cut into calls (outputs, checkpoints, resume).
 
     ``acc`` accumulates the external work and broken-link count and holds the last platen
     forces and velocities (slots EXT_WORK ... TOUCHING).
@@ -157,6 +160,7 @@ def advance(nsteps, dt, t, pos, vel, force, radius, mass, group, damp_work,
     beta = law[BETA]
     alpha = law[ALPHA]
     for s in range(nsteps):
+        t = (step0 + s) * dt
         vb, vt = platen_velocities(mode, prog, table, t + 0.5 * dt, acc[F_BOTTOM], acc[F_TOP])
         bad = 0
         far = 0
@@ -191,7 +195,6 @@ def advance(nsteps, dt, t, pos, vel, force, radius, mass, group, damp_work,
         acc[V_BOTTOM] = vb
         acc[V_TOP] = vt
         acc[TOUCHING] = touching
-        t += dt
         if far > 0:
             return REBUILD, s + 1, far
     return DONE, nsteps, 0

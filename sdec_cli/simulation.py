@@ -67,7 +67,7 @@ class Simulation:
         left = int(nsteps)
         while left > 0:
             status, made, info = integrate.advance(
-                left, self.dt, st.clock.time, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
+                left, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
                 e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
                 lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
                 self.link_adj.ptr, self.link_adj.pair, self.link_adj.sign,
@@ -76,7 +76,7 @@ class Simulation:
                 self.law_vec, self.damping, self.n_spec, self.n_bottom, self.mode, self.prog,
                 self.table, self.acc)
             st.clock.step += made
-            st.clock.time += made * self.dt
+            st.clock.time = st.clock.step * self.dt
             left -= made
             if status == integrate.NONFINITE:
                 el = int(info)
@@ -123,6 +123,55 @@ class Simulation:
                                np.zeros((k, 3)), e.pos.copy(), retired)
         self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, n)
         self.rebuilds += 1
+
+
+    # ---- checkpoints ------------------------------------------------------------------------
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Every array needed to continue the run exactly (for state.h5)."""
+        st = self.state
+        arrays = {}
+        for prefix, obj in (("elements", st.elements), ("links", st.links),
+                            ("contacts", st.contacts)):
+            for name, value in vars(obj).items():
+                if isinstance(value, np.ndarray):
+                    arrays[f"{prefix}/{name}"] = value
+        arrays["simulation/acc"] = self.acc
+        arrays["simulation/prog"] = self.prog
+        arrays["simulation/table"] = self.table
+        return arrays
+
+    def state_attrs(self) -> dict:
+        st = self.state
+        return {"step": st.clock.step, "time": st.clock.time, "dt": self.dt, "mode": self.mode,
+                "retired_slip": st.contacts.retired_slip, "rebuilds": self.rebuilds}
+
+    def restore(self, arrays: dict, attrs: dict) -> None:
+        """Overwrite the state with a checkpoint of the same specimen (shapes are checked)."""
+        st = self.state
+        if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
+            raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
+                                    f"deck's {self.dt}: not the same run"))
+        for prefix, obj in (("elements", st.elements), ("links", st.links)):
+            for name, value in vars(obj).items():
+                if not isinstance(value, np.ndarray):
+                    continue
+                saved = arrays.get(f"{prefix}/{name}")
+                if saved is None or saved.shape != value.shape:
+                    raise DeckError(Problem("state.h5", f"{prefix}/{name} is missing or has "
+                                            "another shape: the checkpoint is not of this deck"))
+                value[...] = saved
+        c = {name: arrays[f"contacts/{name}"] for name in
+             ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos")}
+        st.contacts = Contacts(c["i"].astype(np.int32), c["j"].astype(np.int32), c["fs"],
+                               c["fn"], c["slip_work"], c["fvec"], c["ref_pos"],
+                               float(attrs["retired_slip"]))
+        self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, st.elements.n)
+        self.acc[...] = arrays["simulation/acc"]
+        self.set_kinematics(int(attrs["mode"]), arrays["simulation/prog"],
+                            arrays["simulation/table"])
+        st.clock.step = int(attrs["step"])
+        st.clock.time = st.clock.step * self.dt
+        self.rebuilds = int(attrs["rebuilds"])
 
 
 def element_masses(radius, group, density: float, phi_g: float) -> np.ndarray:

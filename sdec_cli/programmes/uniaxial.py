@@ -137,6 +137,17 @@ class Uniaxial:
             return f"strain limit {lp.stop_strain:g} reached"
         return ""
 
+    def get_state(self) -> dict:
+        """What a checkpoint must hold to continue (JSON-able)."""
+        return {"peak": self.peak, "peak_strain": self.peak_strain, "peak_row": self.peak_row,
+                "hold_from": self.hold_from}
+
+    def set_state(self, state: dict) -> None:
+        self.peak = float(state["peak"])
+        self.peak_strain = float(state["peak_strain"])
+        self.peak_row = state["peak_row"]
+        self.hold_from = state["hold_from"]
+
     def progress(self, row: dict) -> float:
         """Fraction of the run done (an upper bound on what is left: the strain limit)."""
         return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)

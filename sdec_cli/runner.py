@@ -1,0 +1,356 @@
+"""``sdec run``: the run folder, the step loop, checkpoints and resume.
+
+The run folder contract (README): ``deck.resolved.toml``, ``run.log``, ``history.csv``,
+``snapshots/*.vtu`` with ``snapshots.pvd``, ``summary.toml``, ``state.h5``.  A bad deck is
+rejected before anything is written; an existing folder is untouched unless ``--force`` (start
+again) or ``--resume`` (continue from its ``state.h5``).
+
+The step loop (:func:`step_loop`) is one page: advance to the next event (history row,
+snapshot, checkpoint, step limit), record, decide, write.  ``state.h5`` holds everything needed
+to continue bit for bit: element, link and contact arrays, platen kinematics, clock, programme
+state and output counters; it is written atomically, so a run killed at any moment resumes from
+its last checkpoint and reproduces the uninterrupted run exactly.  SIGINT and SIGTERM write a
+final checkpoint and stop with exit 1.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from sdec_cli import __version__
+from sdec_cli.deck import Deck, load_deck, resolved_dict
+from sdec_cli.errors import DeckError, Problem, SdecError, UnstableError, UsageError
+from sdec_cli import jobs
+from sdec_cli.programmes import check_available, make_programme
+
+# keys a resumed run may change (they do not change the physics)
+RESUMABLE_CHANGES = {("run", "max_steps"), ("run", "checkpoint_every"),
+                     ("run", "checkpoint_minutes"), ("run", "threads"), ("title",)}
+
+
+def provenance(deck: Deck) -> dict:
+    """What every output records: versions and seed."""
+    return {"sdec_version": __version__, "numpy_version": np.__version__,
+            "numba_version": numba.__version__, "seed": deck.run.seed,
+            "python_version": sys.version.split()[0]}
+
+
+class RunLog:
+    """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty."""
+
+    def __init__(self, path: Path | None, quiet: bool):
+        self.quiet = quiet
+        self.file = open(path, "a", encoding="utf-8") if path else None
+        self.tty = sys.stderr.isatty() and not quiet
+        self._bar = False
+
+    def __call__(self, text: str) -> None:
+        if self.file:
+            self.file.write(text + "\n")
+            self.file.flush()
+        if not self.quiet:
+            self.clear_bar()
+            print(text, file=sys.stderr)
+
+    def bar(self, text: str) -> None:
+        if self.tty:
+            print("\r" + text[:110].ljust(110), end="", file=sys.stderr, flush=True)
+            self._bar = True
+
+    def clear_bar(self) -> None:
+        if self._bar:
+            print("\r" + " " * 110 + "\r", end="", file=sys.stderr, flush=True)
+            self._bar = False
+
+    def close(self) -> None:
+        self.clear_bar()
+        if self.file:
+            self.file.close()
+
+
+class _Signals:
+    """SIGINT / SIGTERM set a flag that the step loop honours between kernel calls."""
+
+    def __init__(self):
+        self.received: str = ""
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread (e.g. a Dask worker): no handlers
+                pass
+        return self
+
+    def _handle(self, signum, frame):
+        self.received = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _diff_keys(a: dict, b: dict, prefix=()) -> list[tuple]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        if k == "sdec_version":
+            continue
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _diff_keys(va, vb, prefix + (k,))
+        elif va != vb:
+            out.append(prefix + (k,))
+    return out
+
+
+def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bool = False,
+             resume: bool = False, quiet: bool = False) -> Path:
+    """Validate, prepare the run folder, run; returns the folder."""
+    import tomli_w
+
+    from sdec_cli.writers import write_text_atomic
+
+    deck = load_deck(deck_path, overrides)
+    check_available(deck.loading.programme)
+    out = Path(outdir or Path("runs") / Path(deck_path).stem)
+    if force and resume:
+        raise UsageError("--force and --resume exclude each other")
+    resolved = resolved_dict(deck)
+    if resume:
+        state_file = out / "state.h5"
+        if not state_file.is_file():
+            raise UsageError(f"--resume: {state_file} does not exist; nothing to continue")
+        import tomllib
+
+        try:
+            old = tomllib.loads((out / "deck.resolved.toml").read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise UsageError(f"--resume: cannot read {out / 'deck.resolved.toml'}: {exc}") from None
+        changed = [k for k in _diff_keys(old, resolved) if k not in RESUMABLE_CHANGES]
+        if changed:
+            keys = ", ".join(".".join(k) for k in changed[:8])
+            raise DeckError(Problem("--resume", f"the deck differs from the run's "
+                                    f"deck.resolved.toml at {keys}; only run.max_steps, "
+                                    "run.checkpoint_* and run.threads may change"))
+    else:
+        if out.exists() and not force:
+            raise UsageError(f"output folder {out} exists; use --force to replace it "
+                             "(or --resume to continue it)")
+        try:
+            if out.exists():
+                if not out.is_dir():
+                    raise UsageError(f"{out} exists and is not a folder")
+                shutil.rmtree(out)
+            out.mkdir(parents=True)
+        except OSError as exc:
+            raise SdecError(f"cannot create the run folder {out}: {exc.strerror or exc}") from None
+    log = None
+    try:
+        prov = ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
+        write_text_atomic(out / "deck.resolved.toml",
+                          f"# resolved by sdec from {deck_path}: {prov}\n"
+                          "# every default filled in; `sdec run` on this file reproduces the "
+                          "run\n" + tomli_w.dumps(resolved))
+        log = RunLog(out / "run.log", quiet)
+        what = "resuming" if resume else "running"
+        log(f"sdec {__version__} {what} {deck_path} -> {out} (programme "
+            f"{deck.loading.programme}, seed {deck.run.seed}, numpy {np.__version__}, numba "
+            f"{numba.__version__})")
+        run_in_folder(deck, out, log, resume)
+    except OSError as exc:
+        msg = f"I/O error: {exc.strerror or exc} ({exc.filename or out})"
+        if log:
+            log(f"error: {msg}")
+        raise SdecError(msg) from None
+    except SdecError as exc:
+        if log:
+            log(f"error: {exc}")
+        raise
+    finally:
+        if log:
+            log.close()
+    return out
+
+
+def run_in_folder(deck: Deck, out: Path, log: RunLog, resume: bool = False) -> dict:
+    """Build (or restore), run the programme, write the summary; returns it."""
+    from sdec_cli.writers import read_state_h5, write_toml_atomic
+
+    t0 = time.perf_counter()
+    packing, origin, sim = jobs.build_simulation(deck, log)
+    info = jobs.describe_build(deck, packing, origin, sim)
+    rep = sim.report
+    log(f"specimen: {sim.n_spec} elements ({origin} packing), phi_g {sim.phi_g:.4f}, "
+        f"{rep.links} links ({rep.links_per_element:.2f} per element, "
+        f"{rep.links_per_element_interior:.2f} inside)")
+    log(f"affine estimate: E_V = {rep.voigt_young_modulus / 1e9:.2f} GPa, "
+        f"nu_V = {rep.voigt_poisson_ratio:.3f} (deck: {deck.material.young_modulus / 1e9:.2f} "
+        f"GPa, {deck.material.poisson_ratio:.3f}); xi = {rep.xi:.4f}")
+    log(f"time step {sim.dt:.4g} s = {sim.dt / sim.dt_crit:.3f} of the critical "
+        f"{sim.dt_crit:.4g} s (rigorous lower bound {sim.dt_crit_bound:.4g} s); "
+        f"{sim.threads} thread(s)")
+    programme = make_programme(deck, sim, deck.specimen)
+    counters = {"history_rows": 0, "wall": 0.0}
+    if resume:
+        arrays, attrs = read_state_h5(out / "state.h5")
+        if attrs.get("finished"):
+            raise UsageError(f"--resume: the run in {out} has finished ({attrs['finished']}); "
+                             "raise run.max_steps or start again with --force")
+        try:
+            sim.restore(arrays, attrs)
+            programme.set_state(json.loads(attrs["programme_state"]))
+            counters = {"history_rows": int(attrs["history_rows"]),
+                        "wall": float(attrs["stepping_wall_time_s"])}
+        except (KeyError, ValueError) as exc:
+            raise DeckError(Problem("state.h5", f"incomplete checkpoint ({exc}); start again "
+                                    "with --force")) from None
+        log(f"resumed from step {sim.step} (time {sim.time:.6g} s)")
+    build_time = time.perf_counter() - t0
+    rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
+    summary = dict(provenance(deck),
+                   result=programme.summary(rows),
+                   run={"steps": sim.step, "time_s": sim.time, "stepping_wall_time_s": wall,
+                        "build_wall_time_s": build_time, "stop_reason": reason,
+                        "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
+                        "link_updates_per_s": sim.step * rep.links / wall if wall > 0 else 0.0},
+                   **info)
+    summary["result"]["stop_reason"] = reason
+    write_toml_atomic(out / "summary.toml", summary)
+    res = summary["result"]
+    log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
+        f"({summary['run']['link_updates_per_s'] / 1e6:.1f} M link-updates/s)")
+    if "peak_stress_Pa" in res:
+        log(f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
+            f"{res['strain_at_peak']:.3e}; E = "
+            f"{res.get('young_modulus_Pa', float('nan')) / 1e9:.2f} GPa, nu = "
+            f"{res.get('poisson_ratio', float('nan')):.3f}; post-peak: {res.get('post_peak')}")
+    return summary
+
+
+def snapshot(writers, sim, programme, deck: Deck) -> None:
+    """One snapshot: all elements (and links), plus the axial cut when asked."""
+    from sdec_cli.observables import damage, element_strain, element_stress
+
+    st = sim.state
+    e = st.elements
+    data = {"radius": e.radius, "group": e.group.astype(np.int32),
+            "displacement": e.pos - e.pos0, "velocity": e.vel, "damage": damage(st),
+            "stress": element_stress(st, sim.phi_g), "strain": element_strain(st)}
+    if hasattr(programme, "snapshot_extra"):
+        data.update(programme.snapshot_extra())
+    lk = st.links
+    links = link_data = None
+    if deck.output.snapshot_links:
+        links = np.column_stack([lk.i, lk.j])
+        link_data = {"link_state": lk.state.astype(np.int32), "normal_force": lk.fn}
+    writers[0].write(st.clock.step, st.clock.time, e.pos, data, links, link_data)
+    if len(writers) > 1:
+        keep = np.flatnonzero(np.abs(e.pos0[:, 1]) <= deck.output.axial_cut)
+        writers[1].write(st.clock.step, st.clock.time, e.pos[keep],
+                         {k: v[keep] for k, v in data.items()})
+
+
+def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
+               finished: str = "") -> None:
+    from sdec_cli.writers import write_state_h5
+
+    attrs = dict(sim.state_attrs(), **provenance(deck), history_rows=history_rows,
+                 stepping_wall_time_s=wall, finished=finished,
+                 programme_state=json.dumps(getattr(programme, "get_state", dict)()))
+    write_state_h5(path, sim.state_arrays(), attrs)
+
+
+def _check_energy(row: dict, sim) -> None:
+    """Energy created from nothing means the integration diverges (it is not physics)."""
+    work = max(row.get("external_work_J", 0.0), 0.0)
+    held = row.get("kinetic_J", 0.0) + row.get("elastic_J", 0.0)
+    if held > 2.0 * work + 1e-9 and held > 10.0 * (work + 1e-12):
+        e = sim.state.elements
+        spec = np.flatnonzero(e.group == 0)
+        worst = int(spec[np.argmax(np.einsum("ij,ij->i", e.vel[spec], e.vel[spec]))])
+        raise UnstableError(
+            f"energy blow-up at step {sim.step}, time {sim.time:.6g} s: kinetic + elastic "
+            f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}. "
+            f"Likely cause: the time step {sim.dt:.3g} s (critical {sim.dt_crit:.3g} s) or a "
+            "stiffness too high for it; the last good state.h5 is kept")
+
+
+def step_loop(deck: Deck, sim, programme, out: Path, log: RunLog, counters: dict,
+              resume: bool):
+    """Advance to the next event; record; snapshot; checkpoint; stop."""
+    from sdec_cli.plot import read_history
+    from sdec_cli.writers import HistoryWriter, SnapshotWriter
+
+    o, r = deck.output, deck.run
+    cols = list(programme.columns)
+    if resume:
+        snaps = [SnapshotWriter.resume(out, sim.step)]
+        if o.axial_cut > 0:
+            snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut"))
+        hist = HistoryWriter(out / "history.csv", cols, resume_rows=counters["history_rows"])
+        old = read_history(out / "history.csv")
+        rows = [{c: old[c][k] for c in cols} for k in range(counters["history_rows"])]
+    else:
+        snaps = [SnapshotWriter(out)]
+        if o.axial_cut > 0:
+            snaps.append(SnapshotWriter(out, prefix="cut"))
+        hist = HistoryWriter(out / "history.csv", cols)
+        rows = []
+    reason = ""
+    wall = counters["wall"]
+    last_ckpt = time.monotonic()
+    with hist, _Signals() as signals:
+        if not resume:
+            row = programme.observe()
+            hist.write([row[c] for c in cols])
+            rows.append(row)
+            snapshot(snaps, sim, programme, deck)
+        while not reason:
+            step = sim.step
+            events = [o.history_every - step % o.history_every, r.max_steps - step]
+            if o.snapshot_every:
+                events.append(o.snapshot_every - step % o.snapshot_every)
+            if r.checkpoint_every:
+                events.append(r.checkpoint_every - step % r.checkpoint_every)
+            t0 = time.perf_counter()
+            sim.advance(max(1, min(events)))
+            wall += time.perf_counter() - t0
+            step = sim.step
+            if step % o.history_every == 0 or step >= r.max_steps:
+                row = programme.observe()
+                _check_energy(row, sim)
+                hist.write([row[c] for c in cols])
+                rows.append(row)
+                reason = programme.update(row)
+                frac = programme.progress(row)
+                eta = wall / frac * (1 - frac) if frac > 0 else float("nan")
+                log.bar(f"step {step}  {programme.status(row)}  ETA <= {eta:.0f} s")
+            if not reason and step >= r.max_steps:
+                reason = f"step limit run.max_steps = {r.max_steps} reached"
+            if o.snapshot_every and step % o.snapshot_every == 0:
+                snapshot(snaps, sim, programme, deck)
+            due = (r.checkpoint_every and step % r.checkpoint_every == 0) or (
+                r.checkpoint_minutes and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes)
+            if due or signals.received:
+                checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall)
+                last_ckpt = time.monotonic()
+            if signals.received and not reason:
+                log.clear_bar()
+                raise SdecError(f"stopped by {signals.received} at step {sim.step}; state.h5 "
+                                f"written: continue with `sdec run DECK -o {out} --resume`")
+        programme.stop_reason = reason
+        if not (o.snapshot_every and sim.step % o.snapshot_every == 0):
+            snapshot(snaps, sim, programme, deck)
+        checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall, finished=reason)
+    log.clear_bar()
+    return rows, wall, reason

@@ -1,0 +1,60 @@
+"""Instability: a clear error naming step, time, element and cause; the last good state kept."""
+
+from pathlib import Path
+
+import h5py
+import pytest
+from click.testing import CliRunner
+
+import sdec_cli.jobs as jobs
+from sdec_cli.cli import cli
+from sdec_cli.errors import UnstableError
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = str(ROOT / "decks" / "tiny.toml")
+
+
+def test_too_large_time_step_stops_with_exit_1_and_keeps_the_checkpoint(tmp_path, monkeypatch):
+    real = jobs.build_simulation
+
+    def unstable_after_a_while(deck, log=None):
+        packing, origin, sim = real(deck, log)
+        sim.advance(0)
+        original = sim.advance
+
+        def advance(n):
+            if sim.step >= 600:  # a good checkpoint exists at step 500, then it blows up
+                sim.dt = 4.0 * sim.dt_crit
+            original(n)
+
+        sim.advance = advance
+        return packing, origin, sim
+
+    monkeypatch.setattr(jobs, "build_simulation", unstable_after_a_while)
+    out = tmp_path / "run"
+    r = CliRunner().invoke(cli, ["run", TINY, "-o", str(out), "--quiet", "--set",
+                                 "run.checkpoint_every=500", "--set", "output.history_every=50"])
+    assert r.exit_code == 1, r.output
+    assert "Traceback" not in r.output
+    msg = r.output
+    assert "step" in msg and "time" in msg and "element" in msg
+    assert "time step" in msg  # the likely cause
+    with h5py.File(out / "state.h5") as f:
+        assert f.attrs["step"] == 500  # the last good checkpoint, not the broken state
+    assert "error:" in (out / "run.log").read_text()
+
+
+def test_energy_blow_up_is_detected():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from sdec_cli.runner import _check_energy
+
+    e = SimpleNamespace(group=np.zeros(3, np.int8), vel=np.array([[0, 0, 1.0], [0, 0, 9.0],
+                                                                   [0, 0, 0]]))
+    sim = SimpleNamespace(state=SimpleNamespace(elements=e), step=7, time=1e-6, dt=1e-7,
+                          dt_crit=2e-7)
+    _check_energy({"external_work_J": 1.0, "kinetic_J": 0.5, "elastic_J": 0.4}, sim)
+    with pytest.raises(UnstableError, match="energy blow-up at step 7.*element 1"):
+        _check_energy({"external_work_J": 1e-3, "kinetic_J": 5.0, "elastic_J": 1.0}, sim)
