@@ -52,11 +52,22 @@ class RunLog:
         self.file = open(path, "a", encoding="utf-8") if path else None
         self.tty = sys.stderr.isatty() and not quiet
         self._bar = False
+        self._pending: list[str] = []  # lines logged before the run folder exists
+
+    def attach(self, path: Path) -> None:
+        """Start writing to ``path``, with the lines logged so far."""
+        self.file = open(path, "a", encoding="utf-8")
+        for line in self._pending:
+            self.file.write(line + "\n")
+        self._pending.clear()
+        self.file.flush()
 
     def __call__(self, text: str) -> None:
         if self.file:
             self.file.write(text + "\n")
             self.file.flush()
+        else:
+            self._pending.append(text)
         if not self.quiet:
             self.clear_bar()
             print(text, file=sys.stderr)
@@ -142,50 +153,48 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
             raise DeckError(Problem("--resume", f"the deck differs from the run's "
                                     f"deck.resolved.toml at {keys}; only run.max_steps, "
                                     "run.checkpoint_* and run.threads may change"))
-    else:
-        if out.exists() and not force:
-            raise UsageError(f"output folder {out} exists; use --force to replace it "
-                             "(or --resume to continue it)")
-        try:
-            if out.exists():
-                if not out.is_dir():
-                    raise UsageError(f"{out} exists and is not a folder")
-                shutil.rmtree(out)
-            out.mkdir(parents=True)
-        except OSError as exc:
-            raise SdecError(f"cannot create the run folder {out}: {exc.strerror or exc}") from None
-    log = None
+    elif out.exists() and not force:
+        raise UsageError(f"output folder {out} exists; use --force to replace it "
+                         "(or --resume to continue it)")
+    log = RunLog(None, quiet)
+    what = "resuming" if resume else "running"
+    log(f"sdec {__version__} {what} {deck_path} -> {out} (programme "
+        f"{deck.loading.programme}, seed {deck.run.seed}, numpy {np.__version__}, numba "
+        f"{numba.__version__})")
+    # everything that can reject the input happens before anything is written
+    built = build(deck, log)
     try:
+        if not resume:
+            try:
+                if out.exists():
+                    if not out.is_dir():
+                        raise UsageError(f"{out} exists and is not a folder")
+                    shutil.rmtree(out)
+                out.mkdir(parents=True)
+            except OSError as exc:
+                raise SdecError(f"cannot create the run folder {out}: "
+                                f"{exc.strerror or exc}") from None
+        log.attach(out / "run.log")
         prov = ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
         write_text_atomic(out / "deck.resolved.toml",
                           f"# resolved by sdec from {deck_path}: {prov}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
                           "run\n" + tomli_w.dumps(resolved))
-        log = RunLog(out / "run.log", quiet)
-        what = "resuming" if resume else "running"
-        log(f"sdec {__version__} {what} {deck_path} -> {out} (programme "
-            f"{deck.loading.programme}, seed {deck.run.seed}, numpy {np.__version__}, numba "
-            f"{numba.__version__})")
-        run_in_folder(deck, out, log, resume)
+        run_in_folder(deck, out, log, built, resume)
     except OSError as exc:
         msg = f"I/O error: {exc.strerror or exc} ({exc.filename or out})"
-        if log:
-            log(f"error: {msg}")
+        log(f"error: {msg}")
         raise SdecError(msg) from None
     except SdecError as exc:
-        if log:
-            log(f"error: {exc}")
+        log(f"error: {exc}")
         raise
     finally:
-        if log:
-            log.close()
+        log.close()
     return out
 
 
-def run_in_folder(deck: Deck, out: Path, log: RunLog, resume: bool = False) -> dict:
-    """Build (or restore), run the programme, write the summary; returns it."""
-    from sdec_cli.writers import read_state_h5, write_toml_atomic
-
+def build(deck: Deck, log: RunLog) -> dict:
+    """Packing, simulation and programme: all input checks that need a build."""
     t0 = time.perf_counter()
     packing, origin, sim = jobs.build_simulation(deck, log)
     info = jobs.describe_build(deck, packing, origin, sim)
@@ -200,6 +209,16 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, resume: bool = False) -> d
         f"{sim.dt_crit:.4g} s (rigorous lower bound {sim.dt_crit_bound:.4g} s); "
         f"{sim.threads} thread(s)")
     programme = make_programme(deck, sim, deck.specimen)
+    return {"sim": sim, "programme": programme, "info": info,
+            "build_time": time.perf_counter() - t0}
+
+
+def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False) -> dict:
+    """Restore if resuming, run the programme, write the summary; returns it."""
+    from sdec_cli.writers import read_state_h5, write_toml_atomic
+
+    sim, programme, info = built["sim"], built["programme"], built["info"]
+    rep = sim.report
     counters = {"history_rows": 0, "wall": 0.0}
     if resume:
         arrays, attrs = read_state_h5(out / "state.h5")
@@ -208,14 +227,15 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, resume: bool = False) -> d
                              "raise run.max_steps or start again with --force")
         try:
             sim.restore(arrays, attrs)
-            programme.set_state(json.loads(attrs["programme_state"]))
+            if hasattr(programme, "set_state"):
+                programme.set_state(json.loads(attrs["programme_state"]))
             counters = {"history_rows": int(attrs["history_rows"]),
                         "wall": float(attrs["stepping_wall_time_s"])}
         except (KeyError, ValueError) as exc:
             raise DeckError(Problem("state.h5", f"incomplete checkpoint ({exc}); start again "
                                     "with --force")) from None
         log(f"resumed from step {sim.step} (time {sim.time:.6g} s)")
-    build_time = time.perf_counter() - t0
+    build_time = built["build_time"]
     rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
     summary = dict(provenance(deck),
                    result=programme.summary(rows),

@@ -58,3 +58,32 @@ def test_energy_blow_up_is_detected():
     _check_energy({"external_work_J": 1.0, "kinetic_J": 0.5, "elastic_J": 0.4}, sim)
     with pytest.raises(UnstableError, match="energy blow-up at step 7.*element 1"):
         _check_energy({"external_work_J": 1e-3, "kinetic_J": 5.0, "elastic_J": 1.0}, sim)
+
+
+def test_unwritable_run_folder_gives_exit_1(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = CliRunner().invoke(cli, ["run", TINY, "-o", str(blocker / "run"), "--quiet"])
+    assert r.exit_code == 1, r.output
+    assert "cannot create the run folder" in r.output and "Traceback" not in r.output
+
+
+def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):
+    import errno
+
+    from sdec_cli import writers
+
+    real = writers.HistoryWriter.write
+    calls = {"n": 0}
+
+    def full(self, values):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        real(self, values)
+
+    monkeypatch.setattr(writers.HistoryWriter, "write", full)
+    r = CliRunner().invoke(cli, ["run", TINY, "-o", str(tmp_path / "run"), "--quiet"])
+    assert r.exit_code == 1, r.output
+    assert "No space left on device" in r.output and "history.csv" in r.output
+    assert "Traceback" not in r.output
