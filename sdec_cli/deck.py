@@ -82,6 +82,8 @@ class Material:
                                   ge=0, lt=90)
     stiffness_law: str = key("paper", "macro-micro relation: eqs. 6-7, or the affine (Voigt) "
                              "inversion of SPEC.md section 3", choices=("paper", "affine"))
+    stiffness_ratio: float = key(0.0, "xi = K_s / K_n set directly (identification of nu); 0 "
+                                 "derives it from poisson_ratio by the stiffness law", ge=0)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
                                "(energy criterion, eq. 21)", gt=0)
     platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "

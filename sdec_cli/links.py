@@ -119,6 +119,12 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None)
 
     if material.stiffness_law == "paper":
         xi, kappa = paper_stiffness(material.young_modulus, material.poisson_ratio)
+        if material.stiffness_ratio > 0:  # eq. 6 with the given xi
+            xi = material.stiffness_ratio
+            kappa = material.young_modulus * (2.5 + xi) / (0.825 + 2.65 * xi)
+    elif material.stiffness_ratio > 0:
+        xi = material.stiffness_ratio
+        kappa = material.young_modulus / axial_moduli(voigt(xi, 1.0)[0])[0]
     else:
         xi, kappa = _affine_inversion(voigt, material)
     c, kn = voigt(xi, kappa)

@@ -213,12 +213,37 @@ def build(deck: Deck, log: RunLog) -> dict:
             "build_time": time.perf_counter() - t0}
 
 
+def simulate(deck: Deck, quiet: bool = True) -> dict:
+    """Run a validated deck in memory, writing nothing: the summary ``sdec run`` would write,
+    with the history rows under ``"history"`` (for calibration and scripts)."""
+    log = RunLog(None, quiet)
+    built = build(deck, log)
+    rows, wall, reason = step_loop(deck, built["sim"], built["programme"], None, log,
+                                   {"history_rows": 0, "wall": 0.0}, False)
+    summary = _summary(deck, built, rows, wall, reason)
+    summary["history"] = rows
+    return summary
+
+
+def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str) -> dict:
+    sim, programme = built["sim"], built["programme"]
+    links = sim.report.links
+    summary = dict(provenance(deck),
+                   result=programme.summary(rows),
+                   run={"steps": sim.step, "time_s": sim.time, "stepping_wall_time_s": wall,
+                        "build_wall_time_s": built["build_time"], "stop_reason": reason,
+                        "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
+                        "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0},
+                   **built["info"])
+    summary["result"]["stop_reason"] = reason
+    return summary
+
+
 def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False) -> dict:
     """Restore if resuming, run the programme, write the summary; returns it."""
     from sdec_cli.writers import read_state_h5, write_toml_atomic
 
-    sim, programme, info = built["sim"], built["programme"], built["info"]
-    rep = sim.report
+    sim, programme = built["sim"], built["programme"]
     counters = {"history_rows": 0, "wall": 0.0}
     if resume:
         arrays, attrs = read_state_h5(out / "state.h5")
@@ -235,16 +260,8 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
             raise DeckError(Problem("state.h5", f"incomplete checkpoint ({exc}); start again "
                                     "with --force")) from None
         log(f"resumed from step {sim.step} (time {sim.time:.6g} s)")
-    build_time = built["build_time"]
     rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
-    summary = dict(provenance(deck),
-                   result=programme.summary(rows),
-                   run={"steps": sim.step, "time_s": sim.time, "stepping_wall_time_s": wall,
-                        "build_wall_time_s": build_time, "stop_reason": reason,
-                        "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
-                        "link_updates_per_s": sim.step * rep.links / wall if wall > 0 else 0.0},
-                   **info)
-    summary["result"]["stop_reason"] = reason
+    summary = _summary(deck, built, rows, wall, reason)
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
     log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
@@ -305,15 +322,33 @@ def _check_energy(row: dict, sim) -> None:
             "stiffness too high for it; the last good state.h5 is kept")
 
 
-def step_loop(deck: Deck, sim, programme, out: Path, log: RunLog, counters: dict,
+class _NoHistory:
+    """Stands in for the history file of an in-memory run."""
+
+    def write(self, values):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        pass
+
+
+def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counters: dict,
               resume: bool):
-    """Advance to the next event; record; snapshot; checkpoint; stop."""
+    """Advance to the next event; record; snapshot; checkpoint; stop.
+
+    With ``out = None`` nothing is written (in-memory runs of :func:`simulate`).
+    """
     from sdec_cli.plot import read_history
     from sdec_cli.writers import HistoryWriter, SnapshotWriter
 
     o, r = deck.output, deck.run
     cols = list(programme.columns)
-    if resume:
+    if out is None:
+        snaps, hist, rows = [], _NoHistory(), []
+    elif resume:
         snaps = [SnapshotWriter.resume(out, sim.step)]
         if o.axial_cut > 0:
             snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut"))
@@ -334,7 +369,8 @@ def step_loop(deck: Deck, sim, programme, out: Path, log: RunLog, counters: dict
             row = programme.observe()
             hist.write([row[c] for c in cols])
             rows.append(row)
-            snapshot(snaps, sim, programme, deck)
+            if snaps:
+                snapshot(snaps, sim, programme, deck)
         while not reason:
             step = sim.step
             events = [o.history_every - step % o.history_every, r.max_steps - step]
@@ -357,20 +393,26 @@ def step_loop(deck: Deck, sim, programme, out: Path, log: RunLog, counters: dict
                 log.bar(f"step {step}  {programme.status(row)}  ETA <= {eta:.0f} s")
             if not reason and step >= r.max_steps:
                 reason = f"step limit run.max_steps = {r.max_steps} reached"
-            if o.snapshot_every and step % o.snapshot_every == 0:
+            if snaps and o.snapshot_every and step % o.snapshot_every == 0:
                 snapshot(snaps, sim, programme, deck)
-            due = (r.checkpoint_every and step % r.checkpoint_every == 0) or (
-                r.checkpoint_minutes and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes)
-            if due or signals.received:
+            due = out is not None and (
+                (r.checkpoint_every and step % r.checkpoint_every == 0)
+                or (r.checkpoint_minutes
+                    and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes))
+            if due or (signals.received and out is not None):
                 checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall)
                 last_ckpt = time.monotonic()
             if signals.received and not reason:
                 log.clear_bar()
+                if out is None:
+                    raise SdecError(f"stopped by {signals.received} at step {sim.step}")
                 raise SdecError(f"stopped by {signals.received} at step {sim.step}; state.h5 "
                                 f"written: continue with `sdec run DECK -o {out} --resume`")
         programme.stop_reason = reason
-        if not (o.snapshot_every and sim.step % o.snapshot_every == 0):
+        if snaps and not (o.snapshot_every and sim.step % o.snapshot_every == 0):
             snapshot(snaps, sim, programme, deck)
-        checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall, finished=reason)
+        if out is not None:
+            checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall,
+                       finished=reason)
     log.clear_bar()
     return rows, wall, reason
