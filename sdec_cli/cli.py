@@ -92,9 +92,30 @@ def pack(deck, outdir, overrides, force):
 
 
 @cli.command()
+@click.argument("deck", type=DECK)
+@click.option("--samples", type=click.IntRange(1), default=20, show_default=True,
+              help="Number of packings (seeds run.seed, run.seed + 1, ...).")
+@click.option("--workers", type=click.IntRange(1), default=None,
+              help="Local Dask workers (default: the number of cores).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="A running Dask scheduler, e.g. tcp://127.0.0.1:8786.")
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default: runs/<deck name>-calibration).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on the terminal.")
+def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet):
+    """Identify the local parameters of DECK over many packings (energy criterion, eqs. 20-21)."""
+    from sdec_cli import calibrate as cal
+
+    cal.calibrate_job(deck, samples=samples, workers=workers, scheduler=scheduler,
+                      outdir=outdir, overrides=list(overrides), force=force, quiet=quiet)
+
+
+@cli.command()
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 def plot(run_dir):
-    """Write PNG figures of a run folder (needs the optional extra sdec[plot])."""
+    """Write PNG figures of a run or calibration folder (needs the optional extra sdec[plot])."""
     from sdec_cli import jobs
 
     for path in jobs.plot_job(run_dir):

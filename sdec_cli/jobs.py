@@ -171,6 +171,10 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
 
 
 def plot_job(run_dir: str) -> list[str]:
+    if (Path(run_dir) / "calibration.toml").is_file():
+        from sdec_cli.calibrate import plot_calibration
+
+        return plot_calibration(Path(run_dir))
     from sdec_cli.plot import plot_run
 
     return plot_run(Path(run_dir))
