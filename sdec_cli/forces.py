@@ -89,6 +89,9 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
     d0 = radius[a] + radius[b]
     if d >= d0:
         if fn[c] != 0.0 or fs[c, 0] != 0.0 or fs[c, 1] != 0.0 or fs[c, 2] != 0.0:
+            # the shear energy the contact held is released when it opens
+            slip_work[c] += 0.5 * (fs[c, 0] ** 2 + fs[c, 1] ** 2 + fs[c, 2] ** 2) / (
+                law[XI] * contact_stiffness(radius[a], radius[b], law))
             fs[c, 0] = 0.0
             fs[c, 1] = 0.0
             fs[c, 2] = 0.0

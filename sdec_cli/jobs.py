@@ -19,7 +19,7 @@ import tomli_w
 from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict, section_dict
 from sdec_cli.errors import SdecError, UsageError
-from sdec_cli.programmes import check_available
+from sdec_cli.programmes import check_available, validate_inputs
 
 PACKING_ALGORITHM = "fcc-forcebiased-1"  # part of the cache key: bump when packing.py changes
 
@@ -121,6 +121,7 @@ def describe_build(deck: Deck, packing, origin: str, sim) -> dict:
 
 def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
     deck = load_deck(deck_path, overrides)
+    validate_inputs(deck)
     out = ["# resolved deck", tomli_w.dumps(resolved_dict(deck))]
     if not check_available(deck.loading.programme, strict=False):
         out.append(f"# note: the {deck.loading.programme} programme is not implemented yet; "

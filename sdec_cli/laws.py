@@ -176,11 +176,10 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     f0 -= ks * (ux - un * nx)
     f1 -= ks * (uy - un * ny)
     f2 -= ks * (uz - un * nz)
+    if not breakable:  # glued platen link: elastic whatever the distance, no slip
+        return kn * (d_eq - d), nx, ny, nz, f0, f1, f2, state, d_min, s, 0.0, 0.0
     if state != BROKEN:
         fn, d_min, s, broke = cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
-        if broke and not breakable:  # glued platen link: elastic in tension beyond the limit
-            fn = kn * (d_eq - d)
-            broke = False
         if broke:
             x_max = (beta + 1.0) * fmax / kn
             released = 0.5 * fmax * x_max + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
@@ -188,9 +187,10 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
         if s > 0.0:
             state = SOFTENING
         fs_max = coh + fn * tan_i  # eq. 13
-        if not breakable:
-            fs_max = 1e300  # glued: no slip on the platens either
     else:
+        if d >= d0:  # open contact: no force; the shear it held is released, nothing builds up
+            held = 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
+            return 0.0, nx, ny, nz, 0.0, 0.0, 0.0, state, d_min, s, held, 0.0
         fn = contact_normal(d, d0, kn)
         fs_max = fn * tan_c  # eq. 16
     f0, f1, f2, slip = limit_shear(f0, f1, f2, fs_max, ks)

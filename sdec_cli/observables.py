@@ -22,7 +22,7 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
-                   slip_work, ci, cj, cfs, cslip, law):
+                   slip_work, breakable, ci, cj, cfs, cslip, law):
     kappa = law[0]
     xi = law[1]
     t_str = law[2]
@@ -43,6 +43,9 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
         shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / ks
         slip += slip_work[l]
         rupt += rupture_work[l]
+        if not breakable[l]:  # glued platen link: linear elastic
+            stored += 0.5 * kn * (d - d_eq[l]) ** 2 + shear
+            continue
         if state[l] == BROKEN:
             rs = radius[a] + radius[b]
             d0 = d_eq[l] if d_eq[l] < rs else rs
@@ -54,7 +57,6 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
                                  soft[l])
         stored += st + shear
         if soft[l] > 0.0:
-            x_p = t_str * area[l] / kn
             comp = d_eq[l] - d_min[l]
             c_part = 0.5 * kn * comp * comp * (1.0 - 1.0 / alpha)
             comp_diss += c_part
@@ -80,7 +82,7 @@ def energies(state: State, law_vec: np.ndarray) -> dict:
     e, lk, c = state.elements, state.links, state.contacts
     stored, soft, rupt, slip, comp = _pair_energies(
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-        lk.rupture_work, lk.slip_work, c.i, c.j, c.fs, c.slip_work, law_vec)
+        lk.rupture_work, lk.slip_work, lk.breakable, c.i, c.j, c.fs, c.slip_work, law_vec)
     return dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                 compaction=comp)
 

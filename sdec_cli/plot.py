@@ -1,5 +1,10 @@
 """``sdec plot RUN_DIR``: PNG figures of a run folder (stress-strain, damage, energy).
 
+Uniaxial runs: ``stress_strain.png``, ``damage.png``, ``energy.png``.  Hopkinson runs (a
+history with ``force_input_N``): ``forces.png`` (face forces and broken links against time, the
+paper's Fig. 14), ``stress_strain.png`` (eqs. 26-27, Fig. 15), ``damage.png`` (broken fraction
+against the stress), ``energy.png``, and ``waves.png`` in bar-coupled mode.
+
 matplotlib is an optional extra (``pip install 'sdec[plot]'``); without it the command says so
 and exits 2.  Reads only the run folder's ``history.csv`` and ``summary.toml``.
 """
@@ -87,6 +92,9 @@ def plot_run(run_dir: Path) -> list[str]:
         plt.close(fig)
         written.append(str(path))
 
+    if "force_input_N" in h:
+        written += _hopkinson_figures(plt, h, run_dir, summary)
+
     if "external_work_J" in h:
         fig, ax = plt.subplots(figsize=(6, 4.5))
         t = [x * 1e3 for x in h["time_s"]]
@@ -94,7 +102,8 @@ def plot_run(run_dir: Path) -> list[str]:
                            ("kinetic_J", "kinetic"), ("damping_J", "damping"),
                            ("softening_J", "softening"), ("rupture_J", "rupture"),
                            ("slip_J", "sliding")):
-            ax.plot(t, h[key], label=label)
+            if key in h:
+                ax.plot(t, h[key], label=label)
         ax.set_xlabel("time [ms]")
         ax.set_ylabel("energy [J]")
         ax.set_title(f"{title}: energy balance")
@@ -106,3 +115,78 @@ def plot_run(run_dir: Path) -> list[str]:
         plt.close(fig)
         written.append(str(path))
     return written
+
+
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return str(path)
+
+
+def _hopkinson_figures(plt, h: dict, run_dir: Path, summary: dict) -> list[str]:
+    """Fig. 14 (face forces, broken links), Fig. 15 (eqs. 26-27), damage vs stress, waves."""
+    res = summary.get("result", {})
+    rate = res.get("target_strain_rate_per_s")
+    name = f"{run_dir.name}" + (f" ({rate:g} 1/s)" if rate else "")
+    t_us = [x * 1e6 for x in h["time_s"]]
+    out = []
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    ax.plot(t_us, [f / 1e3 for f in h["force_input_N"]], label="F_input")
+    ax.plot(t_us, [f / 1e3 for f in h["force_output_N"]], label="F_output")
+    if "force_incident_N" in h:
+        ax.plot(t_us, [f / 1e3 for f in h["force_incident_N"]], ls=":", c="gray",
+                label="F_I (incident)")
+    ax.set_xlabel("time [us]")
+    ax.set_ylabel("face force, compression > 0 [kN]")
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(t_us, h["links_broken"], c="k", ls="--", lw=1, label="broken links")
+    ax2.set_ylabel("broken links")
+    lines = ax.get_lines() + ax2.get_lines()
+    ax.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="center right")
+    ax.set_title(f"{name}: face forces (Fig. 14)")
+    out.append(_save(fig, run_dir / "forces.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot([-e * 1e3 for e in h["strain"]], [s / 1e6 for s in h["stress_Pa"]])
+    if "peak_stress_Pa" in res:
+        ax.plot([res["strain_at_peak"] * 1e3], [res["peak_stress_Pa"] / 1e6], "o", c="C3",
+                label=f"peak {res['peak_stress_Pa'] / 1e6:.1f} MPa")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("strain, eq. 26 integrated, compression > 0 [1e-3]")
+    ax.set_ylabel("stress (F_input + F_output) / 2 S_s, compression > 0 [MPa]")
+    ax.set_title(f"{name}: stress-strain (Fig. 15)")
+    ax.grid(alpha=0.3)
+    out.append(_save(fig, run_dir / "stress_strain.png"))
+
+    # broken fraction against the stress on the rising branch (damage at equal stress)
+    stress = h["stress_Pa"]
+    ipk = max(range(len(stress)), key=lambda k: stress[k]) if stress else 0
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot([s / 1e6 for s in stress[:ipk + 1]], h["broken_fraction"][:ipk + 1],
+            label="rising branch")
+    ax.plot([s / 1e6 for s in stress[ipk:]], h["broken_fraction"][ipk:], ls="--",
+            label="after the peak")
+    ax.set_xlabel("stress, compression > 0 [MPa]")
+    ax.set_ylabel("broken fraction of the breakable links")
+    ax.set_title(f"{name}: damage against stress")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    out.append(_save(fig, run_dir / "damage.png"))
+
+    if "eps_incident" in h:
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        for key, label in (("eps_incident", "incident"), ("eps_reflected", "reflected"),
+                           ("eps_transmitted", "transmitted")):
+            ax.plot(t_us, [e * 1e6 for e in h[key]], label=label)
+        ax.set_xlabel("time [us]")
+        ax.set_ylabel("bar strain at the faces, compression > 0 [1e-6]")
+        ax.set_title(f"{name}: bar waves (eqs. 22-25)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        out.append(_save(fig, run_dir / "waves.png"))
+    return out

@@ -30,7 +30,7 @@ from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UnstableError, UsageError
 from sdec_cli import jobs
-from sdec_cli.programmes import check_available, make_programme
+from sdec_cli.programmes import check_available, make_programme, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
 RESUMABLE_CHANGES = {("run", "max_steps"), ("run", "checkpoint_every"),
@@ -133,6 +133,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
 
     deck = load_deck(deck_path, overrides)
     check_available(deck.loading.programme)
+    validate_inputs(deck)
     out = Path(outdir or Path("runs") / Path(deck_path).stem)
     if force and resume:
         raise UsageError("--force and --resume exclude each other")
@@ -267,10 +268,14 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
     log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
         f"({summary['run']['link_updates_per_s'] / 1e6:.1f} M link-updates/s)")
     if "peak_stress_Pa" in res:
-        log(f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
-            f"{res['strain_at_peak']:.3e}; E = "
-            f"{res.get('young_modulus_Pa', float('nan')) / 1e9:.2f} GPa, nu = "
-            f"{res.get('poisson_ratio', float('nan')):.3f}; post-peak: {res.get('post_peak')}")
+        line = (f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
+                f"{res['strain_at_peak']:.3e}")
+        if "young_modulus_Pa" in res:
+            line += (f"; E = {res['young_modulus_Pa'] / 1e9:.2f} GPa, nu = "
+                     f"{res.get('poisson_ratio', float('nan')):.3f}")
+        if "post_peak" in res:
+            line += f"; post-peak: {res['post_peak']}"
+        log(line)
     return summary
 
 

@@ -63,9 +63,9 @@ class Simulation:
     def advance(self, nsteps: int) -> None:
         """Make exactly ``nsteps`` steps (rebuilding contacts as needed)."""
         st = self.state
-        e, lk, c = st.elements, st.links, st.contacts
         left = int(nsteps)
         while left > 0:
+            e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
             status, made, info = integrate.advance(
                 left, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
                 e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,

@@ -9,6 +9,10 @@ constructor ``Programme(deck, sim, spec)`` and provides
 * ``progress(row) -> float`` (0..1) and ``status(row) -> str``: the progress bar;
 * ``summary(rows) -> dict``: the ``[result]`` table of summary.toml.
 
+A programme module may also provide ``validate_inputs(deck)`` (checks of its input files that
+the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dispatches to it and
+is meant to be called before the run folder is created.
+
 The step loop lives in :mod:`sdec_cli.jobs`; snapshots add ``programme.snapshot_extra()`` arrays
 if the programme has that method.
 """
@@ -18,7 +22,7 @@ from __future__ import annotations
 from sdec_cli.errors import MissingFeatureError
 
 
-AVAILABLE = ("compression", "tension")
+AVAILABLE = ("compression", "tension", "hopkinson")
 
 
 def check_available(name: str, strict: bool = True) -> bool:
@@ -27,8 +31,8 @@ def check_available(name: str, strict: bool = True) -> bool:
         return True
     if strict:
         raise MissingFeatureError(
-            f"loading.programme = \"{name}\": the {name} programme is not implemented yet "
-            "(issue: split Hopkinson pressure bar); nothing was run")
+            f"loading.programme = \"{name}\": the {name} programme is not implemented yet; "
+            "nothing was run")
     return False
 
 
@@ -39,4 +43,19 @@ def make_programme(deck, sim, geometry):
         from sdec_cli.programmes.uniaxial import Uniaxial
 
         return Uniaxial(deck, sim, geometry)
+    if name == "hopkinson":
+        from sdec_cli.programmes.hopkinson import Hopkinson
+
+        return Hopkinson(deck, sim, geometry)
     check_available(name)
+
+
+def validate_inputs(deck) -> None:
+    """Programme-specific checks of a validated deck (input files...), raising DeckError.
+
+    Cheap (no packing, no build): call it right after loading the deck, before anything is
+    written."""
+    if deck.loading.programme == "hopkinson":
+        from sdec_cli.programmes.hopkinson import validate_inputs as check
+
+        check(deck)

@@ -157,12 +157,48 @@ def test_existing_output_folder_refused(tmp_path):
     assert (out / "keep.txt").read_text() == "x"
 
 
-def test_missing_programme_exits_1_without_writing(tmp_path):
-    path = deck(tmp_path, GOOD + '[loading]\nprogramme = "hopkinson"\n')
+HOPKINSON = GOOD + '[loading]\nprogramme = "hopkinson"\nduration = 2e-5\n'
+HOPKINSON_INPUT_ERRORS = [
+    # (extra [loading] lines, velocity CSV text or None, key named, fragment of the message)
+    ('velocity_file = "v.csv"\n', "time_s,v_input_m_per_s\n0,0\n1e-4,1\n",
+     "loading.velocity_file", "missing column(s) v_output_m_per_s"),
+    ('velocity_file = "v.csv"\n', "time_s,v_input_m_per_s,v_output_m_per_s\n0,x,0\n1e-4,1,0\n",
+     "loading.velocity_file", "'x' is not a number"),
+    ('velocity_file = "v.csv"\n', "time_s,v_input_m_per_s,v_output_m_per_s\n0,0,0\n",
+     "loading.velocity_file", "expected at least 2"),
+    ('velocity_file = "v.csv"\n',
+     "time_s,v_input_m_per_s,v_output_m_per_s\n0,0,0\n2e-5,1,0\n1e-5,1,0\n1e-4,1,0\n",
+     "loading.velocity_file", "must increase strictly"),
+    ('velocity_file = "v.csv"\n', "time_s,v_input_m_per_s,v_output_m_per_s\n0,0,0\n1e-5,1,0\n",
+     "loading.velocity_file", "shorter than the run"),
+    ('bars = true\nincident_strain_file = "v.csv"\n', "time_s,strain\n0,0\n1e-4,1e-4\n",
+     "loading.incident_strain_file", "missing column(s) incident_strain"),
+    ('bars = true\nvelocity_file = "v.csv"\n',
+     "time_s,v_input_m_per_s,v_output_m_per_s\n0,0,0\n1e-4,1,0\n",
+     "loading.velocity_file", "loading.bars = true"),
+    ("pulse_rise_time = 1e-5\npulse_duration = 1.5e-5\n", None,
+     "loading.pulse_duration", "shorter than rise + fall"),
+]
+
+
+@pytest.mark.parametrize("extra,csv_text,key,fragment", HOPKINSON_INPUT_ERRORS)
+def test_hopkinson_input_errors_exit_2(tmp_path, extra, csv_text, key, fragment):
+    if csv_text is not None:
+        (tmp_path / "v.csv").write_text(csv_text)
+    path = deck(tmp_path, HOPKINSON + extra)
     out = tmp_path / "run"
-    r = run(["run", path, "-o", str(out)])
-    assert r.exit_code == 1
-    assert "not implemented yet" in r.output
+    r = run(["run", path, "-o", str(out), "-q"])
+    assert r.exit_code == 2, r.output
+    assert key in r.output and fragment in r.output, r.output
+    assert "Traceback" not in r.output
+
+
+def test_hopkinson_input_error_writes_nothing(tmp_path):
+    (tmp_path / "v.csv").write_text("time_s,v_input_m_per_s,v_output_m_per_s\n0,0,0\n")
+    path = deck(tmp_path, HOPKINSON + 'velocity_file = "v.csv"\n')
+    out = tmp_path / "run"
+    r = run(["run", path, "-o", str(out), "-q"])
+    assert r.exit_code == 2
     assert not out.exists()
 
 

@@ -91,6 +91,9 @@ def test_glued_platen_link_never_breaks():
     r = at(D_EQ + 10e-6, breakable=False)
     assert r["state"] == INTACT
     assert r["fn"] == pytest.approx(-10.0, rel=1e-9)  # elastic K_n * 10 um
+    # also between the peak and D_max: no softening on a glued link
+    r = at(D_EQ + 3e-6, breakable=False)
+    assert r["fn"] == pytest.approx(-3.0, rel=1e-9) and r["s"] == 0.0
 
 
 def test_broken_link_is_a_contact_without_tension():
@@ -104,6 +107,21 @@ def test_broken_link_is_a_contact_without_tension():
     assert r["fn"] == 0.0
     r = at(0.9e-3 - 1e-6, state=BROKEN, d0=0.9e-3)
     assert r["fn"] == pytest.approx(1.0, rel=1e-9)
+
+
+def test_open_contact_releases_its_shear():
+    # a broken pair that separates (D > D_0) carries nothing; the shear it held, 0.3 N, is
+    # released as 0.3^2 / (2 K_s) = 9e-8 J, and further tangential motion builds nothing up
+    dt = 1e-8
+    u = 1e-6
+    r = single_link((0, 0, 0), (D_EQ + 1e-6, u, 0), ZERO, (0, u / dt, 0), dt,
+                    **dict(BASE, state=BROKEN, d0=D_EQ, fs=(0.0, 0.0, 0.3)))
+    np.testing.assert_array_equal(r["fs"], [0.0, 0.0, 0.0])
+    assert r["fn"] == 0.0
+    assert r["slip_energy"] == pytest.approx(0.3 ** 2 / (2 * KN * XI), rel=1e-9)
+    r = single_link((0, 0, 0), (D_EQ + 1e-6, u, 0), ZERO, (0, u / dt, 0), dt,
+                    **dict(BASE, state=BROKEN, d0=D_EQ))
+    assert r["slip_energy"] == 0.0
 
 
 def test_rupture_while_overlapping_gives_no_force_jump():

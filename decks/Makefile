@@ -1,0 +1,38 @@
+# Split Hopkinson pressure bar at the paper's three strain rates (Hentz et al. 2004, Figs. 14-16):
+#
+#   make -C decks -j3          runs/hopkinson-350, runs/hopkinson-500, runs/hopkinson-700
+#   make -C decks -j3 plot     the same, then `sdec plot` on each (forces.png, stress_strain.png...)
+#
+# Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
+# RATES (350 500 700, in 1/s), SET (more overrides, e.g. SET="--set loading.bars=true").
+# A run folder is complete when its summary.toml exists (written last, atomically), so an
+# interrupted or failed run is redone by the next `make`.
+
+PYTHON ?= python3
+SDEC ?= $(if $(shell command -v sdec 2>/dev/null),sdec,$(PYTHON) -m sdec_cli)
+RUNS ?= ../runs
+RATES ?= 350 500 700
+SET ?=
+DECK := hopkinson.toml
+export PYTHONPATH := $(abspath ..)$(if $(PYTHONPATH),:$(PYTHONPATH))
+
+SUMMARIES := $(foreach r,$(RATES),$(RUNS)/hopkinson-$(r)/summary.toml)
+FIGURES := $(foreach r,$(RATES),$(RUNS)/hopkinson-$(r)/forces.png)
+PACKING := $(RUNS)/.hopkinson-packing
+
+.PHONY: all hopkinson plot
+all: hopkinson
+hopkinson: $(SUMMARIES)
+plot: $(FIGURES)
+
+# build (and cache) the packing once, so the parallel runs do not all pack it
+$(PACKING): $(DECK)
+	@mkdir -p $(RUNS)
+	$(SDEC) check $(DECK) $(SET) > /dev/null
+	@touch $@
+
+$(RUNS)/hopkinson-%/summary.toml: $(DECK) $(PACKING)
+	$(SDEC) run $(DECK) -o $(RUNS)/hopkinson-$* --force --quiet --set loading.strain_rate=$* $(SET)
+
+$(RUNS)/hopkinson-%/forces.png: $(RUNS)/hopkinson-%/summary.toml
+	$(SDEC) plot $(RUNS)/hopkinson-$* > /dev/null
