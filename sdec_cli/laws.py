@@ -159,12 +159,13 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     ``pa, pb``: positions at the new time; ``va, vb``: velocities over the step just made (so the
     previous positions are ``p - dt v``); ``fs``: shear force of the previous step.  Returns
     ``(f_n, nx, ny, nz, fs0, fs1, fs2, state, d_min, s, slip_energy, released_energy)``; the
-    force of a on b is ``f_n n + fs``.  ``released_energy`` is the elastic energy the link held
-    when it broke during this call (0 otherwise).  Scalars only, so that the loop over links
+    force of a on b is ``f_n n + fs``.  ``released_energy`` is, when the link broke during this
+    call, the energy it held at the previous step: stored elastic energy (normal and shear)
+    plus what its softening and compaction had dissipated so far (0 otherwise).  Scalars only, so that the loop over links
     compiles to straight code.
     """
     d, nx, ny, nz = pair_geometry(pax, pay, paz, pbx, pby, pbz)
-    _, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
+    d_old, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
                                   pbx - dt * vbx, pby - dt * vby, pbz - dt * vbz)
     f0, f1, f2 = rotate_shear(fs0, fs1, fs2, ox, oy, oz, nx, ny, nz)
     # eq. 5: incremental shear from the tangential relative displacement of b over the step
@@ -179,10 +180,14 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     if not breakable:  # glued platen link: elastic whatever the distance, no slip
         return kn * (d_eq - d), nx, ny, nz, f0, f1, f2, state, d_min, s, 0.0, 0.0
     if state != BROKEN:
+        d_min0 = d_min
+        s0 = s
         fn, d_min, s, broke = cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
         if broke:
-            x_max = (beta + 1.0) * fmax / kn
-            released = 0.5 * fmax * x_max + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
+            # what the link held at the previous step (stored and already dissipated) leaves
+            # the books as rupture energy, so the balance closes whatever the step size
+            stored, diss = cohesive_energy(d_old, d_eq, kn, fmax, beta, alpha, d_min0, s0)
+            released = stored + diss + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
             return 0.0, nx, ny, nz, 0.0, 0.0, 0.0, BROKEN, d_min, s, 0.0, released
         if s > 0.0:
             state = SOFTENING

@@ -76,8 +76,22 @@ def test_rupture_at_d_max_eq12():
     assert r["state"] == BROKEN
     assert r["fn"] == 0.0
     np.testing.assert_array_equal(r["fs"], [0.0, 0.0, 0.0])
-    # released energy: the whole area under the law, 0.5 F_max x_max = 0.5 * 2 * 4e-6 = 4e-6 J
-    assert r["released_energy"] == pytest.approx(4e-6, rel=1e-9)
+
+
+def test_rupture_releases_what_the_link_held_before():
+    # b jumps in one step from x = 1 um (elastic, 0.5 K_n x^2 = 5e-7 J stored) past x_max
+    dt = 1e-8
+    jump = 3e-6 + 1e-9
+    r = single_link((0, 0, 0), (D_EQ + 1e-6 + jump, 0, 0), ZERO, (jump / dt, 0, 0), dt, **BASE)
+    assert r["state"] == BROKEN
+    assert r["released_energy"] == pytest.approx(5e-7, rel=1e-6)
+    # from the softening branch at s = 3 um (F = -1 N): stored 0.5 * 1 * 3e-6 = 1.5e-6 J on the
+    # secant, dissipated area 0.5*2*2e-6 + 0.5*(2+1)*1e-6 - 1.5e-6 = 2.0e-6 J: 3.5e-6 J held
+    jump = 1e-6 + 1e-9
+    r = single_link((0, 0, 0), (D_EQ + 3e-6 + jump, 0, 0), ZERO, (jump / dt, 0, 0), dt,
+                    **dict(BASE, state=SOFTENING, s=3e-6))
+    assert r["state"] == BROKEN
+    assert r["released_energy"] == pytest.approx(3.5e-6, rel=1e-6)
 
 
 def test_brittle_beta_zero_breaks_at_peak():
