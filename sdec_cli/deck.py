@@ -132,6 +132,9 @@ class Run:
                                  gt=0, le=1)
     timestep: float = key(0.0, "explicit time step; 0 derives it from timestep_safety; above "
                           "the critical step it is refused", "s", ge=0)
+    mass_scaling: float = key(1.0, "quasistatic runs only: every mass times this factor, so the "
+                              "critical step grows by its square root (fewer steps; inertia "
+                              "grows too: check force_imbalance); 1 is none", ge=1)
     checkpoint_every: int = key(20000, "write state.h5 every this many steps; 0 only at the end",
                                 ge=0)
     checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
@@ -311,6 +314,9 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         for k in ("width", "depth"):
             if getattr(s, k) is None:
                 out.append(Problem(f"specimen.{k}", 'is required for shape = "box"', file))
+    if deck.run.mass_scaling != 1.0 and deck.loading.programme == "hopkinson":
+        out.append(Problem("run.mass_scaling", "must be 1 for hopkinson: the dynamic test "
+                           "needs the true inertia", file))
     if s.radius_min > s.radius_max:
         out.append(Problem("specimen.radius_min", f"must be <= specimen.radius_max "
                            f"({s.radius_max:g} m), got {s.radius_min:g}", file))

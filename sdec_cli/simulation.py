@@ -193,7 +193,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         raise DeckError(Problem("specimen.packing_file", "elements must be ordered specimen, "
                                 "bottom platen, top platen"))
     phi_g = float(np.sum(4.0 / 3.0 * np.pi * radius[spec] ** 3) / specimen_volume)
-    mass = element_masses(radius, group, deck.material.density, phi_g)
+    mass = element_masses(radius, group, deck.material.density, phi_g) * deck.run.mass_scaling
     elements = Elements(pos=pos.copy(), vel=np.zeros((n, 3)), force=np.zeros((n, 3)),
                         pos0=pos.copy(), radius=radius, mass=mass, group=group,
                         damp_work=np.zeros(n))

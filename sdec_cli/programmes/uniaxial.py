@@ -148,6 +148,23 @@ class Uniaxial:
         self.peak_row = state["peak_row"]
         self.hold_from = state["hold_from"]
 
+    def _damage_pattern(self) -> dict:
+        """Where the broken links are: a crack across the axis (tension) puts most of them in
+        one thin slab; cones from the platens (compression) spread them along the height."""
+        st = self.sim.state
+        lk, e = st.links, st.elements
+        br = lk.state == 2
+        if not br.any():
+            return {"broken_links_final": 0}
+        z = 0.5 * (e.pos0[lk.i[br], 2] + e.pos0[lk.j[br], 2])
+        slab = self.height / 5
+        edges = np.linspace(0.0, self.height - slab, 41)
+        counts = [int(np.sum((z >= a) & (z < a + slab))) for a in edges]
+        k = int(np.argmax(counts))
+        return {"broken_links_final": int(br.sum()),
+                "broken_fraction_in_densest_fifth_of_height": counts[k] / int(br.sum()),
+                "densest_slab_centre_m": float(edges[k] + slab / 2)}
+
     def progress(self, row: dict) -> float:
         """Fraction of the run done (an upper bound on what is left: the strain limit)."""
         return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)
@@ -203,5 +220,6 @@ class Uniaxial:
         else:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
+        out.update(self._damage_pattern())
         out["stop_reason"] = self.stop_reason
         return out

@@ -1,0 +1,82 @@
+"""Shared pieces of the benchmark scripts: specimens, timing, the results log.
+
+Each script prints a table and appends it to benchmarks/results.md with the machine, the date
+and the commit.  Times are wall-clock medians after a warm-up (numba compilation excluded); the
+CPU time of the process is given too, since a loaded machine stretches the wall time.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import platform
+import resource
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+SPECIMENS = {
+    # name: deck overrides on decks/compression.toml
+    "2000": [],
+    "6200": ["specimen.diameter=0.036", "specimen.height=0.036", "specimen.radius_min=0.45e-3",
+             "specimen.radius_max=2.35e-3", "specimen.size_law=\"fuller\"",
+             "specimen.elements=6200"],
+    "200k": ["specimen.diameter=0.08", "specimen.height=0.16", "specimen.elements=200000",
+             "specimen.radius_min=0.45e-3", "specimen.radius_max=1.1e-3"],
+}
+
+
+def build(name: str, extra=()):
+    """(deck, simulation) of a benchmark specimen, packing from the cache when possible."""
+    from sdec_cli.deck import load_deck
+    from sdec_cli.jobs import build_simulation
+
+    deck = load_deck(ROOT / "decks" / "compression.toml", SPECIMENS[name] + list(extra))
+    _, _, sim = build_simulation(deck)
+    return deck, sim
+
+
+def timed(fn, repeat=5):
+    """(median wall s, median cpu s) of fn() over repeat calls."""
+    walls, cpus = [], []
+    for _ in range(repeat):
+        w, c = time.perf_counter(), time.process_time()
+        fn()
+        walls.append(time.perf_counter() - w)
+        cpus.append(time.process_time() - c)
+    return float(np.median(walls)), float(np.median(cpus))
+
+
+def peak_memory_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                              capture_output=True, text=True).stdout.strip() or "?"
+    except OSError:
+        return "?"
+
+
+def record(title: str, header: list[str], rows: list[list], note: str = "") -> str:
+    """Print the table and append it to results.md."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    lines = [f"## {title}", "",
+             f"{_dt.datetime.now().isoformat(timespec='seconds')}, commit {commit()}, "
+             f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}, "
+             f"load average {load:.2f}" + (f"; {note}" if note else ""), "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v)
+                                       for v in r) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    with open(HERE / "results.md", "a") as f:
+        f.write(text + "\n")
+    return text
