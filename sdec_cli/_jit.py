@@ -14,9 +14,11 @@ prange = numba.prange
 # each array's whole descriptor and costs more than the physics it computes
 njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
-# below this many links a parallel region costs more to start than it saves (measured on 2 cores,
-# worse when the machine is loaded): run.threads = 0 then means one thread
-AUTO_PARALLEL_LINKS = 200_000
+# below this many links a parallel region costs more to start than it saves: run.threads = 0
+# then means one thread (2000 elements, 11 557 links: 25 M link-updates/s on one thread, 37-41 M
+# on two, benchmarks/bench_step.py).  numba's OpenMP threads spin while they wait, so on a machine
+# already busy with other work (Dask workers, parallel make) set run.threads = 1.
+AUTO_PARALLEL_LINKS = 5_000
 
 
 def use_threads(requested: int, links: int) -> int:

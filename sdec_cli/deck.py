@@ -56,7 +56,7 @@ class Specimen:
                         "Fuller grading (many small, few large)", choices=("uniform", "fuller"))
     elements: int = key(2000, "number of specimen elements; 0 derives it from the radii and "
                         "the compacity", ge=0)
-    compacity: float = key(0.62, "target global solid fraction of the growing technique",
+    compacity: float = key(0.605, "target global solid fraction of the growing technique",
                            gt=0, le=0.74)
     packing_file: str = key("", "read the packing from this HDF5 file (written by `sdec pack`) "
                             "instead of generating it; empty: generate", file=True)
@@ -139,9 +139,9 @@ class Run:
                                 ge=0)
     checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
                                     "passed since the last one; 0 never", "min", ge=0)
-    threads: int = key(0, "numba threads for the step; 0 chooses: one thread below 200 000 links "
-                       "(starting a parallel region costs more than it gains), all cores above",
-                       ge=0)
+    threads: int = key(0, "numba threads for the step; 0 chooses: one thread below 5000 links "
+                       "(starting a parallel region costs more than it gains), all cores above; "
+                       "1 on a machine busy with other runs", ge=0)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 Bezrukov, Bargiel & Stoyan (2002), in the spirit of Jodrey & Tory (1985).
 
 Owns the relaxation sweeps only; the lattice, the radii and the schedule's parameters live in
-``packing.py``.  Kernel module: imports numpy and ``sdec_cli._jit`` only.
+``packing.py``.  Kernel module: imports numba (thread count only), numpy and ``sdec_cli._jit``.
 
 Vocabulary (radii are the *target* radii ``r_i``; a common factor scales them all):
 - ``f_out`` the outer factor: spheres of radii ``f_out r_i`` are pushed apart where they overlap;
@@ -11,18 +11,41 @@ Vocabulary (radii are the *target* radii ``r_i``; a common factor scales them al
   sphere crosses the container, ``min(D_ij / (r_i + r_j), wall clearance / r_i)``.
 The growth ends when ``f_in >= 1``: the target radii then fit without any overlap.
 
-One sweep (Jacobi, all pairs at once): every sphere moves by the sum over its overlapping
-neighbours of ``-w_ij * overlap_ij * n_ij`` (``n_ij`` from i to j, ``w_ij`` its share of the
-separation) and out of every wall it crosses by the full excess; the walls (a cylinder or box
-sides, and the platen faces z = 0 and z = H) never move.  A sphere gathers its own pushes from
-a full neighbour list in a fixed order, so the sweep is parallel and still bit-reproducible.
+One sweep (all pairs at once): every sphere's push is the sum over its overlapping neighbours
+of ``-overlap_ij / 2 * n_ij`` (``n_ij`` from i to j), the negative gradient of the total
+squared overlap; the walls (cylinder or box sides, the platen faces z = 0 and z = H) are hard,
+moves are projected back inside and pushes into a wall are dropped.  The moves are
+accelerated by the FIRE rule (Bitzek et al. 2006) -- an iteration memory, not dynamics: no
+mass, no contact law, no time.  A sphere gathers its pushes from a full neighbour list in a
+fixed order and FIRE's sums are serial, so the sweep is parallel and bit-reproducible.
+
+Also the measuring kernels of the quality report (wall clearance, volume inside a region).
 """
 
 from __future__ import annotations
 
+import contextlib
+
+import numba
 import numpy as np
 
 from sdec_cli._jit import njit, pjit, prange
+
+# Below this many spheres a sweep is a few hundred microseconds: waking threads twice per
+# sweep costs more than it saves (and ten times more on a busy machine), so run on one.
+SERIAL_BELOW = 50_000
+
+
+@contextlib.contextmanager
+def threads_for(n):
+    """Run the parallel kernels on one thread for small inputs (restored on exit)."""
+    old = numba.get_num_threads()
+    if n < SERIAL_BELOW and old > 1:
+        numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
 
 SHAPE_CYLINDER = 0
 SHAPE_BOX = 1
@@ -152,10 +175,12 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
 
 
 @pjit
-def _advance(pos, vel, push, dt, mix, radius, f_out, shape, half_x, half_y, height, pos_ref, drift):
+def _advance(pos, vel, push, dt, mix, radius, f_out, max_step, shape, half_x, half_y, height, pos_ref, drift):
     """One accelerated step: v <- (1 - a) v + a |v| push / |push| (``mix`` holds
     ``1 - a`` and ``a |v| / |push|``), v <- v + dt push, x <- project(x + dt v) and v is
-    reset to the move actually made (so a sphere stopped by a wall loses that component)."""
+    reset to the move actually made (so a sphere stopped by a wall loses that component).
+    A step is at most ``max_step`` radii long: a few fast spheres would otherwise force a
+    rebuild of the neighbour list every few sweeps."""
     n = pos.shape[0]
     keep = mix[0]
     steer = mix[1]
@@ -167,7 +192,17 @@ def _advance(pos, vel, push, dt, mix, radius, f_out, shape, half_x, half_y, heig
         v0 = keep * vel[i, 0] + steer * push[i, 0] + dt * push[i, 0]
         v1 = keep * vel[i, 1] + steer * push[i, 1] + dt * push[i, 1]
         v2 = keep * vel[i, 2] + steer * push[i, 2] + dt * push[i, 2]
-        x, y, z = _project(old0 + dt * v0, old1 + dt * v1, old2 + dt * v2, r, shape, half_x, half_y, height)
+        s0 = dt * v0
+        s1 = dt * v1
+        s2 = dt * v2
+        cap = max_step * radius[i]
+        step2 = s0 * s0 + s1 * s1 + s2 * s2
+        if step2 > cap * cap:
+            c = cap / np.sqrt(step2)
+            s0 *= c
+            s1 *= c
+            s2 *= c
+        x, y, z = _project(old0 + s0, old1 + s1, old2 + s2, r, shape, half_x, half_y, height)
         pos[i, 0] = x
         pos[i, 1] = y
         pos[i, 2] = z
@@ -193,7 +228,7 @@ FIRE_F_ALPHA = 0.99
 
 @njit
 def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, height,
-          f_out, f_floor, f_done, contraction, skin, max_iter, push_tol):
+          f_out, f_floor, f_done, contraction, skin, max_iter, push_tol, max_step):
     """Sweeps until the target radii fit with the outer factor down to ``f_done``
     (``STATUS_DONE``), a sphere drifted half the skin
     from ``pos_ref`` where the neighbour list was built (``STATUS_REBUILD``), ``max_iter``
@@ -251,7 +286,7 @@ def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, he
             dt = max(dt * FIRE_F_DEC, FIRE_DT_MIN)
             alpha = FIRE_ALPHA_START
             calm = 0
-        _advance(pos, vel, push, dt, mix, radius, f_out, shape, half_x, half_y, height, pos_ref, drift)
+        _advance(pos, vel, push, dt, mix, radius, f_out, max_step, shape, half_x, half_y, height, pos_ref, drift)
         f_out = f_floor + (f_out - f_floor) * (1.0 - contraction)
         if f_out - f_floor < 1e-9 * f_floor:
             f_out = f_floor
@@ -282,9 +317,27 @@ def wall_clearance_min(pos, radius, shape, half_x, half_y, height):
     return c
 
 
+@njit
+def _chord_inside(x, yc, c, shape, half_x, half_y):
+    """Length of the segment {x} x [yc - c, yc + c] inside the region's cross-section."""
+    if shape == SHAPE_CYLINDER:
+        q = half_x * half_x - x * x
+        if q <= 0.0:
+            return 0.0
+        ylim = np.sqrt(q)
+    else:
+        if abs(x) > half_x:
+            return 0.0
+        ylim = half_y
+    lo = max(yc - c, -ylim)
+    hi = min(yc + c, ylim)
+    return hi - lo if hi > lo else 0.0
+
+
 @pjit
-def _region_parts(pos, radius, shape, half_x, half_y, z0, z1, m, part):
+def _region_parts(pos, radius, shape, half_x, half_y, z0, z1, nodes, weights, part):
     n = pos.shape[0]
+    m = nodes.shape[0]
     for i in prange(n):
         x = pos[i, 0]
         y = pos[i, 1]
@@ -306,38 +359,41 @@ def _region_parts(pos, radius, shape, half_x, half_y, z0, z1, m, part):
         if gone:
             part[i] = 0.0
             continue
-        # Cut by the region's boundary: share of a midpoint grid over the bounding cube.
-        h = 2.0 * r / m
-        cs = 0
-        cr = 0
+        # Cut by the boundary: Gauss-Legendre in z over the sphere's slices inside [z0, z1],
+        # and in x over each slice's disc, with the exact chord length in y.
+        zlo = max(z - r, z0)
+        zhi = min(z + r, z1)
+        total = 0.0
         for a in range(m):
-            px = x - r + (a + 0.5) * h
+            zz = 0.5 * (zlo + zhi) + 0.5 * (zhi - zlo) * nodes[a]
+            q = r * r - (zz - z) * (zz - z)
+            if q <= 0.0:
+                continue
+            rs = np.sqrt(q)
+            xlo = x - rs
+            xhi = x + rs
+            xlo = max(xlo, -half_x)
+            xhi = min(xhi, half_x)
+            if xhi <= xlo:
+                continue
+            area = 0.0
             for b in range(m):
-                py = y - r + (b + 0.5) * h
-                for c in range(m):
-                    pz = z - r + (c + 0.5) * h
-                    ex = px - x
-                    ey = py - y
-                    ez = pz - z
-                    if ex * ex + ey * ey + ez * ez > r * r:
-                        continue
-                    cs += 1
-                    if pz < z0 or pz > z1:
-                        continue
-                    if shape == SHAPE_CYLINDER:
-                        if px * px + py * py > half_x * half_x:
-                            continue
-                    elif abs(px) > half_x or abs(py) > half_y:
-                        continue
-                    cr += 1
-        part[i] = vol * cr / cs if cs > 0 else 0.0
+                xx = 0.5 * (xlo + xhi) + 0.5 * (xhi - xlo) * nodes[b]
+                c2 = q - (xx - x) * (xx - x)
+                if c2 <= 0.0:
+                    continue
+                area += weights[b] * _chord_inside(xx, y, np.sqrt(c2), shape, half_x, half_y)
+            total += weights[a] * 0.5 * (xhi - xlo) * area
+        part[i] = min(vol, 0.5 * (zhi - zlo) * total)
 
 
 def region_volume(pos, radius, shape, half_x, half_y, z0, z1, m):
-    """Volume [m^3] of the union of the spheres inside the region (a cylinder of radius
-    ``half_x`` or a box ``|x| <= half_x, |y| <= half_y``, with z0 <= z <= z1), taking the spheres
-    as disjoint (overlaps are < 1e-3 radii).  Spheres cut by the boundary are sampled on an
-    ``m^3`` midpoint grid; the share inside the region multiplies the exact sphere volume."""
+    """Volume [m^3] of the spheres inside the region (a cylinder of radius ``half_x`` or a
+    box ``|x| <= half_x, |y| <= half_y``, with z0 <= z <= z1), taking the spheres as disjoint
+    (overlaps are < 1e-3 radii).  Spheres inside count exactly; a sphere cut by the boundary
+    is integrated with ``m``-point Gauss-Legendre rules in z and x and the exact chord in y."""
     part = np.empty(pos.shape[0])
-    _region_parts(pos, radius, shape, float(half_x), float(half_y), float(z0), float(z1), int(m), part)
+    nodes, weights = np.polynomial.legendre.leggauss(int(m))
+    _region_parts(np.ascontiguousarray(pos, dtype=np.float64), np.ascontiguousarray(radius, dtype=np.float64),
+                  shape, float(half_x), float(half_y), float(z0), float(z1), nodes, weights, part)
     return float(np.sum(part))

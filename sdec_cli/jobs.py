@@ -21,7 +21,7 @@ from sdec_cli.deck import Deck, load_deck, resolved_dict, section_dict
 from sdec_cli.errors import SdecError, UsageError
 from sdec_cli.programmes import check_available, validate_inputs
 
-PACKING_ALGORITHM = "fcc-forcebiased-1"  # part of the cache key: bump when packing.py changes
+PACKING_ALGORITHM = "fcc-forcebiased-fire-2"  # part of the cache key: bump when packing.py changes
 
 
 # --------------------------------------------------------------------------------------------

@@ -183,7 +183,7 @@ def _choose_cell(lo, hi, radius, factor, skin, n):
         return max((vol / max(n, 1)) ** (1.0 / 3.0), tiny)
     sample = reach if n <= 20000 else reach[:: max(1, n // 20000)]
     quantiles = np.quantile(sample, [0.5, 0.75, 0.9, 0.97])
-    candidates = sorted({float(q) for q in quantiles} | {rmax_reach})
+    candidates = sorted({float(q) for q in quantiles} | {rmax_reach, 0.5 * rmax_reach, rmax_reach / 3.0})
     max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
     best_h, best_cost = rmax_reach, np.inf
     for h in candidates:

@@ -33,9 +33,11 @@ FORMAT_VERSION = 1
 # --- growth schedule (see docs/packing.md for the measurements behind these numbers) -------
 INITIAL_NOMINAL = 0.85  # nominal solid fraction of the outer spheres at the first sweep
 F_FLOOR = 1.0 + 2e-3  # the outer factor contracts to this, just above the target radii
+F_DONE = np.inf  # the growth may end once the outer factor is below this (inf: at once)
 CONTRACTION = 0.002  # per sweep, the outer factor closes this share of its gap to F_FLOOR
 PERTURBATION = 0.5  # lattice sites moved by up to this share of the lattice spacing (per axis)
-SKIN = 0.3  # Verlet skin of the growth, in mean radii
+MAX_STEP = 0.05  # longest move of a sphere in one sweep, in its radii
+SKIN = 0.6  # Verlet skin of the growth, in mean radii
 CHUNK = 400  # sweeps between two progress checks
 JAM_PUSH = 1e-9  # jammed: the outer factor at its floor and the rms push below this [mean radii]
 MAX_SWEEPS = 40000
@@ -46,10 +48,11 @@ STALL_GAIN = 1e-4
 CONTACT_TOLERANCE = 1e-2  # a contact: D <= (1 + tol)(R_a + R_b)
 Q6_TOLERANCE = 0.2  # a bond for Q6: D <= (1 + tol)(R_a + R_b)
 HISTOGRAM_BINS = 20
-INTERIOR_GRID = 24  # points per axis of a sphere's bounding cube, for spheres cut by the region
+INTERIOR_GAUSS = 32  # Gauss-Legendre points per axis for a sphere cut by the interior region
 
 MAX_ELEMENTS = 20_000_000
 MAX_COMPACITY = 0.74
+MAX_REACHABLE = 0.70  # above this no size law here packs randomly (measured, docs/packing.md)
 
 SIZE_LAWS = ("uniform", "fuller")
 SHAPES = ("cylinder", "box")
@@ -330,7 +333,7 @@ def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     rmean = float(radius.mean())
     skin = SKIN * rmean
     f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
-    f_done = 1.0 + CONTACT_TOLERANCE
+    f_done = F_DONE
     vel = np.zeros_like(pos)
     fire = np.array([grow.FIRE_DT_START, grow.FIRE_ALPHA_START, 0.0])
     sweeps = 0
@@ -345,7 +348,7 @@ def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
             budget = min(CHUNK, MAX_SWEEPS - sweeps)
             status, done, f_out, f_in = grow.relax(
                 pos, vel, fire, radius, ref, start, idx, code, hx, hy, height,
-                f_out, F_FLOOR, f_done, CONTRACTION, skin, budget, JAM_PUSH * rmean)
+                f_out, F_FLOOR, f_done, CONTRACTION, skin, budget, JAM_PUSH * rmean, MAX_STEP)
             sweeps += int(done)
             if log is not None:
                 log(f"sweeps {sweeps}: status {status} f_in {f_in:.6f} f_out {f_out:.6f}")
@@ -369,6 +372,12 @@ def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
     code, hx, hy, height = _geometry(spec)
     _check_sizes(spec)
     seed = int(seed)
+    if float(spec.compacity) > MAX_REACHABLE:
+        raise PackingError(Problem(
+            "specimen.compacity",
+            f"{spec.compacity} is out of reach of a random packing (the geometric growth reaches "
+            f"about 0.61 for radii 1:2 in the 2000-element cylinder, 0.66 for the fuller law 1:5); "
+            f"expected at most {MAX_REACHABLE}"))
     law = spec.size_law
     rmin, rmax = float(spec.radius_min), float(spec.radius_max)
     compacity = float(spec.compacity)
@@ -393,6 +402,14 @@ def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
             f"(common factor {scale:.4g} on {rmin}..{rmax} m), larger than the container "
             f"({_dimension_text(spec)}); expected 2 x radius < {dmin} m"))
 
+    with grow.threads_for(n):
+        return _build(spec, seed, gamma, log, code, hx, hy, height, n, radius, scale, rng)
+
+
+def _build(spec, seed, gamma, log, code, hx, hy, height, n, radius, scale, rng):
+    law = spec.size_law
+    rmin, rmax = float(spec.radius_min), float(spec.radius_max)
+    compacity = float(spec.compacity)
     # Identical spheres on an FCC lattice, then disorder: radii shuffled onto the sites,
     # positions perturbed, then the geometric growth.
     a, sites = _fcc_lattice(code, hx, hy, height, n)
@@ -403,6 +420,10 @@ def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
         sites = sites[keep]
     pos = sites + rng.uniform(-PERTURBATION * a, PERTURBATION * a, size=sites.shape)
     _clamp_inside(pos, radius, code, hx, hy, height)
+    # Space-filling order before the growth: neighbours close in memory (3x faster lists).
+    order = morton_order(pos)
+    pos = np.ascontiguousarray(pos[order])
+    radius = np.ascontiguousarray(radius[order])
 
     ok, sweeps, f_in = _grow(pos, radius, code, hx, hy, height, compacity, log)
     if not ok:
@@ -535,6 +556,11 @@ def _interior_box(code, hx, hy, height, layer):
 
 def packing_quality(pos, radius, group, spec, gamma: float) -> dict:
     """Quality of a packing: flat dict of python floats/ints (definitions in docs/packing.md)."""
+    with grow.threads_for(len(radius)):
+        return _quality(pos, radius, group, spec, gamma)
+
+
+def _quality(pos, radius, group, spec, gamma: float) -> dict:
     code, hx, hy, height = _geometry(spec)
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     radius = np.ascontiguousarray(radius, dtype=np.float64)
@@ -558,7 +584,7 @@ def packing_quality(pos, radius, group, spec, gamma: float) -> dict:
         q["compacity_interior"] = float("nan")
     else:
         ix, iy, z0, z1 = region
-        inside = grow.region_volume(ps, rs, code, ix, iy, z0, z1, INTERIOR_GRID)
+        inside = grow.region_volume(ps, rs, code, ix, iy, z0, z1, INTERIOR_GAUSS)
         rvol = (math.pi * ix * ix if code == grow.SHAPE_CYLINDER else 4.0 * ix * iy) * (z1 - z0)
         q["compacity_interior"] = float(inside / rvol)
 

@@ -83,14 +83,14 @@ class Adjacency:
 
     ptr: np.ndarray      # (n + 1,) int64
     pair: np.ndarray     # (2 m,) int32, pair index
-    sign: np.ndarray     # (2 m,) float64, +1 when the element is b (receives +F), -1 when a
+    sign: np.ndarray     # (2 m,) int8, +1 when the element is b (receives +F), -1 when a
 
     @staticmethod
     def build(i: np.ndarray, j: np.ndarray, n: int) -> "Adjacency":
         m = len(i)
         owner = np.concatenate([i, j]).astype(np.int64)
         pair = np.concatenate([np.arange(m), np.arange(m)]).astype(np.int32)
-        sign = np.concatenate([-np.ones(m), np.ones(m)])
+        sign = np.concatenate([-np.ones(m, np.int8), np.ones(m, np.int8)])
         order = np.argsort(owner, kind="stable")
         counts = np.bincount(owner, minlength=n)
         ptr = np.zeros(n + 1, np.int64)
