@@ -216,7 +216,9 @@ class Uniaxial:
         if len(half) and strain[ipk] > 0:
             ratio = float((strain[half[0]] - strain[ipk]) / strain[ipk])
             out["post_peak_strain_to_half_peak_over_peak_strain"] = ratio
-            out["post_peak"] = "snap-back (sudden drop)" if ratio < 0.1 else "softening"
+            # a resolved softening branch runs on well past the peak strain; a drop to half the
+            # peak within a quarter of it is the dynamic snap-back of a rigid-platen test
+            out["post_peak"] = "snap-back (sudden drop)" if ratio < 0.25 else "softening"
         else:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
