@@ -142,3 +142,27 @@ def test_deck_timestep_above_critical_is_refused():
     with pytest.raises(DeckError, match="run.timestep"):
         build(deck, SimpleNamespace(pos=np.array([[0, 0, 0], [0, 0, 2 * r]], float),
                                     radius=np.array([r, r]), group=np.zeros(2, np.int8)), 1e-8)
+
+
+def test_verlet_list_catches_every_contact_as_elements_move():
+    """Unlinked elements flying through each other: after many steps and rebuilds, every
+    touching pair is in the contact list (compared with an O(n^2) search)."""
+    rng = np.random.default_rng(11)
+    n = 150
+    r = rng.uniform(0.2e-3, 1.0e-3, n)  # size ratio 5, as the Hopkinson deck
+    pos = rng.uniform(0, 0.012, (n, 3))
+    sim = make_sim(pos, r, np.zeros(n), material={"interaction_range": 1.0})
+    lk = sim.state.links
+    sim.state.elements.vel[:] = rng.standard_normal((n, 3)) * 2.0
+    linked = set(zip(lk.i.tolist(), lk.j.tolist()))
+    for _ in range(20):
+        sim.advance(50)
+        p = sim.state.elements.pos
+        rad = sim.state.elements.radius
+        d = np.linalg.norm(p[:, None] - p[None], axis=2)
+        ii, jj = np.nonzero(np.triu(d < rad[:, None] + rad[None], 1))
+        touching = {(a, b) for a, b in zip(ii.tolist(), jj.tolist())} - linked
+        c = sim.state.contacts
+        listed = set(zip(c.i.tolist(), c.j.tolist()))
+        assert touching <= listed
+    assert sim.rebuilds > 3  # the list really was rebuilt as elements moved

@@ -1,0 +1,73 @@
+"""Scale: build and step a large specimen; step rate and memory per element.
+
+    python benchmarks/bench_scale.py [--elements 200000] [--steps 100] [--threads 1,2]
+
+Reports the packing and build times, link-updates per second of the whole step, and memory:
+the bytes of the state arrays per element (elements, links with all history variables,
+adjacency, contacts) and the peak resident memory of the process (build temporaries included).
+"""
+
+import argparse
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from _common import ROOT, peak_memory_mib, record  # noqa: E402
+
+
+def state_bytes(sim) -> int:
+    st = sim.state
+    total = 0
+    for obj in (st.elements, st.links, st.contacts, sim.link_adj, sim.contact_adj):
+        total += sum(v.nbytes for v in vars(obj).values() if isinstance(v, np.ndarray))
+    return total
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--elements", type=int, default=200_000)
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--threads", default="1,2")
+    args = ap.parse_args()
+    from sdec_cli import integrate
+    from sdec_cli.deck import load_deck
+    from sdec_cli.jobs import get_packing
+    from sdec_cli.packing import specimen_volume
+    from sdec_cli.simulation import build
+
+    n = args.elements
+    # a cylinder of aspect 2 holding n elements of the compression deck's sizes
+    scale = (n / 2000) ** (1 / 3)
+    deck = load_deck(ROOT / "decks" / "compression.toml",
+                     [f"specimen.elements={n}", f"specimen.diameter={0.016 * scale}",
+                      f"specimen.height={0.032 * scale}", "run.threads=1"])
+    t0 = time.perf_counter()
+    packing, origin = get_packing(deck)
+    t_pack = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim = build(deck, packing, specimen_volume(deck.specimen))
+    t_build = time.perf_counter() - t0
+    sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
+    rows = []
+    for k in (int(t) for t in args.threads.split(",")):
+        numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))
+        sim.advance(5)
+        t0 = time.perf_counter()
+        sim.advance(args.steps)
+        wall = time.perf_counter() - t0
+        per = wall / args.steps
+        rows.append([n, k, sim.state.links.m, f"{origin} {t_pack:.0f} s", t_build, per * 1e3,
+                     sim.state.links.m / per / 1e6, state_bytes(sim) / sim.state.elements.n,
+                     peak_memory_mib()])
+    record("Scale (bench_scale.py)",
+           ["elements", "threads", "links", "packing", "build s", "ms/step",
+            "M link-upd/s", "state bytes/element", "peak RSS MiB"], rows)
+
+
+if __name__ == "__main__":
+    main()
