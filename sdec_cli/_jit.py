@@ -14,11 +14,12 @@ prange = numba.prange
 # each array's whole descriptor and costs more than the physics it computes
 njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
-# below this many links a parallel region costs more to start than it saves: run.threads = 0
-# then means one thread (2000 elements, 11 557 links: 25 M link-updates/s on one thread, 37-41 M
-# on two, benchmarks/bench_step.py).  numba's OpenMP threads spin while they wait, so on a machine
-# already busy with other work (Dask workers, parallel make) set run.threads = 1.
-AUTO_PARALLEL_LINKS = 5_000
+# run.threads = 0 uses one thread below this many links and all cores above.  Two threads are
+# faster on a quiet machine (2000 elements, 11 800 links: 37-41 M link-updates/s against 25 M on
+# one), but numba's OpenMP threads spin while they wait: on a machine busy with other runs
+# (make -j, Dask workers, a second user) the same run fell to 0.6 M/s.  So parallel stepping is
+# opt-in (run.threads = 2) below this size, where a run takes minutes anyway.
+AUTO_PARALLEL_LINKS = 200_000
 
 
 def use_threads(requested: int, links: int) -> int:

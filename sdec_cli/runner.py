@@ -219,14 +219,16 @@ def simulate(deck: Deck, quiet: bool = True) -> dict:
     with the history rows under ``"history"`` (for calibration and scripts)."""
     log = RunLog(None, quiet)
     built = build(deck, log)
+    counters = {"history_rows": 0, "wall": 0.0}
     rows, wall, reason = step_loop(deck, built["sim"], built["programme"], None, log,
-                                   {"history_rows": 0, "wall": 0.0}, False)
-    summary = _summary(deck, built, rows, wall, reason)
+                                   counters, False)
+    summary = _summary(deck, built, rows, wall, reason, counters)
     summary["history"] = rows
     return summary
 
 
-def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str) -> dict:
+def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
+             counters: dict) -> dict:
     sim, programme = built["sim"], built["programme"]
     links = sim.report.links
     summary = dict(provenance(deck),
@@ -234,7 +236,8 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str) -> d
                    run={"steps": sim.step, "time_s": sim.time, "stepping_wall_time_s": wall,
                         "build_wall_time_s": built["build_time"], "stop_reason": reason,
                         "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
-                        "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0},
+                        "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0,
+                        "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},
                    **built["info"])
     summary["result"]["stop_reason"] = reason
     return summary
@@ -262,7 +265,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                                     "with --force")) from None
         log(f"resumed from step {sim.step} (time {sim.time:.6g} s)")
     rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
-    summary = _summary(deck, built, rows, wall, reason)
+    summary = _summary(deck, built, rows, wall, reason, counters)
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
     log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
@@ -369,6 +372,7 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
     reason = ""
     wall = counters["wall"]
     last_ckpt = time.monotonic()
+    loop_start, wall_start = time.perf_counter(), wall
     with hist, _Signals() as signals:
         if not resume:
             row = programme.observe()
@@ -420,4 +424,7 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
             checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall,
                        finished=reason)
     log.clear_bar()
+    loop = time.perf_counter() - loop_start
+    # what the loop spends outside the step kernel: records, snapshots, checkpoints
+    counters["outside_kernel_fraction"] = 1.0 - (wall - wall_start) / loop if loop > 0 else 0.0
     return rows, wall, reason
