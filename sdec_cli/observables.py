@@ -102,6 +102,26 @@ def kinetic_energy(state: State, dt: float) -> float:
     return float(0.5 * np.sum(e.mass[spec] * np.einsum("ij,ij->i", v, v_next)))
 
 
+def balance_row(sim) -> dict:
+    """The energy and link-count columns every programme's history shares (J, counts)."""
+    from sdec_cli.integrate import EXT_WORK, TOUCHING
+
+    st = sim.state
+    en = energies(st, sim.law_vec)
+    kin = kinetic_energy(st, sim.dt)
+    damp = float(st.elements.damp_work.sum())
+    work = float(sim.acc[EXT_WORK])
+    accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
+                 + en["compaction"])
+    counts = link_counts(st)
+    return dict(kinetic_J=kin, elastic_J=en["elastic"], external_work_J=work, damping_J=damp,
+                slip_J=en["slip"], softening_J=en["softening"], rupture_J=en["rupture"],
+                compaction_J=en["compaction"],
+                energy_error=(work - accounted) / max(abs(work), 1e-300),
+                links_intact=counts["intact"], links_softening=counts["softening"],
+                links_broken=counts["broken"], contacts_touching=int(sim.acc[TOUCHING]))
+
+
 def link_counts(state: State) -> dict:
     st = state.links.state
     return dict(intact=int(np.sum(st == 0)), softening=int(np.sum(st == SOFTENING)),

@@ -65,13 +65,7 @@ def plot_run(run_dir: Path) -> list[str]:
         ax.set_xlabel("strain (loading direction > 0) [1e-3]")
         ax.set_ylabel("axial stress (loading direction > 0) [MPa]")
         ax.set_title(f"{title}: stress-strain")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        path = run_dir / "stress_strain.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(_finish(fig, ax, run_dir / "stress_strain.png"))
 
         fig, ax = plt.subplots(figsize=(6, 4.5))
         total = [a + b + c for a, b, c in zip(h["links_intact"], h["links_softening"],
@@ -84,13 +78,7 @@ def plot_run(run_dir: Path) -> list[str]:
         ax.set_xlabel("axial strain (loading direction > 0) [1e-3]")
         ax.set_ylabel("fraction of links")
         ax.set_title(f"{title}: damage")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        path = run_dir / "damage.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(_finish(fig, ax, run_dir / "damage.png"))
 
     if "force_input_N" in h:
         written += _hopkinson_figures(plt, h, run_dir, summary)
@@ -107,14 +95,15 @@ def plot_run(run_dir: Path) -> list[str]:
         ax.set_xlabel("time [ms]")
         ax.set_ylabel("energy [J]")
         ax.set_title(f"{title}: energy balance")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        path = run_dir / "energy.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(_finish(fig, ax, run_dir / "energy.png", legend_size=8))
     return written
+
+
+def _finish(fig, ax, path: Path, legend_size=None) -> str:
+    """Grid, legend, save: the common tail of the single-axis figures."""
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size)
+    return _save(fig, path)
 
 
 def _save(fig, path: Path) -> str:

@@ -39,7 +39,7 @@ import numpy as np
 
 from sdec_cli import integrate
 from sdec_cli.errors import DeckError, Problem
-from sdec_cli.observables import energies, kinetic_energy, link_counts
+from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
 
 VELOCITY_COLUMNS = ("time_s", "v_input_m_per_s", "v_output_m_per_s")
@@ -231,27 +231,15 @@ class Hopkinson:
         f_out = float(sim.acc[integrate.F_TOP])
         v_in = float(sim.acc[integrate.V_BOTTOM])
         v_out = float(sim.acc[integrate.V_TOP])
-        en = energies(st, sim.law_vec)
-        kin = kinetic_energy(st, sim.dt)
-        damp = float(e.damp_work.sum())
-        work = float(sim.acc[integrate.EXT_WORK])
-        accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
-                     + en["compaction"])
-        counts = link_counts(st)
         row = dict(
             time_s=st.clock.time, step=st.clock.step, v_input_m_per_s=v_in,
             v_output_m_per_s=v_out, force_input_N=f_in, force_output_N=f_out,
             strain_rate_per_s=(v_out - v_in) / self.height,
             stress_Pa=(f_in + f_out) / (2.0 * self.section),
-            strain=(top_dz - bot_dz) / self.height,
-            kinetic_J=kin, elastic_J=en["elastic"], external_work_J=work, damping_J=damp,
-            slip_J=en["slip"], softening_J=en["softening"], rupture_J=en["rupture"],
-            compaction_J=en["compaction"],
-            energy_error=(work - accounted) / max(abs(work), 1e-300),
-            links_intact=counts["intact"], links_softening=counts["softening"],
-            links_broken=counts["broken"], broken_fraction=counts["broken"] / self.breakable,
-            contacts_touching=int(sim.acc[integrate.TOUCHING]),
-            face_force_ratio=f_out / f_in if f_in != 0.0 else 0.0)
+            strain=(top_dz - bot_dz) / self.height)
+        row.update(balance_row(sim))
+        row["broken_fraction"] = row["links_broken"] / self.breakable
+        row["face_force_ratio"] = f_out / f_in if f_in != 0.0 else 0.0
         if self.bars:
             f_i = self.incident_force(st.clock.time)
             es = self.bar["rigidity"]

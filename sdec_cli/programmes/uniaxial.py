@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from sdec_cli import integrate
-from sdec_cli.observables import energies, kinetic_energy, link_counts
+from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
 from sdec_cli.state import SPECIMEN, TOP
 
@@ -100,24 +100,12 @@ class Uniaxial:
         ft = float(sim.acc[integrate.F_TOP])
         stress = (fb - ft) / (2.0 * self.section)
         imbalance = abs(fb + ft) / max(abs(fb), abs(ft), 1e-300)
-        en = energies(st, sim.law_vec)
-        kin = kinetic_energy(st, sim.dt)
-        damp = float(e.damp_work.sum())
-        work = float(sim.acc[integrate.EXT_WORK])
-        accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
-                     + en["compaction"])
-        counts = link_counts(st)
-        return dict(
-            time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
-            radial_strain=radial, axial_stress_Pa=stress, force_bottom_N=fb, force_top_N=ft,
-            force_imbalance=imbalance, kinetic_J=kin, elastic_J=en["elastic"],
-            external_work_J=work, damping_J=damp, slip_J=en["slip"],
-            softening_J=en["softening"], rupture_J=en["rupture"],
-            compaction_J=en["compaction"],
-            energy_error=(work - accounted) / max(abs(work), 1e-300),
-            kinetic_to_elastic=kin / max(en["elastic"], 1e-300),
-            links_intact=counts["intact"], links_softening=counts["softening"],
-            links_broken=counts["broken"], contacts_touching=int(sim.acc[integrate.TOUCHING]))
+        row = dict(time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
+                   radial_strain=radial, axial_stress_Pa=stress, force_bottom_N=fb,
+                   force_top_N=ft, force_imbalance=imbalance)
+        row.update(balance_row(sim))
+        row["kinetic_to_elastic"] = row["kinetic_J"] / max(row["elastic_J"], 1e-300)
+        return row
 
     def update(self, row: dict) -> str:
         """Track the peak and decide whether to stop; returns a stop reason or ''."""
