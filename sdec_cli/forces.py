@@ -30,9 +30,12 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     de = d_eq[l]
     ar = area[l]
     kn = kappa * ar / de
-    rsum = radius[a] + radius[b]
-    d0 = de if de < rsum else rsum
     was = state[l]
+    d0 = de  # the contact's zero-force distance matters only once broken: load radii then
+    if was == BROKEN:
+        rsum = radius[a] + radius[b]
+        if rsum < de:
+            d0 = rsum
     f_n, nx, ny, nz, f0, f1, f2, st, dmin, s, slip, rel = link_update(
         pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
         vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, de, kn, xi,
