@@ -44,6 +44,10 @@ def provenance(deck: Deck) -> dict:
             "python_version": sys.version.split()[0]}
 
 
+def _prov_text(deck: Deck) -> str:
+    return "written by sdec: " + ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
+
+
 class RunLog:
     """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty."""
 
@@ -176,9 +180,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
                 raise SdecError(f"cannot create the run folder {out}: "
                                 f"{exc.strerror or exc}") from None
         log.attach(out / "run.log")
-        prov = ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
         write_text_atomic(out / "deck.resolved.toml",
-                          f"# resolved by sdec from {deck_path}: {prov}\n"
+                          f"# {_prov_text(deck)}, from {deck_path}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
                           "run\n" + tomli_w.dumps(resolved))
         run_in_folder(deck, out, log, built, resume)
@@ -357,16 +360,17 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
     if out is None:
         snaps, hist, rows = [], _NoHistory(), []
     elif resume:
-        snaps = [SnapshotWriter.resume(out, sim.step)]
+        snaps = [SnapshotWriter.resume(out, sim.step, provenance=_prov_text(deck))]
         if o.axial_cut > 0:
-            snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut"))
+            snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut",
+                                               provenance=_prov_text(deck)))
         hist = HistoryWriter(out / "history.csv", cols, resume_rows=counters["history_rows"])
         old = read_history(out / "history.csv")
         rows = [{c: old[c][k] for c in cols} for k in range(counters["history_rows"])]
     else:
-        snaps = [SnapshotWriter(out)]
+        snaps = [SnapshotWriter(out, provenance=_prov_text(deck))]
         if o.axial_cut > 0:
-            snaps.append(SnapshotWriter(out, prefix="cut"))
+            snaps.append(SnapshotWriter(out, prefix="cut", provenance=_prov_text(deck)))
         hist = HistoryWriter(out / "history.csv", cols)
         rows = []
     reason = ""

@@ -348,7 +348,9 @@ class SnapshotWriter:
         compression: str | None = "zlib",
         pvd_name: str | None = None,
         resume_step: int | None = None,
+        provenance: str = "",
     ) -> None:
+        self.provenance = provenance  # a comment line in the .pvd (versions, seed)
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", prefix):
             raise ValueError(f"invalid snapshot prefix {prefix!r}")
         if compression not in (None, "zlib"):
@@ -481,7 +483,9 @@ class SnapshotWriter:
         for _, t, rel in self._entries:
             ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=rel)
         ET.indent(root, space="  ")
-        text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+        note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
+        text = ('<?xml version="1.0"?>\n' + note + ET.tostring(root, encoding="unicode")
+                + "\n")
         write_text_atomic(self.pvd_path, text)
 
     def _step_of(self, filename: str) -> int | None:
