@@ -104,12 +104,37 @@ def pack(deck, outdir, overrides, force):
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on the terminal.")
-def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet):
-    """Identify the local parameters of DECK over many packings (energy criterion, eqs. 20-21)."""
+@click.option("--elastic-only", is_flag=True,
+              help="Only the elastic phase: E, nu and the energy factor per sample.")
+@click.option("--target-young-modulus", type=float, default=None, metavar="PA",
+              help="Target E (default: the deck's material.young_modulus).")
+@click.option("--target-poisson-ratio", type=float, default=None,
+              help="Target nu (default: the deck's material.poisson_ratio).")
+@click.option("--target-compressive-strength", type=float, default=50e6, show_default=True,
+              metavar="PA")
+@click.option("--target-tensile-strength", type=float, default=5e6, show_default=True,
+              metavar="PA")
+@click.option("--target-fracture-energy", type=float, default=60.0, show_default=True,
+              metavar="J/M2")
+@click.option("--iterations", type=click.IntRange(1), default=4, show_default=True,
+              help="Secant steps per parameter and pass.")
+@click.option("--passes", type=click.IntRange(1), default=3, show_default=True,
+              help="Passes over the identification sequence.")
+def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet, elastic_only,
+              target_young_modulus, target_poisson_ratio, target_compressive_strength,
+              target_tensile_strength, target_fracture_energy, iterations, passes):
+    """Identify the local parameters of DECK over many packings (energy criterion, eqs. 20-21,
+    then T, c and beta for the strengths and the fracture energy)."""
     from sdec_cli import calibrate as cal
 
+    targets = dict(young_modulus=target_young_modulus, poisson_ratio=target_poisson_ratio,
+                   compressive_strength=target_compressive_strength,
+                   tensile_strength=target_tensile_strength,
+                   fracture_energy=target_fracture_energy)
     cal.calibrate_job(deck, samples=samples, workers=workers, scheduler=scheduler,
-                      outdir=outdir, overrides=list(overrides), force=force, quiet=quiet)
+                      outdir=outdir, overrides=list(overrides), force=force, quiet=quiet,
+                      targets=targets, iterations=iterations, passes=passes,
+                      elastic_only=elastic_only)
 
 
 @cli.command()
