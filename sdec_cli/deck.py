@@ -317,6 +317,11 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
     if deck.run.mass_scaling != 1.0 and deck.loading.programme == "hopkinson":
         out.append(Problem("run.mass_scaling", "must be 1 for hopkinson: the dynamic test "
                            "needs the true inertia", file))
+    m = deck.material
+    if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
+        out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
+                           f"0.25, got {m.poisson_ratio:g}; use stiffness_law = \"paper\" or "
+                           "set material.stiffness_ratio", file))
     if s.radius_min > s.radius_max:
         out.append(Problem("specimen.radius_min", f"must be <= specimen.radius_max "
                            f"({s.radius_max:g} m), got {s.radius_min:g}", file))

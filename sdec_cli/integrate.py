@@ -265,8 +265,9 @@ def _gershgorin(li, lj, kn, ks, mass, free):
     for l in range(li.shape[0]):
         a = li[l]
         b = lj[l]
-        # |entries| of a link block kn n n^T + ks (I - n n^T) summed over a row: <= kn + 2 ks
-        w = kn[l] + 2.0 * ks[l]
+        # a row of the link block ks I + (kn - ks) n n^T sums in absolute value to at most
+        # ks + |kn - ks| max_row sum_c |n_r n_c| = ks + (1 + sqrt 3)/2 |kn - ks|
+        w = ks[l] + 1.3660254037844386 * abs(kn[l] - ks[l])
         if free[a]:
             row[a] += w / mass[a]
             if free[b]:

@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict, section_dict
-from sdec_cli.errors import SdecError, UsageError
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.programmes import check_available, validate_inputs
 
 PACKING_ALGORITHM = "fcc-forcebiased-fire-2"  # part of the cache key: bump when packing.py changes
@@ -36,8 +35,10 @@ def cache_dir() -> Path:
 def packing_key(deck: Deck) -> str:
     spec = section_dict(deck, "specimen")
     spec.pop("packing_file", None)
-    blob = json.dumps({"specimen": spec, "seed": deck.run.seed, "algorithm": PACKING_ALGORITHM},
-                      sort_keys=True)
+    # gamma only enters the packing's quality report (coordination at gamma), but that report
+    # is stored with the packing, so it is part of the key too
+    blob = json.dumps({"specimen": spec, "seed": deck.run.seed, "algorithm": PACKING_ALGORITHM,
+                       "gamma": deck.material.interaction_range}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
@@ -48,7 +49,9 @@ def get_packing(deck: Deck, log=None):
 
     gamma = deck.material.interaction_range
     if deck.specimen.packing_file:
-        return pk.read_packing_h5(deck.specimen.packing_file), "file"
+        packing = pk.read_packing_h5(deck.specimen.packing_file)
+        _check_packing_geometry(deck, packing)
+        return packing, "file"
     path = cache_dir() / f"{packing_key(deck)}.h5"
     if path.is_file():
         try:
@@ -66,6 +69,24 @@ def get_packing(deck: Deck, log=None):
     except OSError:
         pass  # a read-only cache is not an error
     return packing, "built"
+
+
+def _check_packing_geometry(deck: Deck, packing) -> None:
+    """A packing file must be of the deck's specimen: its masses, stresses and strains use the
+    deck's volume, section and height."""
+    want = section_dict(deck, "specimen")
+    got = packing.specimen or {}
+    bad = []
+    for k in ("shape", "diameter", "width", "depth", "height"):
+        a, b = want.get(k), got.get(k)
+        if isinstance(a, float) and isinstance(b, (int, float)):
+            if abs(a - b) > 1e-9 * max(abs(a), 1e-30):
+                bad.append(f"{k} {b:g} (deck {a:g})")
+        elif (a or None) != (b or None):
+            bad.append(f"{k} {b!r} (deck {a!r})")
+    if bad:
+        raise DeckError(Problem("specimen.packing_file", "the packing was made for another "
+                                "specimen: " + ", ".join(bad) + "; expected the deck's geometry"))
 
 
 def _interior_mask(deck: Deck, packing) -> np.ndarray:

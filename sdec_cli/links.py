@@ -127,6 +127,10 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None)
         kappa = material.young_modulus / axial_moduli(voigt(xi, 1.0)[0])[0]
     else:
         xi, kappa = _affine_inversion(voigt, material)
+    if not (math.isfinite(xi) and math.isfinite(kappa) and kappa > 0):
+        raise DeckError(Problem("material.stiffness_law", f"the {material.stiffness_law} law "
+                                "cannot be inverted on this link set (too few links to carry a "
+                                "3-D stress); use stiffness_law = \"paper\""))
     c, kn = voigt(xi, kappa)
     e_v, nu_v = axial_moduli(c)
     e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * d_eq ** 2)) / volume, xi)

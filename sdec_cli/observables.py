@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit
-from sdec_cli.forces import contact_stiffness
+from sdec_cli.forces import ALPHA, BETA, KAPPA, TENSILE, XI, contact_stiffness
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
 from sdec_cli.state import SPECIMEN, State
 
@@ -23,11 +23,11 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
                    slip_work, breakable, ci, cj, cfs, cslip, law):
-    kappa = law[0]
-    xi = law[1]
-    t_str = law[2]
-    beta = law[6]
-    alpha = law[7]
+    kappa = law[KAPPA]
+    xi = law[XI]
+    t_str = law[TENSILE]
+    beta = law[BETA]
+    alpha = law[ALPHA]
     stored = 0.0
     soft_diss = 0.0
     comp_diss = 0.0

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import xml.etree.ElementTree as ET
 import shutil
 import signal
 import sys
@@ -168,6 +169,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         f"{numba.__version__})")
     # everything that can reject the input happens before anything is written
     built = build(deck, log)
+    if resume:
+        restore(deck, out, built, log)
     try:
         if not resume:
             try:
@@ -246,27 +249,37 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
     return summary
 
 
-def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False) -> dict:
-    """Restore if resuming, run the programme, write the summary; returns it."""
-    from sdec_cli.writers import read_state_h5, write_toml_atomic
+def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
+    """Load the checkpoint of ``out`` into the built simulation (raises before any write)."""
+    from sdec_cli.writers import read_state_h5
 
     sim, programme = built["sim"], built["programme"]
-    counters = {"history_rows": 0, "wall": 0.0}
-    if resume:
-        arrays, attrs = read_state_h5(out / "state.h5")
-        if attrs.get("finished"):
-            raise UsageError(f"--resume: the run in {out} has finished ({attrs['finished']}); "
-                             "raise run.max_steps or start again with --force")
-        try:
-            sim.restore(arrays, attrs)
-            if hasattr(programme, "set_state"):
-                programme.set_state(json.loads(attrs["programme_state"]))
-            counters = {"history_rows": int(attrs["history_rows"]),
-                        "wall": float(attrs["stepping_wall_time_s"])}
-        except (KeyError, ValueError) as exc:
-            raise DeckError(Problem("state.h5", f"incomplete checkpoint ({exc}); start again "
-                                    "with --force")) from None
-        log(f"resumed from step {sim.step} (time {sim.time:.6g} s)")
+    arrays, attrs = read_state_h5(out / "state.h5")
+    finished = str(attrs.get("finished", ""))
+    if finished:
+        by_limit = finished.startswith("step limit")
+        if not (by_limit and deck.run.max_steps > int(attrs["step"])):
+            hint = ("raise run.max_steps above the steps made" if by_limit else
+                    "it stopped by its own criterion; start again with --force")
+            raise UsageError(f"--resume: the run in {out} has finished ({finished}); {hint}")
+    try:
+        sim.restore(arrays, attrs)
+        if hasattr(programme, "set_state"):
+            programme.set_state(json.loads(attrs["programme_state"]))
+        built["counters"] = {"history_rows": int(attrs["history_rows"]),
+                             "wall": float(attrs["stepping_wall_time_s"])}
+    except (KeyError, ValueError) as exc:
+        raise DeckError(Problem("state.h5", f"incomplete checkpoint ({exc}); start again "
+                                "with --force")) from None
+    log(f"resuming from step {sim.step} (time {sim.time:.6g} s)")
+
+
+def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False) -> dict:
+    """Restore if resuming, run the programme, write the summary; returns it."""
+    from sdec_cli.writers import write_toml_atomic
+
+    sim, programme = built["sim"], built["programme"]
+    counters = built.get("counters", {"history_rows": 0, "wall": 0.0})
     rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
     summary = _summary(deck, built, rows, wall, reason, counters)
     write_toml_atomic(out / "summary.toml", summary)
@@ -360,13 +373,18 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
     if out is None:
         snaps, hist, rows = [], _NoHistory(), []
     elif resume:
-        snaps = [SnapshotWriter.resume(out, sim.step, provenance=_prov_text(deck))]
-        if o.axial_cut > 0:
-            snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut",
-                                               provenance=_prov_text(deck)))
-        hist = HistoryWriter(out / "history.csv", cols, resume_rows=counters["history_rows"])
-        old = read_history(out / "history.csv")
-        rows = [{c: old[c][k] for c in cols} for k in range(counters["history_rows"])]
+        try:
+            snaps = [SnapshotWriter.resume(out, sim.step, provenance=_prov_text(deck))]
+            if o.axial_cut > 0:
+                snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut",
+                                                   provenance=_prov_text(deck)))
+            hist = HistoryWriter(out / "history.csv", cols,
+                                 resume_rows=counters["history_rows"])
+            old = read_history(out / "history.csv")
+            rows = [{c: old[c][k] for c in cols} for k in range(counters["history_rows"])]
+        except (ValueError, KeyError, IndexError, ET.ParseError) as exc:
+            raise SdecError(f"--resume: the outputs in {out} are damaged ({exc}); start "
+                            "again with --force") from None
     else:
         snaps = [SnapshotWriter(out, provenance=_prov_text(deck))]
         if o.axial_cut > 0:

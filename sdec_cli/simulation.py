@@ -109,6 +109,8 @@ class Simulation:
             i, j, keys = i[~linked], j[~linked], keys[~linked]
         k = len(i)
         fs = np.zeros((k, 3))
+        fvec = np.zeros((k, 3))
+        fn = np.zeros(k)
         slip = np.zeros(k)
         retired = old.retired_slip + float(old.slip_work.sum())
         if old.k:
@@ -117,10 +119,12 @@ class Simulation:
             pc = np.minimum(p, len(old_keys) - 1)
             hit = (p < len(old_keys)) & (old_keys[pc] == keys)
             fs[hit] = old.fs[pc[hit]]
+            fvec[hit] = old.fvec[pc[hit]]
+            fn[hit] = old.fn[pc[hit]]
             slip[hit] = old.slip_work[pc[hit]]
             retired -= float(slip.sum())
-        st.contacts = Contacts(i.astype(np.int32), j.astype(np.int32), fs, np.zeros(k), slip,
-                               np.zeros((k, 3)), e.pos.copy(), retired)
+        st.contacts = Contacts(i.astype(np.int32), j.astype(np.int32), fs, fn, slip, fvec,
+                               e.pos.copy(), retired)
         self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, n)
         self.rebuilds += 1
 
@@ -151,14 +155,20 @@ class Simulation:
         if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
             raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
                                     f"deck's {self.dt}: not the same run"))
+        fixed = {"elements/radius", "elements/group", "elements/pos0", "links/i", "links/j",
+                 "links/d_eq", "links/area", "links/breakable"}
         for prefix, obj in (("elements", st.elements), ("links", st.links)):
             for name, value in vars(obj).items():
                 if not isinstance(value, np.ndarray):
                     continue
-                saved = arrays.get(f"{prefix}/{name}")
+                key = f"{prefix}/{name}"
+                saved = arrays.get(key)
                 if saved is None or saved.shape != value.shape:
-                    raise DeckError(Problem("state.h5", f"{prefix}/{name} is missing or has "
-                                            "another shape: the checkpoint is not of this deck"))
+                    raise DeckError(Problem("state.h5", f"{key} is missing or has another "
+                                            "shape: the checkpoint is not of this deck"))
+                if key in fixed and not np.array_equal(saved, value):
+                    raise DeckError(Problem("state.h5", f"{key} differs from the specimen this "
+                                            "deck builds (a packing or input file changed?)"))
                 value[...] = saved
         c = {name: arrays[f"contacts/{name}"] for name in
              ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos")}
@@ -174,7 +184,7 @@ class Simulation:
         self.rebuilds = int(attrs["rebuilds"])
 
 
-def element_masses(radius, group, density: float, phi_g: float) -> np.ndarray:
+def element_masses(radius, density: float, phi_g: float) -> np.ndarray:
     """m = rho_p 4/3 pi R^3 with rho_p = rho / phi_g: the specimen weighs rho V exactly."""
     return (density / phi_g) * 4.0 / 3.0 * np.pi * radius ** 3
 
@@ -193,7 +203,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         raise DeckError(Problem("specimen.packing_file", "elements must be ordered specimen, "
                                 "bottom platen, top platen"))
     phi_g = float(np.sum(4.0 / 3.0 * np.pi * radius[spec] ** 3) / specimen_volume)
-    mass = element_masses(radius, group, deck.material.density, phi_g) * deck.run.mass_scaling
+    mass = element_masses(radius, deck.material.density, phi_g) * deck.run.mass_scaling
     elements = Elements(pos=pos.copy(), vel=np.zeros((n, 3)), force=np.zeros((n, 3)),
                         pos0=pos.copy(), radius=radius, mass=mass, group=group,
                         damp_work=np.zeros(n))

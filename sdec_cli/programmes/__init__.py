@@ -13,7 +13,7 @@ A programme module may also provide ``validate_inputs(deck)`` (checks of its inp
 the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dispatches to it and
 is meant to be called before the run folder is created.
 
-The step loop lives in :mod:`sdec_cli.jobs`; snapshots add ``programme.snapshot_extra()`` arrays
+The step loop lives in :mod:`sdec_cli.runner`; snapshots add ``programme.snapshot_extra()`` arrays
 if the programme has that method.
 """
 

@@ -193,8 +193,9 @@ class Uniaxial:
         below = after[load[after] < END_FRACTION * peak]
         end = int(below[0]) if len(below) else len(rows) - 1
         er = rows[end]
-        diss = er["softening_J"] + er["rupture_J"] + er["slip_J"] + er["compaction_J"]
+        diss = er["softening_J"] + er["rupture_J"] + er["slip_J"]  # SPEC.md section 6
         out["dissipated_J"] = float(diss)
+        out["compaction_dissipated_J"] = float(er["compaction_J"])
         out["damping_dissipated_J"] = float(er["damping_J"])
         out["fracture_energy_J_per_m2"] = float(diss / self.section)
         out["fracture_energy_end"] = (f"stress below {END_FRACTION:g} of the peak"

@@ -56,7 +56,7 @@ def wait_for_checkpoint(proc, out, timeout=120):
     return True
 
 
-def assert_same(run, reference):
+def assert_same(run, reference, snapshots=True):
     assert (run / "history.csv").read_bytes() == (reference / "history.csv").read_bytes()
     a, aa = state_arrays(run / "state.h5")
     b, ba = state_arrays(reference / "state.h5")
@@ -64,7 +64,8 @@ def assert_same(run, reference):
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-    assert (run / "snapshots.pvd").read_text() == (reference / "snapshots.pvd").read_text()
+    if snapshots:
+        assert (run / "snapshots.pvd").read_text() == (reference / "snapshots.pvd").read_text()
 
 
 def test_sigkill_then_resume_is_identical(reference, tmp_path):
@@ -83,7 +84,7 @@ def test_sigkill_then_resume_is_identical(reference, tmp_path):
         pytest.skip("the run always finished before it could be killed")
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 0, r.output
-    assert_same(out, reference)
+    assert_same(out, reference, snapshots=False)  # the stopped run left a final snapshot
 
 
 def test_sigterm_checkpoints_exits_1_and_resumes(reference, tmp_path):
@@ -98,14 +99,28 @@ def test_sigterm_checkpoints_exits_1_and_resumes(reference, tmp_path):
     assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 0, r.output
-    assert_same(out, reference)
+    assert_same(out, reference, snapshots=False)  # the stopped run left a final snapshot
 
 
 def test_resume_refuses_a_changed_deck_or_a_finished_run(reference, tmp_path):
+    before = {p.name: p.stat().st_mtime_ns for p in reference.iterdir()}
     r = cli_run(["run", TINY, "-o", str(reference), "--resume"] + ARGS)
     assert r.exit_code == 2 and "has finished" in r.output
+    after = {p.name: p.stat().st_mtime_ns for p in reference.iterdir()}
+    assert before == after  # a refused resume writes nothing
     r = cli_run(["run", TINY, "-o", str(reference), "--resume", "--set",
                  "material.cohesion=9e6"] + ARGS)
     assert r.exit_code == 2 and "material.cohesion" in r.output
     r = cli_run(["run", TINY, "-o", str(tmp_path / "nothing"), "--resume"] + ARGS)
     assert r.exit_code == 2 and "does not exist" in r.output
+
+
+def test_a_run_stopped_by_the_step_limit_continues_with_more_steps(reference, tmp_path):
+    out = tmp_path / "limited"
+    r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=1200"] + ARGS)
+    assert r.exit_code == 0, r.output
+    r = cli_run(["run", TINY, "-o", str(out), "--resume", "--set", "run.max_steps=1200"] + ARGS)
+    assert r.exit_code == 2 and "raise run.max_steps" in r.output
+    r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
+    assert r.exit_code == 0, r.output
+    assert_same(out, reference, snapshots=False)  # the stopped run left a final snapshot
