@@ -45,7 +45,6 @@ import csv
 import io
 import math
 import os
-import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -1188,6 +1187,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     after the energy criterion and xi/e (tests, quick looks).  Returns the output folder.
     """
     from sdec_cli.runner import RunLog
+    from sdec_cli.writers import fresh_folder
 
     if samples < 1 or iterations < 1 or passes < 1:
         raise UsageError("samples, iterations and passes must be >= 1")
@@ -1208,13 +1208,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     log = RunLog(None, quiet)
     executor = _make_executor(workers, scheduler, samples, log)
     try:
-        try:
-            if out.exists():
-                shutil.rmtree(out)
-            out.mkdir(parents=True)
-        except OSError as exc:
-            raise SdecError(f"cannot create the output folder {out}: "
-                            f"{exc.strerror or exc}") from None
+        fresh_folder(out)
         log.attach(out / "calibration.log")
         log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
             f"{seeds[0]}..{seeds[-1]}), {executor.description}")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
-from sdec_cli.laws import BROKEN, limit_shear, link_update, pair_geometry, rotate_shear
+from sdec_cli.laws import BROKEN, limit_shear, link_update, shear_trial
 
 # indices into the law parameter vector (built by links.law_vector)
 KAPPA, XI, TENSILE, COHESION, TAN_I, TAN_C, BETA, ALPHA, EFAC = range(9)
@@ -87,10 +87,11 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
     """Frictional contact c of a never-linked pair; returns 1 if the pair touches."""
     a = ci[c]
     b = cj[c]
-    d, nx, ny, nz = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1],
-                                  pos[b, 2])
     d0 = radius[a] + radius[b]
-    if d >= d0:
+    dx = pos[b, 0] - pos[a, 0]
+    dy = pos[b, 1] - pos[a, 1]
+    dz = pos[b, 2] - pos[a, 2]
+    if dx * dx + dy * dy + dz * dz >= d0 * d0:
         if fn[c] != 0.0 or fs[c, 0] != 0.0 or fs[c, 1] != 0.0 or fs[c, 2] != 0.0:
             # the shear energy the contact held is released when it opens
             slip_work[c] += 0.5 * (fs[c, 0] ** 2 + fs[c, 1] ** 2 + fs[c, 2] ** 2) / (
@@ -105,17 +106,9 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
         return 0
     kn = contact_stiffness(radius[a], radius[b], law)
     ks = law[XI] * kn
-    _, ox, oy, oz = pair_geometry(pos[a, 0] - dt * vel[a, 0], pos[a, 1] - dt * vel[a, 1],
-                                  pos[a, 2] - dt * vel[a, 2], pos[b, 0] - dt * vel[b, 0],
-                                  pos[b, 1] - dt * vel[b, 1], pos[b, 2] - dt * vel[b, 2])
-    f0, f1, f2 = rotate_shear(fs[c, 0], fs[c, 1], fs[c, 2], ox, oy, oz, nx, ny, nz)
-    ux = (vel[b, 0] - vel[a, 0]) * dt
-    uy = (vel[b, 1] - vel[a, 1]) * dt
-    uz = (vel[b, 2] - vel[a, 2]) * dt
-    un = ux * nx + uy * ny + uz * nz
-    f0 -= ks * (ux - un * nx)
-    f1 -= ks * (uy - un * ny)
-    f2 -= ks * (uz - un * nz)
+    d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
+        pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2], vel[a, 0], vel[a, 1],
+        vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, ks, fs[c, 0], fs[c, 1], fs[c, 2])
     f_n = kn * (d0 - d)
     f0, f1, f2, slip = limit_shear(f0, f1, f2, f_n * law[TAN_C], ks)
     fs[c, 0] = f0

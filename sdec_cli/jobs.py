@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -158,19 +157,9 @@ def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
     return "\n".join(out)
 
 
-def _prepare_dir(outdir: Path, force: bool) -> None:
-    if outdir.exists():
-        if not force:
-            raise UsageError(f"output folder {outdir} exists; use --force to replace it")
-        if outdir.is_dir():
-            shutil.rmtree(outdir)
-        else:
-            raise UsageError(f"{outdir} exists and is not a folder")
-    outdir.mkdir(parents=True)
-
-
 def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bool) -> str:
     from sdec_cli import packing as pk
+    from sdec_cli.writers import fresh_folder
 
     deck = load_deck(deck_path, overrides)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-packing")
@@ -179,7 +168,7 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     t0 = time.perf_counter()
     packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=deck.material.interaction_range)
     elapsed = time.perf_counter() - t0
-    _prepare_dir(out, force)
+    fresh_folder(out)
     pk.write_packing_h5(out / "packing.h5", packing)
     pk.write_packing_vtu(out / "packing.vtu", packing)
     pk.write_histogram_csv(out / "size_histogram.csv", packing)

@@ -151,6 +151,30 @@ def pair_geometry(xa, ya, za, xb, yb, zb):
 
 
 @njit
+def shear_trial(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, ks, fs0, fs1,
+                fs2):
+    """Geometry of the pair and the elastic trial shear force of eq. 5.
+
+    The stored shear force is carried by the rotation from the previous normal (positions
+    ``p - dt v``) to the current one, then ``F_s -= K_s dU_s`` with ``dU_s`` the tangential part
+    of the relative displacement of b over the step.  Returns
+    ``(D, nx, ny, nz, D_previous, F_s0, F_s1, F_s2)``.
+    """
+    d, nx, ny, nz = pair_geometry(pax, pay, paz, pbx, pby, pbz)
+    d_old, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
+                                      pbx - dt * vbx, pby - dt * vby, pbz - dt * vbz)
+    f0, f1, f2 = rotate_shear(fs0, fs1, fs2, ox, oy, oz, nx, ny, nz)
+    ux = (vbx - vax) * dt
+    uy = (vby - vay) * dt
+    uz = (vbz - vaz) * dt
+    un = ux * nx + uy * ny + uz * nz
+    f0 -= ks * (ux - un * nx)
+    f1 -= ks * (uy - un * ny)
+    f2 -= ks * (uz - un * nz)
+    return d, nx, ny, nz, d_old, f0, f1, f2
+
+
+@njit
 def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, d_eq, kn, xi,
                 fmax, coh, tan_i, tan_c, d0, beta, alpha, breakable, state, fs0, fs1, fs2,
                 d_min, s):
@@ -164,19 +188,10 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     plus what its softening and compaction had dissipated so far (0 otherwise).  Scalars only, so that the loop over links
     compiles to straight code.
     """
-    d, nx, ny, nz = pair_geometry(pax, pay, paz, pbx, pby, pbz)
-    d_old, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
-                                  pbx - dt * vbx, pby - dt * vby, pbz - dt * vbz)
-    f0, f1, f2 = rotate_shear(fs0, fs1, fs2, ox, oy, oz, nx, ny, nz)
-    # eq. 5: incremental shear from the tangential relative displacement of b over the step
-    ux = (vbx - vax) * dt
-    uy = (vby - vay) * dt
-    uz = (vbz - vaz) * dt
-    un = ux * nx + uy * ny + uz * nz
+    d, nx, ny, nz, d_old, f0, f1, f2 = shear_trial(pax, pay, paz, pbx, pby, pbz, vax, vay,
+                                                   vaz, vbx, vby, vbz, dt, xi * kn, fs0, fs1,
+                                                   fs2)
     ks = xi * kn
-    f0 -= ks * (ux - un * nx)
-    f1 -= ks * (uy - un * ny)
-    f2 -= ks * (uz - un * nz)
     if not breakable:  # glued platen link: elastic whatever the distance, no slip
         return kn * (d_eq - d), nx, ny, nz, f0, f1, f2, state, d_min, s, 0.0, 0.0
     if state != BROKEN:

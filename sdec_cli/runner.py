@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import xml.etree.ElementTree as ET
-import shutil
 import signal
 import sys
 import time
@@ -134,7 +133,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     """Validate, prepare the run folder, run; returns the folder."""
     import tomli_w
 
-    from sdec_cli.writers import write_text_atomic
+    from sdec_cli.writers import fresh_folder, write_text_atomic
 
     deck = load_deck(deck_path, overrides)
     check_available(deck.loading.programme)
@@ -173,15 +172,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         restore(deck, out, built, log)
     try:
         if not resume:
-            try:
-                if out.exists():
-                    if not out.is_dir():
-                        raise UsageError(f"{out} exists and is not a folder")
-                    shutil.rmtree(out)
-                out.mkdir(parents=True)
-            except OSError as exc:
-                raise SdecError(f"cannot create the run folder {out}: "
-                                f"{exc.strerror or exc}") from None
+            fresh_folder(out)
         log.attach(out / "run.log")
         write_text_atomic(out / "deck.resolved.toml",
                           f"# {_prov_text(deck)}, from {deck_path}\n"

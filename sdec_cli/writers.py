@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import shutil
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
@@ -85,6 +86,22 @@ def atomic_path(path: PathLike, *, fsync: bool = False) -> Iterator[Path]:
         except FileNotFoundError:
             pass
         raise
+
+
+def fresh_folder(path: PathLike) -> Path:
+    """Make ``path`` an empty folder (replacing an existing folder); a clear error otherwise."""
+    from sdec_cli.errors import UsageError
+
+    out = Path(path)
+    try:
+        if out.exists():
+            if not out.is_dir():
+                raise UsageError(f"{out} exists and is not a folder")
+            shutil.rmtree(out)
+        out.mkdir(parents=True)
+    except OSError as exc:
+        raise SdecError(f"cannot create the folder {out}: {exc.strerror or exc}") from None
+    return out
 
 
 def write_text_atomic(path: PathLike, text: str, *, fsync: bool = False) -> None:

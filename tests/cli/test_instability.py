@@ -65,7 +65,7 @@ def test_unwritable_run_folder_gives_exit_1(tmp_path):
     blocker.write_text("x")
     r = CliRunner().invoke(cli, ["run", TINY, "-o", str(blocker / "run"), "--quiet"])
     assert r.exit_code == 1, r.output
-    assert "cannot create the run folder" in r.output and "Traceback" not in r.output
+    assert "cannot create the folder" in r.output and "Traceback" not in r.output
 
 
 def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):
