@@ -391,7 +391,7 @@ def _make_executor(workers: int | None, scheduler: str | None, samples: int, log
     n = max(1, min(workers or _cores(), samples))
     try:
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR, env=env)
+                               dashboard_address=None, silence_logs=logging.CRITICAL, env=env)
         client = Client(cluster, set_as_default=False)
     except Exception as exc:  # noqa: BLE001 - e.g. no ports, no processes
         raise SdecError(f"cannot start a local Dask cluster of {n} workers: "
