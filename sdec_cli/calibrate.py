@@ -219,7 +219,7 @@ def affine_sample(resolved: dict, seed: int) -> dict:
     the deck's, and the energy factor that makes the Voigt modulus of the paper law at that xi
     the deck's E.  Also builds (and caches) the packing for the runs that follow."""
     from sdec_cli import jobs
-    from sdec_cli.links import build_links, paper_stiffness
+    from sdec_cli.links import build_links
     from sdec_cli.packing import specimen_volume
 
     deck = _deck_of(resolved, seed)

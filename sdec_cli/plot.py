@@ -163,9 +163,7 @@ def _hopkinson_figures(plt, h: dict, run_dir: Path, summary: dict) -> list[str]:
     ax.set_xlabel("stress, compression > 0 [MPa]")
     ax.set_ylabel("broken fraction of the breakable links")
     ax.set_title(f"{name}: damage against stress")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    out.append(_save(fig, run_dir / "damage.png"))
+    out.append(_finish(fig, ax, run_dir / "damage.png", legend_size=8))
 
     if "eps_incident" in h:
         fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -175,7 +173,5 @@ def _hopkinson_figures(plt, h: dict, run_dir: Path, summary: dict) -> list[str]:
         ax.set_xlabel("time [us]")
         ax.set_ylabel("bar strain at the faces, compression > 0 [1e-6]")
         ax.set_title(f"{name}: bar waves (eqs. 22-25)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        out.append(_save(fig, run_dir / "waves.png"))
+        out.append(_finish(fig, ax, run_dir / "waves.png", legend_size=8))
     return out

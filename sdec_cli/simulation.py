@@ -20,7 +20,7 @@ from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links, law_vector
 from sdec_cli.neighbours import find_pairs
 from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Adjacency, Clock, Contacts, Elements,
-                            Energy, State)
+                            State)
 
 
 @dataclass
@@ -87,7 +87,6 @@ class Simulation:
                     f"(critical step {self.dt_crit:.3g} s)")
             if status == integrate.REBUILD:
                 self.rebuild_contacts()
-        st.energy.external_work = float(self.acc[integrate.EXT_WORK])
 
     def rebuild_contacts(self) -> None:
         """New Verlet list of never-linked pairs within R_a + R_b + skin; shear history kept."""
@@ -223,7 +222,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         dt = deck.run.timestep
     else:
         dt = deck.run.timestep_safety * dt_crit
-    state = State(elements, links, Contacts.empty(pos), law, Clock(), Energy())
+    state = State(elements, links, Contacts.empty(pos), law, Clock())
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
     sim = Simulation(state=state, law_vec=law_vector(law), dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,

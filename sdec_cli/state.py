@@ -105,13 +105,6 @@ class Clock:
 
 
 @dataclass
-class Energy:
-    """Scalars accumulated in the step kernel."""
-
-    external_work: float = 0.0   # J, work of the platens on the specimen
-
-
-@dataclass
 class LawParams:
     """Global parameters of the interaction law (per-link values are in Links)."""
 
@@ -133,4 +126,3 @@ class State:
     contacts: Contacts
     law: LawParams
     clock: Clock = field(default_factory=Clock)
-    energy: Energy = field(default_factory=Energy)
