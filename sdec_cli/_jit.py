@@ -1,11 +1,42 @@
 """The one place numba flags are set.
 
 Every kernel module decorates with :data:`njit` (serial) or :data:`pjit` (parallel) from here,
-so caching and fastmath policy are decided once.  ``fastmath`` stays off: the results must be
+so caching, the cache folder and fastmath policy are decided once.  ``fastmath`` stays off: the results must be
 bit-identical for the same deck and seed, and reassociation would break that.
 """
 
+import hashlib
+import os
+from pathlib import Path
+
 import numba
+
+
+def cache_base() -> Path:
+    """Where sdec caches packings and compiled kernels: ``$SDEC_CACHE`` or ``~/.cache/sdec``."""
+    base = os.environ.get("SDEC_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "sdec")
+    return Path(base)
+
+
+def _kernel_cache_dir() -> Path:
+    """A numba cache folder keyed by the source of every kernel module and numba's version.
+
+    numba checks only the time stamp of the file that defines a cached function, so a kernel
+    that inlines a law from another module would keep running the old law after an edit; a
+    folder per source hash makes every edit recompile.  Unwritable: numba falls back to its
+    own locations.
+    """
+    h = hashlib.sha256(numba.__version__.encode())
+    for f in sorted(Path(__file__).resolve().parent.rglob("*.py")):
+        text = f.read_bytes()
+        if b"\n@njit" in text or b"\n@pjit" in text:  # modules that define kernels
+            h.update(f.name.encode() + b"\0" + text)
+    return cache_base() / "numba" / h.hexdigest()[:16]
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(_kernel_cache_dir())
 
 njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 pjit = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
@@ -30,3 +61,8 @@ def use_threads(requested: int, links: int) -> int:
     k = max(1, min(int(requested), available))
     numba.set_num_threads(k)
     return k
+
+
+def one_thread() -> bool:
+    """True when the kernels run on one thread (then the serial scatter path is used)."""
+    return numba.get_num_threads() == 1

@@ -159,3 +159,16 @@ def gather(force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec):
     """Per-element sums of pair forces (no races)."""
     for e in prange(force.shape[0]):
         gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)
+
+
+@njit_inline
+def scatter_one(p, pi, pj, pfvec, force):
+    """Serial alternative to the gather: add pair p's force to b and subtract it from a."""
+    a = pi[p]
+    b = pj[p]
+    force[b, 0] += pfvec[p, 0]
+    force[b, 1] += pfvec[p, 1]
+    force[b, 2] += pfvec[p, 2]
+    force[a, 0] -= pfvec[p, 0]
+    force[a, 1] -= pfvec[p, 1]
+    force[a, 2] -= pfvec[p, 2]

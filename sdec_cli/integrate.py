@@ -23,7 +23,7 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.forces import (ALPHA, BETA, COHESION, KAPPA, TAN_C, TAN_I, TENSILE, XI,
-                             contact_one, gather_one, link_one)
+                             contact_one, gather_one, link_one, scatter_one)
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
@@ -138,8 +138,11 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
             li, lj, d_eq, area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec, breakable,
             lptr, lpair, lsign,
             ci, cj, cfs, cfn, cslip, cfvec, cptr, cpair, csign, ref_pos, trigger,
-            law, damping, n_spec, n_bot, mode, prog, table, acc):
+            law, damping, n_spec, n_bot, mode, prog, table, acc, scatter):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
+
+    ``scatter`` (for one thread only) adds the pair forces to the elements in the pair loops
+    instead of the race-free gather pass; both give the same bits.
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
     how a run is cut into calls (outputs, checkpoints, resume).
@@ -177,16 +180,33 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
         # power of the old forces on the platens' new velocities (trapezoid over the step)
         _, _, p_old = platen_sums(force, vel, n_spec, n_bot)
         nb = 0
-        for l in prange(m):
-            nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, lstate, lfs, d_min,
-                           soft, lfn, lslip, lrupt, lfvec, breakable, kappa, xi, t_str, coh_s,
-                           tan_i, tan_c, beta, alpha)
         touching = 0
-        for c in prange(k):
-            touching += contact_one(c, pos, vel, radius, dt, ci, cj, cfs, cfn, cslip, cfvec,
-                                    law)
-        for e in prange(n):
-            gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)
+        if scatter:
+            # one thread: each pair adds its force to its two elements as it goes, in pair
+            # order, which is the order of the gather's sums (same bits, one pass less)
+            for e in range(n):
+                force[e, 0] = 0.0
+                force[e, 1] = 0.0
+                force[e, 2] = 0.0
+            for l in range(m):
+                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, lstate, lfs, d_min,
+                               soft, lfn, lslip, lrupt, lfvec, breakable, kappa, xi, t_str,
+                               coh_s, tan_i, tan_c, beta, alpha)
+                scatter_one(l, li, lj, lfvec, force)
+            for c in range(k):
+                if contact_one(c, pos, vel, radius, dt, ci, cj, cfs, cfn, cslip, cfvec, law):
+                    touching += 1
+                    scatter_one(c, ci, cj, cfvec, force)
+        else:
+            for l in prange(m):
+                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, lstate, lfs, d_min,
+                               soft, lfn, lslip, lrupt, lfvec, breakable, kappa, xi, t_str,
+                               coh_s, tan_i, tan_c, beta, alpha)
+            for c in prange(k):
+                touching += contact_one(c, pos, vel, radius, dt, ci, cj, cfs, cfn, cslip,
+                                        cfvec, law)
+            for e in prange(n):
+                gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)
         fb, ft, p_new = platen_sums(force, vel, n_spec, n_bot)
         acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
         acc[BROKEN_COUNT] += nb
@@ -203,7 +223,9 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
 @njit
 def _apply_stiffness(x, y, li, lj, kn, ks, nrm, free):
     """y = K x for the link stiffness blocks (free DOFs only; prescribed elements clamp)."""
-    y[:] = 0.0
+    for e in range(y.shape[0]):
+        for k in range(3):
+            y[e, k] = 0.0
     for l in range(li.shape[0]):
         a = li[l]
         b = lj[l]
@@ -227,33 +249,41 @@ def _apply_stiffness(x, y, li, lj, kn, ks, nrm, free):
 
 @njit
 def _power_iteration(li, lj, kn, ks, nrm, mass, free, iters, seed_vec):
-    """Largest eigenvalue of M^-1/2 K M^-1/2 (Rayleigh quotient of the power method)."""
+    """Largest eigenvalue of M^-1/2 K M^-1/2 (Rayleigh quotient of the power method).
+
+    Plain loops, no array expressions: numba compiles those with error paths that cost
+    seconds of start-up.
+    """
     n = mass.shape[0]
     inv_sqrt_m = np.zeros(n)
+    q = np.zeros((n, 3))
     for e in range(n):
         if free[e]:
             inv_sqrt_m[e] = 1.0 / math.sqrt(mass[e])
-    q = seed_vec.copy()
-    for e in range(n):
-        if not free[e]:
-            q[e, :] = 0.0
-    x = np.zeros_like(q)
-    y = np.zeros_like(q)
+            for k in range(3):
+                q[e, k] = seed_vec[e, k]
+    x = np.zeros((n, 3))
+    y = np.zeros((n, 3))
     lam = 0.0
     for it in range(iters):
-        norm = math.sqrt(np.sum(q * q))
-        if norm == 0.0:
-            return 0.0
-        q /= norm
+        norm2 = 0.0
         for e in range(n):
             for k in range(3):
+                norm2 += q[e, k] * q[e, k]
+        if norm2 == 0.0:
+            return 0.0
+        inv = 1.0 / math.sqrt(norm2)
+        for e in range(n):
+            for k in range(3):
+                q[e, k] *= inv
                 x[e, k] = q[e, k] * inv_sqrt_m[e]
         _apply_stiffness(x, y, li, lj, kn, ks, nrm, free)
+        lam = 0.0
         for e in range(n):
             for k in range(3):
                 y[e, k] *= inv_sqrt_m[e]
-        lam = np.sum(q * y)
-        q[:, :] = y
+                lam += q[e, k] * y[e, k]
+                q[e, k] = y[e, k]
     return lam
 
 
@@ -276,7 +306,11 @@ def _gershgorin(li, lj, kn, ks, mass, free):
             row[b] += w / mass[b]
             if free[a]:
                 row[b] += w / math.sqrt(mass[a] * mass[b])
-    return np.max(row) if n > 0 else 0.0
+    top = 0.0
+    for e in range(n):
+        if row[e] > top:
+            top = row[e]
+    return top
 
 
 def critical_timestep(pos, mass, group, li, lj, kn, ks, alpha=1.0, iters=200, seed=0):

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
+from sdec_cli._jit import cache_base
 from sdec_cli.deck import Deck, load_deck, resolved_dict, section_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.programmes import check_available, validate_inputs
@@ -26,9 +26,7 @@ PACKING_ALGORITHM = "fcc-forcebiased-fire-2"  # part of the cache key: bump when
 # packing: generated from the seed (cached by a hash of the specimen section) or read
 
 def cache_dir() -> Path:
-    base = os.environ.get("SDEC_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "sdec")
-    return Path(base) / "packings"
+    return cache_base() / "packings"
 
 
 def packing_key(deck: Deck) -> str:

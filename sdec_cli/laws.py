@@ -46,7 +46,7 @@ import math
 
 import numpy as np
 
-from sdec_cli._jit import njit
+from sdec_cli._jit import njit, njit_inline
 
 INTACT = 0      # cohesive, never past the tensile peak
 SOFTENING = 1   # cohesive, damaged: on or below the softening envelope
@@ -100,24 +100,31 @@ def contact_normal(d, d0, kn):
     return 0.0
 
 
-@njit
-def rotate_shear(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z):
-    """Rotate the shear vector by the rotation taking n0 to n1 (Rodrigues), project on n1.
+@njit_inline
+def rotate_core(fs0, fs1, fs2, ux, uy, uz, wx, wy, wz, du, dw):
+    """Rotate ``fs`` (tangent to u) by the rotation taking the direction of u to that of w.
 
-    With ``a = n0 x n1`` and ``c = n0 . n1``: ``R v = c v + a x v + a (a . v) / (1 + c)``,
-    which is Rodrigues' formula with sin(theta) = |a| folded in (no square root).
+    ``u, w`` are the previous and current branch vectors, of lengths ``du, dw``.  For unit
+    vectors the rotation is ``R = I - (u + w)(u + w)^T / (1 + c) + 2 w u^T`` with ``c = u.w``
+    (Rodrigues' formula without the angle), so for ``fs`` tangent to u
+    ``R fs = fs - (w.fs)(u + w) / (1 + c)``; in the branch vectors that is
+    ``fs - (W.fs)(U dw + W du) / (dw (du dw + U.W))``, one division, which also gives
+    ``1/dw``.  Returns ``(r0, r1, r2, 1/dw)``; a pair that flipped (``c`` near -1) keeps fs.
     """
-    ax = n0y * n1z - n0z * n1y
-    ay = n0z * n1x - n0x * n1z
-    az = n0x * n1y - n0y * n1x
-    c = n0x * n1x + n0y * n1y + n0z * n1z
-    if c > -0.999999:
-        adv = (ax * fs0 + ay * fs1 + az * fs2) / (1.0 + c)
-        r0 = c * fs0 + (ay * fs2 - az * fs1) + ax * adv
-        r1 = c * fs1 + (az * fs0 - ax * fs2) + ay * adv
-        r2 = c * fs2 + (ax * fs1 - ay * fs0) + az * adv
-    else:  # the pair flipped: no meaningful rotation, keep and project
-        r0, r1, r2 = fs0, fs1, fs2
+    p = du * dw
+    den = p + (ux * wx + uy * wy + uz * wz)  # du dw (1 + c)
+    if den > 1e-6 * p:
+        inv = 1.0 / (dw * den)
+        q = (wx * fs0 + wy * fs1 + wz * fs2) * inv
+        return (fs0 - q * (ux * dw + wx * du), fs1 - q * (uy * dw + wy * du),
+                fs2 - q * (uz * dw + wz * du), den * inv)
+    return fs0, fs1, fs2, 1.0 / dw
+
+
+@njit_inline
+def rotate_shear(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z):
+    """Rotate the shear vector by the rotation taking unit n0 to unit n1, project on n1."""
+    r0, r1, r2, _ = rotate_core(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z, 1.0, 1.0)
     dn = r0 * n1x + r1 * n1y + r2 * n1z
     return r0 - dn * n1x, r1 - dn * n1y, r2 - dn * n1z
 
@@ -150,31 +157,40 @@ def pair_geometry(xa, ya, za, xb, yb, zb):
     return d, dx * inv, dy * inv, dz * inv
 
 
-@njit
+@njit_inline
 def shear_trial(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, ks, fs0, fs1,
                 fs2):
     """Geometry of the pair and the elastic trial shear force of eq. 5.
 
-    The stored shear force is carried by the rotation from the previous normal (positions
-    ``p - dt v``) to the current one, then ``F_s -= K_s dU_s`` with ``dU_s`` the tangential part
-    of the relative displacement of b over the step.  Returns
+    The stored shear force is carried by the rotation from the previous branch vector
+    (``w - dt (v_b - v_a)``) to the current one ``w = p_b - p_a``, then ``F_s -= K_s dU_s``
+    with ``dU_s`` the tangential part of the relative displacement of b over the step; the
+    sum is projected on the tangent plane.  Returns
     ``(D, nx, ny, nz, D_previous, F_s0, F_s1, F_s2)``.
     """
-    d, nx, ny, nz = pair_geometry(pax, pay, paz, pbx, pby, pbz)
-    d_old, ox, oy, oz = pair_geometry(pax - dt * vax, pay - dt * vay, paz - dt * vaz,
-                                      pbx - dt * vbx, pby - dt * vby, pbz - dt * vbz)
-    f0, f1, f2 = rotate_shear(fs0, fs1, fs2, ox, oy, oz, nx, ny, nz)
-    ux = (vbx - vax) * dt
-    uy = (vby - vay) * dt
-    uz = (vbz - vaz) * dt
-    un = ux * nx + uy * ny + uz * nz
-    f0 -= ks * (ux - un * nx)
-    f1 -= ks * (uy - un * ny)
-    f2 -= ks * (uz - un * nz)
-    return d, nx, ny, nz, d_old, f0, f1, f2
+    dx = (vbx - vax) * dt
+    dy = (vby - vay) * dt
+    dz = (vbz - vaz) * dt
+    wx = pbx - pax
+    wy = pby - pay
+    wz = pbz - paz
+    ux = wx - dx
+    uy = wy - dy
+    uz = wz - dz
+    d = math.sqrt(wx * wx + wy * wy + wz * wz)
+    d_old = math.sqrt(ux * ux + uy * uy + uz * uz)
+    r0, r1, r2, inv = rotate_core(fs0, fs1, fs2, ux, uy, uz, wx, wy, wz, d_old, d)
+    nx = wx * inv
+    ny = wy * inv
+    nz = wz * inv
+    f0 = r0 - ks * dx
+    f1 = r1 - ks * dy
+    f2 = r2 - ks * dz
+    fn_ = f0 * nx + f1 * ny + f2 * nz
+    return d, nx, ny, nz, d_old, f0 - fn_ * nx, f1 - fn_ * ny, f2 - fn_ * nz
 
 
-@njit
+@njit_inline
 def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, d_eq, kn, xi,
                 fmax, coh, tan_i, tan_c, d0, beta, alpha, breakable, state, fs0, fs1, fs2,
                 d_min, s):

@@ -207,8 +207,12 @@ def build(deck: Deck, log: RunLog) -> dict:
         f"{sim.dt_crit:.4g} s (rigorous lower bound {sim.dt_crit_bound:.4g} s); "
         f"{sim.threads} thread(s)")
     programme = make_programme(deck, sim, deck.specimen)
+    t1 = time.perf_counter()
+    sim.compile()  # so that the stepping wall time is stepping only
+    compile_time = time.perf_counter() - t1
+    log(f"step kernel ready in {compile_time:.1f} s (compiled once, then loaded from the cache)")
     return {"sim": sim, "programme": programme, "info": info,
-            "build_time": time.perf_counter() - t0}
+            "build_time": t1 - t0, "compile_time": compile_time}
 
 
 def simulate(deck: Deck, quiet: bool = True) -> dict:
@@ -231,7 +235,8 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
     summary = dict(provenance(deck),
                    result=programme.summary(rows),
                    run={"steps": sim.step, "time_s": sim.time, "stepping_wall_time_s": wall,
-                        "build_wall_time_s": built["build_time"], "stop_reason": reason,
+                        "build_wall_time_s": built["build_time"],
+                        "compile_wall_time_s": built["compile_time"], "stop_reason": reason,
                         "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
                         "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0,
                         "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sdec_cli import integrate
-from sdec_cli._jit import use_threads
+from sdec_cli._jit import one_thread, use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links, law_vector
 from sdec_cli.neighbours import find_pairs
@@ -60,21 +60,30 @@ class Simulation:
         if table is not None:
             self.table = np.ascontiguousarray(table, dtype=np.float64)
 
+    def _kernel(self, nsteps: int):
+        st = self.state
+        e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
+        return integrate.advance(
+            nsteps, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
+            e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
+            lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
+            self.link_adj.ptr, self.link_adj.pair, self.link_adj.sign,
+            c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_adj.ptr,
+            self.contact_adj.pair, self.contact_adj.sign, c.ref_pos, 0.45 * self.skin,
+            self.law_vec, self.damping, self.n_spec, self.n_bottom, self.mode, self.prog,
+            self.table, self.acc, one_thread())
+
+    def compile(self) -> None:
+        """Compile (or load from the cache) the step kernel without making a step."""
+        self._kernel(0)
+
     def advance(self, nsteps: int) -> None:
         """Make exactly ``nsteps`` steps (rebuilding contacts as needed)."""
         st = self.state
         left = int(nsteps)
         while left > 0:
-            e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
-            status, made, info = integrate.advance(
-                left, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
-                e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-                lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-                self.link_adj.ptr, self.link_adj.pair, self.link_adj.sign,
-                c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_adj.ptr,
-                self.contact_adj.pair, self.contact_adj.sign, c.ref_pos, 0.45 * self.skin,
-                self.law_vec, self.damping, self.n_spec, self.n_bottom, self.mode, self.prog,
-                self.table, self.acc)
+            e = st.elements
+            status, made, info = self._kernel(left)
             st.clock.step += made
             st.clock.time = st.clock.step * self.dt
             left -= made

@@ -91,7 +91,9 @@ class Adjacency:
         owner = np.concatenate([i, j]).astype(np.int64)
         pair = np.concatenate([np.arange(m), np.arange(m)]).astype(np.int32)
         sign = np.concatenate([-np.ones(m, np.int8), np.ones(m, np.int8)])
-        order = np.argsort(owner, kind="stable")
+        # by element, then by pair index: the order in which a serial pass over the pairs adds
+        # their forces, so the gather and the scatter kernels give the same bits
+        order = np.lexsort((pair, owner))
         counts = np.bincount(owner, minlength=n)
         ptr = np.zeros(n + 1, np.int64)
         np.cumsum(counts, out=ptr[1:])
