@@ -1,8 +1,9 @@
 """Shared pieces of the benchmark scripts: specimens, timing, the results log.
 
 Each script prints a table and appends it to benchmarks/results.md with the machine, the date
-and the commit.  Times are wall-clock medians after a warm-up (numba compilation excluded); the
-CPU time of the process is given too, since a loaded machine stretches the wall time.
+and the commit.  Times are wall-clock, after a warm-up (numba compilation excluded): medians,
+or the best of the repeats where a script says so; the CPU time of the process is given too,
+since a loaded machine stretches the wall time.
 """
 
 from __future__ import annotations
@@ -41,14 +42,18 @@ def build(name: str, extra=()):
     return deck, sim
 
 
-def timed(fn, repeat=5):
-    """(median wall s, median cpu s) of fn() over repeat calls."""
+def timed(fn, repeat=5, best=False):
+    """(median wall s, median cpu s) of fn() over repeat calls; the fastest call if ``best``
+    (what the machine can do, for microbenchmarks on a shared host)."""
     walls, cpus = [], []
     for _ in range(repeat):
         w, c = time.perf_counter(), time.process_time()
         fn()
         walls.append(time.perf_counter() - w)
         cpus.append(time.process_time() - c)
+    if best:
+        k = int(np.argmin(walls))
+        return walls[k], cpus[k]
     return float(np.median(walls)), float(np.median(cpus))
 
 

@@ -3,8 +3,8 @@
     python benchmarks/bench_kernels.py [--specimens 2000,6200] [--threads 1]
 
 - link forces: one pass of forces.link_forces (M link-updates/s);
-- gather: the per-element CSR sum of pair forces (M element-updates/s);
-- integration (kick, drift, platens): bench_step.py gives it as the rest of the step;
+- integration (kick, drift, platens) and the scatter of the pair forces: bench_step.py gives
+  them as the rest of the step;
 - contact detection: a Verlet-list rebuild (cell-list search within R_a + R_b + skin, links
   excluded, shear history carried over), ms per rebuild;
 - critical time step: the power iteration at build time, ms.
@@ -35,22 +35,18 @@ def main():
         sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
         sim.advance(100)
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
-        a, ca = sim.link_adj, sim.contact_adj
         lw, _ = timed(lambda: forces.link_forces(
             e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,
             lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
             sim.law_vec), repeat=50)
-        gw, _ = timed(lambda: forces.gather(e.force, a.ptr, a.pair, a.sign, lk.fvec, ca.ptr,
-                                            ca.pair, ca.sign, c.fvec), repeat=50)
-
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
         kn = sim.law_vec[0] * lk.area / lk.d_eq
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,
                                                           kn, sim.law_vec[1] * kn), repeat=1)
-        rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, e.n / gw / 1e6, rw * 1e3, sim.state.contacts.k, tw * 1e3,
+        rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, rw * 1e3, sim.state.contacts.k, tw * 1e3,
                      peak_memory_mib()])
     record("Kernels (bench_kernels.py)",
-           ["specimen", "threads", "elements", "links", "link forces M/s", "gather M elem/s",
+           ["specimen", "threads", "elements", "links", "link forces M/s",
             "Verlet rebuild ms", "listed contacts", "dt_crit ms",
             "peak MiB"], rows)
 

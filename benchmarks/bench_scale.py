@@ -4,7 +4,7 @@
 
 Reports the packing and build times, link-updates per second of the whole step, and memory:
 the bytes of the state arrays per element (elements, links with all history variables,
-adjacency, contacts) and the peak resident memory of the process (build temporaries included).
+partition, contacts) and the peak resident memory of the process (build temporaries included).
 """
 
 import argparse
@@ -23,8 +23,9 @@ from _common import ROOT, peak_memory_mib, record  # noqa: E402
 def state_bytes(sim) -> int:
     st = sim.state
     total = 0
-    for obj in (st.elements, st.links, st.contacts, sim.link_adj, sim.contact_adj):
+    for obj in (st.elements, st.links, st.contacts):
         total += sum(v.nbytes for v in vars(obj).values() if isinstance(v, np.ndarray))
+    total += sim.leaf.nbytes + sim.link_groups.nbytes + sim.contact_groups.nbytes
     return total
 
 

@@ -3,8 +3,11 @@
     python benchmarks/bench_step.py [--specimens 2000,6200] [--threads 1,2] [--steps 500]
 
 Reports link-updates per second (links x steps / s), element-steps per second, time per step,
-the share of the link pass, the gather and the kick, and peak memory.  Run it on a quiet
-machine: a parallel region waits for its slowest thread.
+the share of the link pass (forces.link_forces alone, without the scatter), and peak memory.
+As a yardstick of the
+machine, the same links and elements are also stepped with a bare bonded spring (central linear
+force, leapfrog, serial scatter: the least a DEM step can do), in the last column.  Run it on a
+quiet machine (a parallel region waits for its slowest thread); times are the best of 5.
 """
 
 import argparse
@@ -13,9 +16,49 @@ import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
 
+import math  # noqa: E402
+
 import numba  # noqa: E402
 
 from _common import build, peak_memory_mib, record, timed  # noqa: E402
+
+
+@numba.njit(cache=True, error_model="numpy")
+def bare_spring_steps(nsteps, dt, pos, vel, force, inv_mass, li, lj, d_eq, kn):
+    """The yardstick: leapfrog steps of linear central springs, forces scattered serially."""
+    n = pos.shape[0]
+    for _ in range(nsteps):
+        for e in range(n):
+            for k in range(3):
+                vel[e, k] += force[e, k] * inv_mass[e] * dt
+                pos[e, k] += vel[e, k] * dt
+                force[e, k] = 0.0
+        for q in range(li.shape[0]):
+            a = li[q]
+            b = lj[q]
+            dx = pos[b, 0] - pos[a, 0]
+            dy = pos[b, 1] - pos[a, 1]
+            dz = pos[b, 2] - pos[a, 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            f = kn[q] * (d_eq[q] - d) / d
+            force[b, 0] += f * dx
+            force[b, 1] += f * dy
+            force[b, 2] += f * dz
+            force[a, 0] -= f * dx
+            force[a, 1] -= f * dy
+            force[a, 2] -= f * dz
+
+
+def bare_spring_rate(sim, steps) -> float:
+    """M link-updates/s of the yardstick on the simulation's links (a copy of its state)."""
+    e, lk = sim.state.elements, sim.state.links
+    pos, vel, force = e.pos.copy(), e.vel.copy() * 0.0, e.force.copy() * 0.0
+    inv_mass = 1.0 / e.mass
+    kn = sim.law_vec[0] * lk.area / lk.d_eq
+    bare_spring_steps(2, sim.dt, pos, vel, force, inv_mass, lk.i, lk.j, lk.d_eq, kn)
+    wall, _ = timed(lambda: bare_spring_steps(steps, sim.dt, pos, vel, force, inv_mass, lk.i,
+                                              lk.j, lk.d_eq, kn), repeat=5, best=True)
+    return lk.m * steps / wall / 1e6
 
 
 def main():
@@ -32,24 +75,22 @@ def main():
         sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
         sim.advance(200)  # compile, and leave the rest state
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
+        yardstick = bare_spring_rate(sim, args.steps)
         for k in (int(t) for t in args.threads.split(",")):
             numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))
-            wall, cpu = timed(lambda: sim.advance(args.steps), repeat=3)
+            wall, cpu = timed(lambda: sim.advance(args.steps), repeat=5, best=True)
             lw, _ = timed(lambda: forces.link_forces(
                 e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,
                 lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-                sim.law_vec), repeat=20)
-            a, ca = sim.link_adj, sim.contact_adj
-            gw, _ = timed(lambda: forces.gather(e.force, a.ptr, a.pair, a.sign, lk.fvec, ca.ptr,
-                                                ca.pair, ca.sign, c.fvec), repeat=20)
+                sim.law_vec), repeat=20, best=True)
             per = wall / args.steps
             rows.append([name, k, sim.n_spec, lk.m, per * 1e6, lk.m / per / 1e6,
-                         e.n / per / 1e6, lk.m / lw / 1e6, 100 * lw / per, 100 * gw / per,
-                         cpu / wall, peak_memory_mib()])
+                         e.n / per / 1e6, lk.m / lw / 1e6, 100 * lw / per,
+                         cpu / wall, peak_memory_mib(), yardstick if k == 1 else "-"])
     record("Whole step (bench_step.py)",
            ["specimen", "threads", "elements", "links", "us/step", "M link-upd/s (step)",
-            "M elem-steps/s", "M link-upd/s (link pass)", "link pass %", "gather %",
-            "cpu/wall", "peak MiB"], rows)
+            "M elem-steps/s", "M link-upd/s (link pass)", "link pass %",
+            "cpu/wall", "peak MiB", "bare spring M/s (1 thread)"], rows)
 
 
 if __name__ == "__main__":

@@ -41,6 +41,9 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 pjit = numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 prange = numba.prange
+# loops over pairs called from a parallel loop: no allocation inside, so no reference counting
+# (with it, every array access in the inlined bodies pays atomic increments and decrements)
+njit_loop = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 # loop bodies with many array arguments: inlined at numba IR level, otherwise every call passes
 # each array's whole descriptor and costs more than the physics it computes
 njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -62,7 +65,3 @@ def use_threads(requested: int, links: int) -> int:
     numba.set_num_threads(k)
     return k
 
-
-def one_thread() -> bool:
-    """True when the kernels run on one thread (then the serial scatter path is used)."""
-    return numba.get_num_threads() == 1

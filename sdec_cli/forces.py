@@ -1,18 +1,17 @@
-"""[kernels] Pair loops: link and contact forces, then a race-free gather onto the elements.
+"""[kernels] Pair loops: link and contact forces, and their scatter onto the elements.
 
-Each pair writes only its own slots (its force vector and history); each element then sums the
-forces of its pairs through a CSR adjacency in a fixed order.  No two threads ever write the same
-memory, so the result is bit-identical whatever the number of threads.  The ``*_one`` functions
-are the loop bodies; the step kernel (:mod:`sdec_cli.integrate`) inlines them in its own
-parallel loops, and the ``link_forces`` / ``contact_forces`` / ``gather`` wrappers run one pass
-for tests and benchmarks.  Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws` only.
+Each pair writes only its own slots (its force vector and history); :func:`scatter_one` then
+adds the pair's force to its two elements.  The step kernel (:mod:`sdec_cli.integrate`) inlines
+these loop bodies and runs the scatter group by group so that no two threads write the same
+element (:mod:`sdec_cli.partition`).  The ``link_forces`` / ``contact_forces`` wrappers run one
+pass for tests and benchmarks.  Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
 """
 
 from __future__ import annotations
 
 import math
 
-from sdec_cli._jit import njit, njit_inline, pjit, prange
+from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
 from sdec_cli.laws import BROKEN, limit_shear, link_update, shear_trial
 
 # indices into the law parameter vector (built by links.law_vector)
@@ -132,38 +131,8 @@ def contact_forces(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
 
 
 @njit_inline
-def gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec):
-    """force[e] = sum of the forces of e's links and contacts, in CSR order."""
-    fx = 0.0
-    fy = 0.0
-    fz = 0.0
-    for q in range(lptr[e], lptr[e + 1]):
-        p = lpair[q]
-        s = lsign[q]
-        fx += s * lfvec[p, 0]
-        fy += s * lfvec[p, 1]
-        fz += s * lfvec[p, 2]
-    for q in range(cptr[e], cptr[e + 1]):
-        p = cpair[q]
-        s = csign[q]
-        fx += s * cfvec[p, 0]
-        fy += s * cfvec[p, 1]
-        fz += s * cfvec[p, 2]
-    force[e, 0] = fx
-    force[e, 1] = fy
-    force[e, 2] = fz
-
-
-@pjit
-def gather(force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec):
-    """Per-element sums of pair forces (no races)."""
-    for e in prange(force.shape[0]):
-        gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)
-
-
-@njit_inline
 def scatter_one(p, pi, pj, pfvec, force):
-    """Serial alternative to the gather: add pair p's force to b and subtract it from a."""
+    """Add pair p's force (of a on b) to b and subtract it from a."""
     a = pi[p]
     b = pj[p]
     force[b, 0] += pfvec[p, 0]
@@ -172,3 +141,55 @@ def scatter_one(p, pi, pj, pfvec, force):
     force[a, 0] -= pfvec[p, 0]
     force[a, 1] -= pfvec[p, 1]
     force[a, 2] -= pfvec[p, 2]
+
+
+@njit_inline
+def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
+               rupture_work, fvec, breakable, law, force):
+    kappa = law[KAPPA]
+    xi = law[XI]
+    t_str = law[TENSILE]
+    coh_s = law[COHESION]
+    tan_i = law[TAN_I]
+    tan_c = law[TAN_C]
+    beta = law[BETA]
+    alpha = law[ALPHA]
+    nb = 0
+    for l in range(li.shape[0]):
+        nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+                       slip_work, rupture_work, fvec, breakable, kappa, xi, t_str, coh_s,
+                       tan_i, tan_c, beta, alpha)
+        scatter_one(l, li, lj, fvec, force)
+    return nb
+
+
+@njit_loop
+def link_range(l0, l1, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+               slip_work, rupture_work, fvec, breakable, law, force):
+    """Links l0 .. l1-1 in order, each force added onto its elements; returns how many broke.
+
+    A function of its own, called once per group from the step kernel's parallel loop, over
+    views of the link arrays: a loop over ``range(len)`` of views compiles to code about 10 %
+    faster than the same body in a parallel loop or over ``range(l0, l1)``.
+    """
+    return _link_loop(pos, vel, radius, dt, li[l0:l1], lj[l0:l1], d_eq[l0:l1], area[l0:l1],
+                      state[l0:l1], fs[l0:l1], d_min[l0:l1], soft[l0:l1], fn[l0:l1],
+                      slip_work[l0:l1], rupture_work[l0:l1], fvec[l0:l1], breakable[l0:l1],
+                      law, force)
+
+
+@njit_inline
+def _contact_loop(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law, force):
+    touching = 0
+    for c in range(ci.shape[0]):
+        if contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
+            touching += 1
+            scatter_one(c, ci, cj, fvec, force)
+    return touching
+
+
+@njit_loop
+def contact_range(c0, c1, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law, force):
+    """Contacts c0 .. c1-1 in order, forces added onto the elements; returns how many touch."""
+    return _contact_loop(pos, vel, radius, dt, ci[c0:c1], cj[c0:c1], fs[c0:c1], fn[c0:c1],
+                         slip_work[c0:c1], fvec[c0:c1], law, force)

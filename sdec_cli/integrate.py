@@ -2,8 +2,9 @@
 
 One call of :func:`advance` makes many steps without returning to Python: per step it sets the
 platen velocities from the programme, kicks and drifts the elements (translations only: rotations
-are blocked, as in the paper), computes link and contact forces at the new positions, gathers
-them, sums the platen forces and the external work.  It returns a status instead of raising:
+are blocked, as in the paper), computes link and contact forces at the new positions and adds
+them onto the elements (race-free, group by group: :mod:`sdec_cli.partition`), sums the platen
+forces and the external work.  It returns a status instead of raising:
 
 * ``DONE``: all steps made;
 * ``REBUILD``: an element moved more than the Verlet trigger since the contact list was built;
@@ -23,7 +24,7 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.forces import (ALPHA, BETA, COHESION, KAPPA, TAN_C, TAN_I, TENSILE, XI,
-                             contact_one, gather_one, link_one, scatter_one)
+                             contact_range, link_range)
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
@@ -81,7 +82,8 @@ def platen_velocities(mode, prog, table, t, f_bottom, f_top):
 @njit_inline
 def kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt, ref_pos,
              trigger2):
-    """Leapfrog kick + drift of element e; returns (non-finite?, past the Verlet trigger?)."""
+    """Leapfrog kick + drift of element e, then its force is zeroed; returns (non-finite?,
+    past the Verlet trigger?)."""
     g = group[e]
     bad = 0
     if g == 0:
@@ -105,6 +107,9 @@ def kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt, re
         vel[e, 0] = 0.0
         vel[e, 1] = 0.0
         vel[e, 2] = vb if g == 1 else vt
+    force[e, 0] = 0.0  # used: the pair loops of this step add the new forces
+    force[e, 1] = 0.0
+    force[e, 2] = 0.0
     x = pos[e, 0] + dt * vel[e, 0]
     y = pos[e, 1] + dt * vel[e, 1]
     z = pos[e, 2] + dt * vel[e, 2]
@@ -136,13 +141,12 @@ def platen_sums(force, vel, n_spec, n_bot):
 @pjit
 def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
             li, lj, d_eq, area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec, breakable,
-            lptr, lpair, lsign,
-            ci, cj, cfs, cfn, cslip, cfvec, cptr, cpair, csign, ref_pos, trigger,
-            law, damping, n_spec, n_bot, mode, prog, table, acc, scatter):
+            lgroups, ci, cj, cfs, cfn, cslip, cfvec, cgroups, level_ptr, ref_pos, trigger,
+            law, damping, n_spec, n_bot, mode, prog, table, acc):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    ``scatter`` (for one thread only) adds the pair forces to the elements in the pair loops
-    instead of the race-free gather pass; both give the same bits.
+    ``lgroups``, ``cgroups``: pair ranges of the groups of links and contacts, ``level_ptr``:
+    group ranges of the levels (:mod:`sdec_cli.partition`).
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
     how a run is cut into calls (outputs, checkpoints, resume).
@@ -177,36 +181,23 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
                 for q in range(3):
                     if not math.isfinite(vel[e, q]):
                         return NONFINITE, s, e
-        # power of the old forces on the platens' new velocities (trapezoid over the step)
-        _, _, p_old = platen_sums(force, vel, n_spec, n_bot)
+        # power of the old forces on the platens' new velocities (trapezoid over the step);
+        # a platen element moves along z only, so that is -(F_bottom v_b + F_top v_t)
+        p_old = -(acc[F_BOTTOM] * vb + acc[F_TOP] * vt)
+        # pair forces, scattered onto the elements group by group (sdec_cli.partition): the
+        # groups of a level share no element, so they run in parallel; each element gets its
+        # forces in a fixed order (level, group, links then contacts, pair index)
         nb = 0
         touching = 0
-        if scatter:
-            # one thread: each pair adds its force to its two elements as it goes, in pair
-            # order, which is the order of the gather's sums (same bits, one pass less)
-            for e in range(n):
-                force[e, 0] = 0.0
-                force[e, 1] = 0.0
-                force[e, 2] = 0.0
-            for l in range(m):
-                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, lstate, lfs, d_min,
-                               soft, lfn, lslip, lrupt, lfvec, breakable, kappa, xi, t_str,
-                               coh_s, tan_i, tan_c, beta, alpha)
-                scatter_one(l, li, lj, lfvec, force)
-            for c in range(k):
-                if contact_one(c, pos, vel, radius, dt, ci, cj, cfs, cfn, cslip, cfvec, law):
-                    touching += 1
-                    scatter_one(c, ci, cj, cfvec, force)
-        else:
-            for l in prange(m):
-                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, lstate, lfs, d_min,
-                               soft, lfn, lslip, lrupt, lfvec, breakable, kappa, xi, t_str,
-                               coh_s, tan_i, tan_c, beta, alpha)
-            for c in prange(k):
-                touching += contact_one(c, pos, vel, radius, dt, ci, cj, cfs, cfn, cslip,
-                                        cfvec, law)
-            for e in prange(n):
-                gather_one(e, force, lptr, lpair, lsign, lfvec, cptr, cpair, csign, cfvec)
+        for lev in range(level_ptr.shape[0] - 1):
+            g0 = level_ptr[lev]
+            for q in prange(level_ptr[lev + 1] - g0):
+                g = g0 + q
+                nb += link_range(lgroups[g], lgroups[g + 1], pos, vel, radius, dt, li, lj, d_eq,
+                                 area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec,
+                                 breakable, law, force)
+                touching += contact_range(cgroups[g], cgroups[g + 1], pos, vel, radius, dt, ci,
+                                          cj, cfs, cfn, cslip, cfvec, law, force)
         fb, ft, p_new = platen_sums(force, vel, n_spec, n_bot)
         acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
         acc[BROKEN_COUNT] += nb

@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sdec_cli import integrate
-from sdec_cli._jit import one_thread, use_threads
+from sdec_cli import integrate, partition
+from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links, law_vector
 from sdec_cli.neighbours import find_pairs
-from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Adjacency, Clock, Contacts, Elements,
+from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
 
@@ -30,8 +30,8 @@ class Simulation:
     dt: float
     dt_crit: float
     dt_crit_bound: float
-    link_adj: Adjacency
-    contact_adj: Adjacency
+    leaf: np.ndarray        # (n,) int32: partition leaf of each element (sdec_cli.partition)
+    link_groups: np.ndarray  # (GROUPS + 1,) int64: link range of each group
     n_spec: int
     n_bottom: int
     phi_g: float
@@ -42,6 +42,8 @@ class Simulation:
     prog: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, math.inf]))
     table: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
+    contact_groups: np.ndarray = field(
+        default_factory=lambda: np.zeros(partition.GROUPS + 1, np.int64))
     rebuilds: int = 0
     threads: int = 1
     _link_keys: np.ndarray | None = None
@@ -66,12 +68,10 @@ class Simulation:
         return integrate.advance(
             nsteps, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
             e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-            lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-            self.link_adj.ptr, self.link_adj.pair, self.link_adj.sign,
-            c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_adj.ptr,
-            self.contact_adj.pair, self.contact_adj.sign, c.ref_pos, 0.45 * self.skin,
-            self.law_vec, self.damping, self.n_spec, self.n_bottom, self.mode, self.prog,
-            self.table, self.acc, one_thread())
+            lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable, self.link_groups,
+            c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_groups, partition.LEVEL_PTR,
+            c.ref_pos, 0.45 * self.skin, self.law_vec, self.damping, self.n_spec,
+            self.n_bottom, self.mode, self.prog, self.table, self.acc)
 
     def compile(self) -> None:
         """Compile (or load from the cache) the step kernel without making a step."""
@@ -115,6 +115,8 @@ class Simulation:
             pos_ = np.searchsorted(lk_keys, keys)
             linked = (pos_ < len(lk_keys)) & (lk_keys[np.minimum(pos_, len(lk_keys) - 1)] == keys)
             i, j, keys = i[~linked], j[~linked], keys[~linked]
+        order, self.contact_groups = partition.group_order(i, j, self.leaf)
+        i, j, keys = i[order], j[order], keys[order]
         k = len(i)
         fs = np.zeros((k, 3))
         fvec = np.zeros((k, 3))
@@ -122,18 +124,19 @@ class Simulation:
         slip = np.zeros(k)
         retired = old.retired_slip + float(old.slip_work.sum())
         if old.k:
-            old_keys = old.i.astype(np.int64) * n + old.j  # sorted: find_pairs is lexicographic
-            p = np.searchsorted(old_keys, keys)
+            old_keys = old.i.astype(np.int64) * n + old.j
+            srt = np.argsort(old_keys)
+            p = np.searchsorted(old_keys[srt], keys)
             pc = np.minimum(p, len(old_keys) - 1)
-            hit = (p < len(old_keys)) & (old_keys[pc] == keys)
-            fs[hit] = old.fs[pc[hit]]
-            fvec[hit] = old.fvec[pc[hit]]
-            fn[hit] = old.fn[pc[hit]]
-            slip[hit] = old.slip_work[pc[hit]]
+            hit = (p < len(old_keys)) & (old_keys[srt[pc]] == keys)
+            src = srt[pc[hit]]
+            fs[hit] = old.fs[src]
+            fvec[hit] = old.fvec[src]
+            fn[hit] = old.fn[src]
+            slip[hit] = old.slip_work[src]
             retired -= float(slip.sum())
         st.contacts = Contacts(i.astype(np.int32), j.astype(np.int32), fs, fn, slip, fvec,
                                e.pos.copy(), retired)
-        self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, n)
         self.rebuilds += 1
 
 
@@ -180,10 +183,11 @@ class Simulation:
                 value[...] = saved
         c = {name: arrays[f"contacts/{name}"] for name in
              ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos")}
-        st.contacts = Contacts(c["i"].astype(np.int32), c["j"].astype(np.int32), c["fs"],
-                               c["fn"], c["slip_work"], c["fvec"], c["ref_pos"],
-                               float(attrs["retired_slip"]))
-        self.contact_adj = Adjacency.build(st.contacts.i, st.contacts.j, st.elements.n)
+        order, self.contact_groups = partition.group_order(c["i"], c["j"], self.leaf)
+        pair = {name: c[name][order] for name in ("i", "j", "fs", "fn", "slip_work", "fvec")}
+        st.contacts = Contacts(pair["i"].astype(np.int32), pair["j"].astype(np.int32),
+                               pair["fs"], pair["fn"], pair["slip_work"], pair["fvec"],
+                               c["ref_pos"], float(attrs["retired_slip"]))
         self.acc[...] = arrays["simulation/acc"]
         self.set_kinematics(int(attrs["mode"]), arrays["simulation/prog"],
                             arrays["simulation/table"])
@@ -217,6 +221,11 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
                         damp_work=np.zeros(n))
     links, law, report = build_links(pos, radius, group, deck.material, specimen_volume,
                                      interior_mask)
+    leaf = partition.element_leaves(pos)
+    order, link_groups = partition.group_order(links.i, links.j, leaf)
+    for name, value in vars(links).items():
+        if isinstance(value, np.ndarray):
+            setattr(links, name, np.ascontiguousarray(value[order]))
     kn = law.kappa * links.area / links.d_eq
     dt_crit, dt_bound = integrate.critical_timestep(pos, mass, group, links.i, links.j, kn,
                                                     law.xi * kn, law.alpha)
@@ -235,8 +244,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
     sim = Simulation(state=state, law_vec=law_vector(law), dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
-                     link_adj=Adjacency.build(links.i, links.j, n),
-                     contact_adj=Adjacency.build(np.zeros(0, np.int32), np.zeros(0, np.int32), n),
+                     leaf=leaf, link_groups=link_groups,
                      n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=0.25 * r_mean,
                      report=report, damping=deck.damping)
     sim.threads = use_threads(deck.run.threads, links.m)

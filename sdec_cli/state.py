@@ -45,7 +45,7 @@ class Links:
     fn: np.ndarray       # (m,) float64, N, normal force of the last step (compression > 0)
     slip_work: np.ndarray   # (m,) float64, J, energy dissipated by sliding
     rupture_work: np.ndarray  # (m,) float64, J, energy released at rupture
-    fvec: np.ndarray     # (m, 3) float64, N, force of a on b of the last step (scratch)
+    fvec: np.ndarray     # (m, 3) float64, N, force of a on b of the last step
     breakable: np.ndarray  # (m,) bool: False for glued platen links
 
     @property
@@ -75,29 +75,6 @@ class Contacts:
         z = np.zeros(0)
         return Contacts(np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros((0, 3)), z.copy(),
                         z.copy(), np.zeros((0, 3)), pos.copy())
-
-
-@dataclass
-class Adjacency:
-    """CSR adjacency element -> pairs, for the race-free gather of pair forces."""
-
-    ptr: np.ndarray      # (n + 1,) int64
-    pair: np.ndarray     # (2 m,) int32, pair index
-    sign: np.ndarray     # (2 m,) int8, +1 when the element is b (receives +F), -1 when a
-
-    @staticmethod
-    def build(i: np.ndarray, j: np.ndarray, n: int) -> "Adjacency":
-        m = len(i)
-        owner = np.concatenate([i, j]).astype(np.int64)
-        pair = np.concatenate([np.arange(m), np.arange(m)]).astype(np.int32)
-        sign = np.concatenate([-np.ones(m, np.int8), np.ones(m, np.int8)])
-        # by element, then by pair index: the order in which a serial pass over the pairs adds
-        # their forces, so the gather and the scatter kernels give the same bits
-        order = np.lexsort((pair, owner))
-        counts = np.bincount(owner, minlength=n)
-        ptr = np.zeros(n + 1, np.int64)
-        np.cumsum(counts, out=ptr[1:])
-        return Adjacency(ptr, pair[order], sign[order])
 
 
 @dataclass

@@ -1,5 +1,5 @@
-"""The parallel step equals the serial one bit for bit (no race, no reordered sums), and the
-same deck gives the same result twice."""
+"""The parallel step equals the serial one bit for bit (no race, no reordered sums:
+sdec_cli.partition), and the same deck gives the same result twice."""
 
 from pathlib import Path
 
@@ -29,9 +29,10 @@ def test_one_and_two_threads_give_identical_histories():
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 threads")
-def test_serial_scatter_and_parallel_gather_give_the_same_bits():
-    """One thread adds pair forces as it goes, two threads gather them per element: the same
-    state after links broke, broken links touched again and never-linked pairs collided."""
+def test_one_and_two_threads_give_the_same_bits_in_every_branch():
+    """One thread runs the pair groups in turn, two run the groups of a level side by side:
+    the same state after links softened and broke, broken links touched again and never-linked
+    pairs collided."""
     import numpy as np
 
     from tests.physics.test_engine import make_sim
