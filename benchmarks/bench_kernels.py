@@ -2,9 +2,10 @@
 
     python benchmarks/bench_kernels.py [--specimens 2000,6200] [--threads 1]
 
-- link forces: one pass of forces.link_forces (M link-updates/s);
-- integration (kick, drift, platens) and the scatter of the pair forces: bench_step.py gives
-  them as the rest of the step;
+- link forces: one pass of forces.link_forces (M link-updates/s), and of forces.link_range,
+  which also adds each force onto the two elements (what the step does);
+- integration: the step kernel with every pair group emptied, i.e. kick, drift, damping and
+  platens only (us per step, M element-steps/s);
 - contact detection: a Verlet-list rebuild (cell-list search within R_a + R_b + skin, links
   excluded, shear history carried over), ms per rebuild;
 - critical time step: the power iteration at build time, ms.
@@ -17,6 +18,7 @@ import sys
 sys.path.insert(0, os.path.dirname(__file__))
 
 import numba  # noqa: E402
+import numpy as np  # noqa: E402
 
 from _common import build, peak_memory_mib, record, timed  # noqa: E402
 
@@ -38,17 +40,29 @@ def main():
         lw, _ = timed(lambda: forces.link_forces(
             e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,
             lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-            sim.law_vec), repeat=50)
+            sim.law_vec), repeat=50, best=True)
+        # the same link pass with each force added onto the elements, group by group
+        sw, _ = timed(lambda: forces.link_range(
+            0, lk.m, e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state,
+            lk.fs, lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
+            lk.breakable, sim.law_vec, e.force), repeat=50, best=True)
+        # integration alone: the step kernel with no pair in any group (kick, drift, platens)
+        groups = sim.link_groups, sim.contact_groups
+        sim.link_groups = np.zeros_like(groups[0])
+        sim.contact_groups = np.zeros_like(groups[1])
+        iw, _ = timed(lambda: sim.advance(100), repeat=5, best=True)
+        sim.link_groups, sim.contact_groups = groups
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
         kn = sim.law_vec[0] * lk.area / lk.d_eq
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,
                                                           kn, sim.law_vec[1] * kn), repeat=1)
-        rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, rw * 1e3, sim.state.contacts.k, tw * 1e3,
-                     peak_memory_mib()])
+        rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, lk.m / sw / 1e6,
+                     iw / 100 * 1e6, e.n * 100 / iw / 1e6, rw * 1e3, sim.state.contacts.k,
+                     tw * 1e3, peak_memory_mib()])
     record("Kernels (bench_kernels.py)",
            ["specimen", "threads", "elements", "links", "link forces M/s",
-            "Verlet rebuild ms", "listed contacts", "dt_crit ms",
-            "peak MiB"], rows)
+            "link forces + scatter M/s", "integration us/step", "integration M elem-steps/s",
+            "Verlet rebuild ms", "listed contacts", "dt_crit ms", "peak MiB"], rows)
 
 
 if __name__ == "__main__":

@@ -22,15 +22,18 @@ def cache_base() -> Path:
 def _kernel_cache_dir() -> Path:
     """A numba cache folder keyed by the source of every kernel module and numba's version.
 
-    numba checks only the time stamp of the file that defines a cached function, so a kernel
-    that inlines a law from another module would keep running the old law after an edit; a
-    folder per source hash makes every edit recompile.  Unwritable: numba falls back to its
+    numba checks only the time stamp of the file that defines a cached function (not the
+    flags, not the files of what it inlines), so a kernel that inlines a law from another
+    module would keep running the old law after an edit; a folder per source hash (kernel
+    modules and this file) makes every such edit recompile.  Old folders are left behind.  Unwritable: numba falls back to its
     own locations.
     """
     h = hashlib.sha256(numba.__version__.encode())
-    for f in sorted(Path(__file__).resolve().parent.rglob("*.py")):
+    here = Path(__file__).resolve()
+    for f in sorted(here.parent.rglob("*.py")):
         text = f.read_bytes()
-        if b"\n@njit" in text or b"\n@pjit" in text:  # modules that define kernels
+        # modules that define kernels, and this one (the flags)
+        if f == here or b"\n@njit" in text or b"\n@pjit" in text:
             h.update(f.name.encode() + b"\0" + text)
     return cache_base() / "numba" / h.hexdigest()[:16]
 

@@ -1,9 +1,9 @@
 """[kernels] Pair loops: link and contact forces, and their scatter onto the elements.
 
 Each pair writes only its own slots (its force vector and history); :func:`scatter_one` then
-adds the pair's force to its two elements.  The step kernel (:mod:`sdec_cli.integrate`) inlines
-these loop bodies and runs the scatter group by group so that no two threads write the same
-element (:mod:`sdec_cli.partition`).  The ``link_forces`` / ``contact_forces`` wrappers run one
+adds the pair's force to its two elements.  :func:`link_range` and :func:`contact_range` run
+one group of pairs; the step kernel (:mod:`sdec_cli.integrate`) calls them group by group so
+that no two threads write the same element (:mod:`sdec_cli.partition`).  The ``link_forces`` / ``contact_forces`` wrappers run one
 pass for tests and benchmarks.  Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
 """
 

@@ -23,8 +23,7 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
-from sdec_cli.forces import (ALPHA, BETA, COHESION, KAPPA, TAN_C, TAN_I, TENSILE, XI,
-                             contact_range, link_range)
+from sdec_cli.forces import contact_range, link_range
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
@@ -156,16 +155,6 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
     """
     trigger2 = trigger * trigger
     n = pos.shape[0]
-    m = li.shape[0]
-    k = ci.shape[0]
-    kappa = law[KAPPA]
-    xi = law[XI]
-    t_str = law[TENSILE]
-    coh_s = law[COHESION]
-    tan_i = law[TAN_I]
-    tan_c = law[TAN_C]
-    beta = law[BETA]
-    alpha = law[ALPHA]
     for s in range(nsteps):
         t = (step0 + s) * dt
         vb, vt = platen_velocities(mode, prog, table, t + 0.5 * dt, acc[F_BOTTOM], acc[F_TOP])

@@ -109,7 +109,8 @@ def rotate_core(fs0, fs1, fs2, ux, uy, uz, wx, wy, wz, du, dw):
     (Rodrigues' formula without the angle), so for ``fs`` tangent to u
     ``R fs = fs - (w.fs)(u + w) / (1 + c)``; in the branch vectors that is
     ``fs - (W.fs)(U dw + W du) / (dw (du dw + U.W))``, one division, which also gives
-    ``1/dw``.  Returns ``(r0, r1, r2, 1/dw)``; a pair that flipped (``c`` near -1) keeps fs.
+    ``1/dw``.  Exact for any angle when fs is tangent to u.  Returns ``(r0, r1, r2, 1/dw)``; a
+    pair that flipped (``c`` near -1) keeps fs.
     """
     p = du * dw
     den = p + (ux * wx + uy * wy + uz * wz)  # du dw (1 + c)
@@ -123,7 +124,11 @@ def rotate_core(fs0, fs1, fs2, ux, uy, uz, wx, wy, wz, du, dw):
 
 @njit_inline
 def rotate_shear(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z):
-    """Rotate the shear vector by the rotation taking unit n0 to unit n1, project on n1."""
+    """Rotate the shear vector by the rotation taking unit n0 to unit n1, project on n1.
+
+    ``fs`` must be tangent to n0 (the stored shear force always is: every update ends with a
+    projection); a normal component would leak into the tangent plane.
+    """
     r0, r1, r2, _ = rotate_core(fs0, fs1, fs2, n0x, n0y, n0z, n1x, n1y, n1z, 1.0, 1.0)
     dn = r0 * n1x + r1 * n1y + r2 * n1z
     return r0 - dn * n1x, r1 - dn * n1y, r2 - dn * n1z

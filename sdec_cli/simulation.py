@@ -23,6 +23,10 @@ from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
 
+# version of the checkpoint layout (state.h5): 2 since the links are in partition order
+STATE_FORMAT = 2
+
+
 @dataclass
 class Simulation:
     state: State
@@ -65,6 +69,9 @@ class Simulation:
     def _kernel(self, nsteps: int):
         st = self.state
         e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
+        # the group ranges must cover the pairs exactly, or groups could overlap (a race)
+        if self.link_groups[-1] != lk.m or self.contact_groups[-1] != c.k:
+            raise RuntimeError("pair groups out of date with the links or contacts")
         return integrate.advance(
             nsteps, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
             e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
@@ -157,12 +164,20 @@ class Simulation:
 
     def state_attrs(self) -> dict:
         st = self.state
-        return {"step": st.clock.step, "time": st.clock.time, "dt": self.dt, "mode": self.mode,
+        return {"state_format": STATE_FORMAT, "step": st.clock.step, "time": st.clock.time,
+                "dt": self.dt, "mode": self.mode,
                 "retired_slip": st.contacts.retired_slip, "rebuilds": self.rebuilds}
 
     def restore(self, arrays: dict, attrs: dict) -> None:
         """Overwrite the state with a checkpoint of the same specimen (shapes are checked)."""
         st = self.state
+        fmt = int(attrs.get("state_format", 1))
+        if fmt != STATE_FORMAT:
+            raise DeckError(Problem("state.h5", f"state format {fmt} (sdec "
+                                    f"{attrs.get('sdec_version', '?')}); this sdec reads format "
+                                    f"{STATE_FORMAT}, whose links are in another order: finish "
+                                    "the run with the sdec that started it, or start again with "
+                                    "--force"))
         if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
             raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
                                     f"deck's {self.dt}: not the same run"))

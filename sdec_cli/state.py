@@ -62,7 +62,7 @@ class Contacts:
     fs: np.ndarray       # (k, 3) float64, N, shear force on b
     fn: np.ndarray       # (k,) float64, N
     slip_work: np.ndarray  # (k,) float64, J
-    fvec: np.ndarray     # (k, 3) float64, N (scratch)
+    fvec: np.ndarray     # (k, 3) float64, N, force of a on b of the last step
     ref_pos: np.ndarray  # (n, 3) float64, m, positions when the list was built
     retired_slip: float = 0.0  # J, slip energy of contacts dropped at earlier rebuilds
 

@@ -124,3 +124,15 @@ def test_a_run_stopped_by_the_step_limit_continues_with_more_steps(reference, tm
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 0, r.output
     assert_same(out, reference, snapshots=False)  # the stopped run left a final snapshot
+
+
+def test_a_checkpoint_of_an_older_state_format_is_refused_with_a_reason(tmp_path):
+    out = tmp_path / "old"
+    r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=400"] + ARGS)
+    assert r.exit_code == 0, r.output
+    with h5py.File(out / "state.h5", "r+") as f:
+        del f.attrs["state_format"]  # as written before the links were put in partition order
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
+    assert r.exit_code == 2 and "state format 1" in r.output, r.output
+    assert before == {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
