@@ -23,6 +23,24 @@ import numpy as np  # noqa: E402
 from _common import build, peak_memory_mib, record, timed  # noqa: E402
 
 
+def integration_only(sim, nsteps):
+    """nsteps of the step kernel on copies of the elements, with no links and no contacts."""
+    from sdec_cli import integrate, partition
+
+    e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
+    groups = np.zeros(partition.GROUPS + 1, np.int64)
+    pos, vel, force, damp = e.pos.copy(), e.vel.copy(), e.force.copy(), e.damp_work.copy()
+    acc = sim.acc.copy()
+    no = slice(0, 0)
+    integrate.advance(
+        nsteps, sim.dt, 0, pos, vel, force, e.radius, e.mass, e.group, damp, lk.i[no],
+        lk.j[no], lk.d_eq[no], lk.area[no], lk.state[no], lk.fs[no], lk.d_min[no],
+        lk.soft[no], lk.fn[no], lk.slip_work[no], lk.rupture_work[no], lk.fvec[no],
+        lk.breakable[no], groups, c.i[no], c.j[no], c.fs[no], c.fn[no], c.slip_work[no],
+        c.fvec[no], groups, partition.LEVEL_PTR, pos.copy(), 1e9, sim.law_vec, sim.damping,
+        sim.n_spec, sim.n_bottom, sim.mode, sim.prog, sim.table, acc)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--specimens", default="2000,6200")
@@ -46,12 +64,9 @@ def main():
             0, lk.m, e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state,
             lk.fs, lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
             lk.breakable, sim.law_vec, e.force), repeat=50, best=True)
-        # integration alone: the step kernel with no pair in any group (kick, drift, platens)
-        groups = sim.link_groups, sim.contact_groups
-        sim.link_groups = np.zeros_like(groups[0])
-        sim.contact_groups = np.zeros_like(groups[1])
-        iw, _ = timed(lambda: sim.advance(100), repeat=5, best=True)
-        sim.link_groups, sim.contact_groups = groups
+        # integration alone: the step kernel on copies of the elements with no pair at all
+        # (kick, drift, damping, platens, the level loop over empty groups)
+        iw, _ = timed(lambda: integration_only(sim, 100), repeat=5, best=True)
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
         kn = sim.law_vec[0] * lk.area / lk.d_eq
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,

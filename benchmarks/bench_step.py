@@ -1,13 +1,13 @@
-"""The whole step and its parts on the benchmark specimens, serial and parallel.
+"""The whole step on the benchmark specimens, serial and parallel.
 
     python benchmarks/bench_step.py [--specimens 2000,6200] [--threads 1,2] [--steps 500]
 
-Reports link-updates per second (links x steps / s), element-steps per second, time per step,
-the share of the link pass (forces.link_forces alone, without the scatter), and peak memory.
-As a yardstick of the
+Reports link-updates per second (links x steps / s), element-steps per second, time per step
+and peak memory (the passes one by one are in bench_kernels.py).  As a yardstick of the
 machine, the same links and elements are also stepped with a bare bonded spring (central linear
 force, leapfrog, serial scatter: the least a DEM step can do), in the last column.  Run it on a
-quiet machine (a parallel region waits for its slowest thread); times are the best of 5.
+quiet machine (a parallel region waits for its slowest thread); times are the best of 5
+repeats of the same steps, from the same state, for every thread count.
 """
 
 import argparse
@@ -17,6 +17,7 @@ import sys
 sys.path.insert(0, os.path.dirname(__file__))
 
 import math  # noqa: E402
+import time  # noqa: E402
 
 import numba  # noqa: E402
 
@@ -67,30 +68,33 @@ def main():
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--steps", type=int, default=500)
     args = ap.parse_args()
-    from sdec_cli import forces, integrate
+    from sdec_cli import integrate
 
     rows = []
     for name in args.specimens.split(","):
         deck, sim = build(name)
         sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
         sim.advance(200)  # compile, and leave the rest state
+        # every repeat starts from this state: the same steps for every thread count
+        start = {k: v.copy() for k, v in sim.state_arrays().items()}, sim.state_attrs()
+
+        def steps():
+            sim.restore({k: v.copy() for k, v in start[0].items()}, start[1])
+            t0, c0 = time.perf_counter(), time.process_time()
+            sim.advance(args.steps)
+            return time.perf_counter() - t0, time.process_time() - c0
+
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
         yardstick = bare_spring_rate(sim, args.steps)
         for k in (int(t) for t in args.threads.split(",")):
             numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))
-            wall, cpu = timed(lambda: sim.advance(args.steps), repeat=5, best=True)
-            lw, _ = timed(lambda: forces.link_forces(
-                e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,
-                lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-                sim.law_vec), repeat=20, best=True)
+            wall, cpu = min(steps() for _ in range(5))
             per = wall / args.steps
             rows.append([name, k, sim.n_spec, lk.m, per * 1e6, lk.m / per / 1e6,
-                         e.n / per / 1e6, lk.m / lw / 1e6, 100 * lw / per,
-                         cpu / wall, peak_memory_mib(), yardstick if k == 1 else "-"])
+                         e.n / per / 1e6, cpu / wall, peak_memory_mib(), yardstick if k == 1 else "-"])
     record("Whole step (bench_step.py)",
            ["specimen", "threads", "elements", "links", "us/step", "M link-upd/s (step)",
-            "M elem-steps/s", "M link-upd/s (link pass)", "link pass %",
-            "cpu/wall", "peak MiB", "bare spring M/s (1 thread)"], rows)
+            "M elem-steps/s", "cpu/wall", "peak MiB", "bare spring M/s (1 thread)"], rows)
 
 
 if __name__ == "__main__":

@@ -204,11 +204,22 @@ def _choose_cell(lo, hi, radius, factor, skin, n):
     return best_h
 
 
-def find_pairs(pos, radius, factor: float = 1.0, skin: float = 0.0):
+def cell_size(pos, radius, factor: float = 1.0, skin: float = 0.0) -> float:
+    """The cell size :func:`find_pairs` would choose for these spheres [m]."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    return float(_choose_cell(pos.min(axis=0), pos.max(axis=0), radius, float(factor),
+                              float(skin), len(radius)))
+
+
+def find_pairs(pos, radius, factor: float = 1.0, skin: float = 0.0, cell: float = 0.0):
     """All pairs ``i < j`` with ``|x_j - x_i| <= factor (r_i + r_j) + skin``.
 
-    pos: (n, 3) float [m]; radius: (n,) float >= 0 [m]; factor >= 0; skin >= 0 [m].
-    Returns ``(i, j)``, two int64 arrays sorted lexicographically by ``(i, j)``.
+    pos: (n, 3) float [m]; radius: (n,) float >= 0 [m]; factor >= 0; skin >= 0 [m];
+    cell [m]: a cell size to use (e.g. the one of an earlier search of the same spheres, see
+    :func:`cell_size`) instead of choosing one, unless it gives too many cells; any size gives
+    the same pairs, only the speed depends on it.  Returns ``(i, j)``, two int64 arrays sorted lexicographically by
+    ``(i, j)``.
     """
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     radius = np.ascontiguousarray(radius, dtype=np.float64)
@@ -228,7 +239,10 @@ def find_pairs(pos, radius, factor: float = 1.0, skin: float = 0.0):
         raise ValueError("find_pairs: positions and radii must be finite, radii >= 0")
     lo = pos.min(axis=0)
     hi = pos.max(axis=0)
-    h = _choose_cell(lo, hi, radius, factor, skin, n)
+    h = float(cell)
+    if not (h > 0.0 and float(np.prod(np.floor((hi - lo) / h) + 1.0))
+            <= _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN):
+        h = _choose_cell(lo, hi, radius, factor, skin, n)
     dims = (np.floor((hi - lo) / h) + 1.0).astype(np.int64)
     dims = np.maximum(dims, 1)
     inv_h = 1.0 / h

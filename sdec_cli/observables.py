@@ -96,10 +96,19 @@ def kinetic_energy(state: State, dt: float) -> float:
     energy at x_n) for a linear system, so the energy balance shows no spurious oscillation.
     """
     e = state.elements
-    spec = e.group == SPECIMEN
-    v = e.vel[spec]
-    v_next = v + dt * e.force[spec] / e.mass[spec, None]
-    return float(0.5 * np.sum(e.mass[spec] * np.einsum("ij,ij->i", v, v_next)))
+    return _kinetic(e.vel, e.force, e.mass, e.group, dt)
+
+
+@njit
+def _kinetic(vel, force, mass, group, dt):
+    total = 0.0
+    for e in range(mass.shape[0]):
+        if group[e] == SPECIMEN:
+            w = 0.0
+            for k in range(3):
+                w += vel[e, k] * (vel[e, k] + dt * force[e, k] / mass[e])
+            total += mass[e] * w
+    return 0.5 * total
 
 
 def balance_row(sim) -> dict:

@@ -18,7 +18,7 @@ from sdec_cli import integrate, partition
 from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links, law_vector
-from sdec_cli.neighbours import find_pairs
+from sdec_cli.neighbours import cell_size, find_pairs
 from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
@@ -51,6 +51,7 @@ class Simulation:
     rebuilds: int = 0
     threads: int = 1
     _link_keys: np.ndarray | None = None
+    _cell: float = 0.0  # cell size of the contact search, chosen at the first rebuild
 
     @property
     def time(self) -> float:
@@ -110,7 +111,9 @@ class Simulation:
         e = st.elements
         old = st.contacts
         n = e.n
-        i, j = find_pairs(e.pos, e.radius, 1.0, self.skin)
+        if self._cell == 0.0:  # choosing the cell size costs more than the search
+            self._cell = cell_size(e.pos, e.radius, 1.0, self.skin)
+        i, j = find_pairs(e.pos, e.radius, 1.0, self.skin, self._cell)
         keep = (e.group[i] == SPECIMEN) | (e.group[j] == SPECIMEN)
         i, j = i[keep], j[keep]
         keys = i.astype(np.int64) * n + j
