@@ -2,7 +2,7 @@
 
 ``energies`` is a kernel over links and contacts (stored elastic energy, dissipation by
 softening and irreversible compression); element stress (eq. 19) and the best-fit element strain
-(Liao et al. 1997) are vectorised numpy, computed only for snapshots.  Tensors are
+(Liao et al. 1997), computed only for snapshots, sum over the pairs in kernels too.  Tensors are
 tension-positive.  Imports numba (via ``_jit``), numpy and the law kernels only.
 """
 
@@ -137,49 +137,79 @@ def link_counts(state: State) -> dict:
                 broken=int(np.sum(st == BROKEN)))
 
 
+@njit
+def _stress_sums(pos, radius, pi, pj, fvec, sig):
+    """sig[a] += (force of b on a) (x) (x_ab - x_a) over the pairs, both ends (eq. 19)."""
+    for p in range(pi.shape[0]):
+        a = pi[p]
+        b = pj[p]
+        d0 = pos[b, 0] - pos[a, 0]
+        d1 = pos[b, 1] - pos[a, 1]
+        d2 = pos[b, 2] - pos[a, 2]
+        dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        h = radius[a] + radius[b] - dist
+        wa = (radius[a] - 0.5 * h) / dist   # x_ab - x_a = wa d
+        wb = -(radius[b] - 0.5 * h) / dist  # x_ab - x_b = wb d
+        for r in range(3):
+            f = fvec[p, r]  # force of a on b; b on a is -f
+            sig[a, r, 0] -= f * wa * d0
+            sig[a, r, 1] -= f * wa * d1
+            sig[a, r, 2] -= f * wa * d2
+            sig[b, r, 0] += f * wb * d0
+            sig[b, r, 1] += f * wb * d1
+            sig[b, r, 2] += f * wb * d2
+
+
 def element_stress(state: State, phi_g: float) -> np.ndarray:
     """Eq. 19: sigma_a = 1/V_a sum_b F(b on a) (x) (x_ab - x_a), symmetrised, V_a = 4/3 pi R^3 / phi_g.
 
-    Returns (n, 3, 3), tension-positive.
+    Returns (n, 3, 3), tension-positive.  The sums are a kernel: no (pairs, 3, 3) temporaries,
+    so a snapshot of a million elements needs no more than its (n, 3, 3) result.
     """
     e, lk, c = state.elements, state.links, state.contacts
-    n = e.n
-    sig = np.zeros((n, 3, 3))
-    for i, j, f in ((lk.i, lk.j, lk.fvec), (c.i, c.j, c.fvec)):
-        if len(i) == 0:
-            continue
-        d = e.pos[j] - e.pos[i]
-        dist = np.linalg.norm(d, axis=1)
-        nrm = d / dist[:, None]
-        h = e.radius[i] + e.radius[j] - dist
-        arm_a = (e.radius[i] - 0.5 * h)[:, None] * nrm   # x_ab - x_a
-        arm_b = -(e.radius[j] - 0.5 * h)[:, None] * nrm  # x_ab - x_b
-        # force of b on a is -f, force of a on b is +f
-        np.add.at(sig, i, np.einsum("mi,mj->mij", -f, arm_a))
-        np.add.at(sig, j, np.einsum("mi,mj->mij", f, arm_b))
+    sig = np.zeros((e.n, 3, 3))
+    _stress_sums(e.pos, e.radius, lk.i, lk.j, lk.fvec, sig)
+    _stress_sums(e.pos, e.radius, c.i, c.j, c.fvec, sig)
     vol = 4.0 / 3.0 * math.pi * e.radius ** 3 / phi_g
     sig /= vol[:, None, None]
     return 0.5 * (sig + np.transpose(sig, (0, 2, 1)))
+
+
+@njit
+def _strain_sums(pos, pos0, li, lj, a, b):
+    """a[e] += du (x) l, b[e] += l (x) l over the initial links of e (both ends)."""
+    for p in range(li.shape[0]):
+        i = li[p]
+        j = lj[p]
+        for r in range(3):
+            l_r = pos0[j, r] - pos0[i, r]
+            du_r = (pos[j, r] - pos0[j, r]) - (pos[i, r] - pos0[i, r])
+            for s in range(3):
+                l_s = pos0[j, s] - pos0[i, s]
+                a[i, r, s] += du_r * l_s
+                a[j, r, s] += du_r * l_s  # (-du) (x) (-l) = du (x) l
+                b[i, r, s] += l_r * l_s
+                b[j, r, s] += l_r * l_s
 
 
 def element_strain(state: State) -> np.ndarray:
     """Best-fit strain of each element over its initial links (Liao et al. 1997).
 
     ``eps_a = sym[(sum du (x) l)(sum l (x) l)^-1]`` with ``l`` the initial branch vector and
-    ``du`` the relative displacement; (n, 3, 3), tension-positive.
+    ``du`` the relative displacement; (n, 3, 3), tension-positive.  ``sum l (x) l`` is inverted
+    directly where it is well conditioned, by the pseudo-inverse where an element's links do
+    not span three dimensions.
     """
     e, lk = state.elements, state.links
-    u = e.pos - e.pos0
-    l = e.pos0[lk.j] - e.pos0[lk.i]
-    du = u[lk.j] - u[lk.i]
     a = np.zeros((e.n, 3, 3))
     b = np.zeros((e.n, 3, 3))
-    ul = np.einsum("mi,mj->mij", du, l)
-    ll = np.einsum("mi,mj->mij", l, l)
-    for idx in (lk.i, lk.j):  # (-du) (x) (-l) = du (x) l: both ends see the same products
-        np.add.at(a, idx, ul)
-        np.add.at(b, idx, ll)
-    eps = a @ np.linalg.pinv(b)
+    _strain_sums(e.pos, e.pos0, lk.i, lk.j, a, b)
+    inv = np.zeros_like(b)
+    scale = np.trace(b, axis1=1, axis2=2)
+    good = np.abs(np.linalg.det(b)) > 1e-9 * scale ** 3
+    inv[good] = np.linalg.inv(b[good])
+    inv[~good] = np.linalg.pinv(b[~good])
+    eps = a @ inv
     return 0.5 * (eps + np.transpose(eps, (0, 2, 1)))
 
 
