@@ -4,7 +4,8 @@
 
 Reports the packing and build times, link-updates per second of the whole step, and memory:
 the bytes of the state arrays per element (elements, links with all history variables,
-partition, contacts) and the peak resident memory of the process (build temporaries included).
+partition, contacts) and the peak resident memory of the process (build temporaries included);
+then the time and memory of the per-element fields a snapshot writes.
 """
 
 import argparse
@@ -65,9 +66,18 @@ def main():
         rows.append([n, k, sim.state.links.m, f"{origin} {t_pack:.0f} s", t_build, per * 1e3,
                      sim.state.links.m / per / 1e6, state_bytes(sim) / sim.state.elements.n,
                      peak_memory_mib()])
+    # what a snapshot computes per element (eq. 19 stress, best-fit strain): time and memory
+    from sdec_cli.observables import element_strain, element_stress
+
+    t0 = time.perf_counter()
+    element_stress(sim.state, sim.phi_g)
+    element_strain(sim.state)
+    t_obs = time.perf_counter() - t0
     record("Scale (bench_scale.py)",
            ["elements", "threads", "links", "packing", "build s", "ms/step",
-            "M link-upd/s", "state bytes/element", "peak RSS MiB"], rows)
+            "M link-upd/s", "state bytes/element", "peak RSS MiB"], rows,
+           note=f"snapshot fields (stress, strain) {t_obs:.2f} s, then peak RSS "
+                f"{peak_memory_mib():.0f} MiB")
 
 
 if __name__ == "__main__":
