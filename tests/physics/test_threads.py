@@ -35,7 +35,7 @@ def test_one_and_two_threads_give_the_same_bits_in_every_branch():
     pairs collided."""
     import numpy as np
 
-    from tests.physics.test_engine import make_sim
+    from test_engine import make_sim  # pytest puts this folder on sys.path (prepend mode)
 
     def run(threads):
         rng = np.random.default_rng(5)
