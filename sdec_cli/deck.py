@@ -429,7 +429,15 @@ def load_deck(path: str | os.PathLike, overrides: list[str] | tuple = ()) -> Dec
     """Read, override and validate a deck file."""
     raw = read_toml(path)
     raw = apply_overrides(raw, list(overrides))
-    return parse_deck(raw, str(path), Path(path).resolve().parent)
+    try:
+        return parse_deck(raw, str(path), Path(path).resolve().parent)
+    except DeckError as exc:
+        # a bad value given on the command line is blamed on --set, not on the file
+        given = {parse_override(o)[0] for o in overrides}
+        if not given & {p.key for p in exc.problems}:
+            raise
+        raise type(exc)([replace(p, file="--set") if p.key in given else p
+                         for p in exc.problems]) from None
 
 
 def _drop_none(d: dict) -> dict:

@@ -76,6 +76,14 @@ class RunLog:
             self.clear_bar()
             print(text, file=sys.stderr)
 
+    def file_only(self, text: str) -> None:
+        """A line for run.log only (the CLI shows errors itself)."""
+        if self.file:
+            self.file.write(text + "\n")
+            self.file.flush()
+        else:
+            self._pending.append(text)
+
     def bar(self, text: str) -> None:
         if self.tty:
             print("\r" + text[:110].ljust(110), end="", file=sys.stderr, flush=True)
@@ -178,13 +186,13 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
                           f"# {_prov_text(deck)}, from {deck_path}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
                           "run\n" + tomli_w.dumps(resolved))
-        run_in_folder(deck, out, log, built, resume)
+        run_in_folder(deck, out, log, built, resume, str(deck_path))
     except OSError as exc:
         msg = f"I/O error: {exc.strerror or exc} ({exc.filename or out})"
-        log(f"error: {msg}")
+        log.file_only(f"error: {msg}")  # the CLI prints it
         raise SdecError(msg) from None
     except SdecError as exc:
-        log(f"error: {exc}")
+        log.file_only(f"error: {exc}")
         raise
     finally:
         log.close()
@@ -270,13 +278,14 @@ def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
     log(f"resuming from step {sim.step} (time {sim.time:.6g} s)")
 
 
-def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False) -> dict:
+def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False,
+                  deck_path: str = "") -> dict:
     """Restore if resuming, run the programme, write the summary; returns it."""
     from sdec_cli.writers import write_toml_atomic
 
     sim, programme = built["sim"], built["programme"]
     counters = built.get("counters", {"history_rows": 0, "wall": 0.0})
-    rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume)
+    rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume, deck_path)
     summary = _summary(deck, built, rows, wall, reason, counters)
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
@@ -356,7 +365,7 @@ class _NoHistory:
 
 
 def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counters: dict,
-              resume: bool):
+              resume: bool, deck_path: str = ""):
     """Advance to the next event; record; snapshot; checkpoint; stop.
 
     With ``out = None`` nothing is written (in-memory runs of :func:`simulate`).
@@ -434,7 +443,8 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
                 if out is None:
                     raise SdecError(f"stopped by {signals.received} at step {sim.step}")
                 raise SdecError(f"stopped by {signals.received} at step {sim.step}; state.h5 "
-                                f"written: continue with `sdec run DECK -o {out} --resume`")
+                                f"written: continue with `sdec run {deck_path or 'DECK'} -o "
+                                f"{out} --resume`")
         programme.stop_reason = reason
         if snaps and not (o.snapshot_every and sim.step % o.snapshot_every == 0):
             snapshot(snaps, sim, programme, deck)

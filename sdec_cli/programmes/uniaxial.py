@@ -208,6 +208,9 @@ class Uniaxial:
             # a resolved softening branch runs on well past the peak strain; a drop to half the
             # peak within a quarter of it is the dynamic snap-back of a rigid-platen test
             out["post_peak"] = "snap-back (sudden drop)" if ratio < 0.25 else "softening"
+        elif len(after) > 1 and load[after].min() < 0.95 * peak:
+            out["post_peak"] = (f"followed down to {load[after].min() / peak:.2f} of the peak "
+                                "(not classified: that needs a drop to half the peak)")
         else:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])

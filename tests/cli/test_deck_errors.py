@@ -127,7 +127,9 @@ def test_set_overrides_go_through_the_schema(tmp_path):
     assert r.exit_code == 0, r.output
     assert "tensile_strength = 6000000.0" in r.output and 'programme = "tension"' in r.output
     r = run(["check", "--no-build", path, "--set", "material.tensile_strength=-1"])
-    assert r.exit_code == 2 and "material.tensile_strength" in r.output
+    assert r.exit_code == 2 and "--set: material.tensile_strength" in r.output  # not the file
+    r = run(["check", "--no-build", path, "--set", "material.young_modulus=abc"])
+    assert r.exit_code == 2 and '--set: material.young_modulus: "abc"' in r.output, r.output
     r = run(["check", "--no-build", path, "--set", "material.tensile_strenght=6e6"])
     assert r.exit_code == 2 and 'did you mean "tensile_strength"' in r.output
     r = run(["check", "--no-build", path, "--set", "materials.cohesion=1"])
