@@ -1,8 +1,8 @@
 """The one place numba flags are set.
 
 Every kernel module decorates with :data:`njit` (serial) or :data:`pjit` (parallel) from here,
-so caching, the cache folder and fastmath policy are decided once.  ``fastmath`` stays off: the results must be
-bit-identical for the same deck and seed, and reassociation would break that.
+so caching, the cache folder and fastmath policy are decided once.  ``fastmath`` stays off: the
+results must be bit-identical for the same deck and seed, and reassociation would break that.
 """
 
 import hashlib
@@ -25,8 +25,8 @@ def _kernel_cache_dir() -> Path:
     numba checks only the time stamp of the file that defines a cached function (not the
     flags, not the files of what it inlines), so a kernel that inlines a law from another
     module would keep running the old law after an edit; a folder per source hash (kernel
-    modules and this file) makes every such edit recompile.  Old folders are left behind.  Unwritable: numba falls back to its
-    own locations.
+    modules and this file) makes every such edit recompile.  Old folders are left behind.
+    Unwritable: numba falls back to its own locations.
     """
     h = hashlib.sha256(numba.__version__.encode())
     here = Path(__file__).resolve()

@@ -3,8 +3,9 @@
 Each pair writes only its own slots (its force vector and history); :func:`scatter_one` then
 adds the pair's force to its two elements.  :func:`link_range` and :func:`contact_range` run
 one group of pairs; the step kernel (:mod:`sdec_cli.integrate`) calls them group by group so
-that no two threads write the same element (:mod:`sdec_cli.partition`).  The ``link_forces`` / ``contact_forces`` wrappers run one
-pass for tests and benchmarks.  Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
+that no two threads write the same element (:mod:`sdec_cli.partition`).  The ``link_forces``
+wrapper runs one pass over the links, without the scatter, for tests and benchmarks.  Imports
+numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
 """
 
 from __future__ import annotations
@@ -119,15 +120,6 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
     fvec[c, 1] = f_n * ny + f1
     fvec[c, 2] = f_n * nz + f2
     return 1
-
-
-@pjit
-def contact_forces(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
-    """One pass over the contacts; returns the number of pairs touching."""
-    touching = 0
-    for c in prange(ci.shape[0]):
-        touching += contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law)
-    return touching
 
 
 @njit_inline
