@@ -25,6 +25,11 @@ from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
 
 # version of the checkpoint layout (state.h5): 2 since the links are in partition order
 STATE_FORMAT = 2
+# Verlet skin of the contact list, in mean specimen radii (rebuilt when an element has moved
+# 0.45 of it).  Quasistatic runs never rebuild; in the Hopkinson deck elements flying off after
+# rupture set the pace: 0.25 gave 123 rebuilds in 2020 steps and 2.68 s of stepping, 0.5 gives
+# 60 and 2.32 s (1.0: 30 and 2.26 s, with longer contact lists); the results are unchanged.
+VERLET_SKIN = 0.5
 
 
 @dataclass
@@ -263,7 +268,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     sim = Simulation(state=state, law_vec=law_vector(law), dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
                      leaf=leaf, link_groups=link_groups,
-                     n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=0.25 * r_mean,
+                     n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=VERLET_SKIN * r_mean,
                      report=report, damping=deck.damping)
     sim.threads = use_threads(deck.run.threads, links.m)
     sim.rebuild_contacts()
