@@ -42,6 +42,17 @@ def build(name: str, extra=()):
     return deck, sim
 
 
+def build_loading(name: str, steps: int):
+    """(deck, simulation) of a benchmark specimen under compression at 1/s after ``steps``
+    steps (the kernels compiled, the specimen at rest and loading)."""
+    from sdec_cli import integrate
+
+    deck, sim = build(name)
+    sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
+    sim.advance(steps)
+    return deck, sim
+
+
 def timed(fn, repeat=5, best=False):
     """(median wall s, median cpu s) of fn() over repeat calls; the fastest call if ``best``
     (what the machine can do, for microbenchmarks on a shared host)."""

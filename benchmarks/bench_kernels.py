@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import build, peak_memory_mib, record, timed  # noqa: E402
+from _common import build_loading, peak_memory_mib, record, timed  # noqa: E402
 
 
 def integration_only(sim, nsteps):
@@ -50,10 +50,8 @@ def main():
 
     rows = []
     for name in args.specimens.split(","):
-        deck, sim = build(name)
         numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
-        sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
-        sim.advance(100)
+        deck, sim = build_loading(name, 100)
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
         lw, _ = timed(lambda: forces.link_forces(
             e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,

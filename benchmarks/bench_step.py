@@ -21,7 +21,7 @@ import time  # noqa: E402
 
 import numba  # noqa: E402
 
-from _common import build, peak_memory_mib, record, timed  # noqa: E402
+from _common import build_loading, peak_memory_mib, record, timed  # noqa: E402
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -68,13 +68,9 @@ def main():
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--steps", type=int, default=500)
     args = ap.parse_args()
-    from sdec_cli import integrate
-
     rows = []
     for name in args.specimens.split(","):
-        deck, sim = build(name)
-        sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
-        sim.advance(200)  # compile, and leave the rest state
+        deck, sim = build_loading(name, 200)
         # every repeat starts from this state: the same steps for every thread count
         start = {k: v.copy() for k, v in sim.state_arrays().items()}, sim.state_attrs()
 

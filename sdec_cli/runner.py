@@ -67,11 +67,7 @@ class RunLog:
         self.file.flush()
 
     def __call__(self, text: str) -> None:
-        if self.file:
-            self.file.write(text + "\n")
-            self.file.flush()
-        else:
-            self._pending.append(text)
+        self.file_only(text)
         if not self.quiet:
             self.clear_bar()
             print(text, file=sys.stderr)
