@@ -1,0 +1,88 @@
+"""The golden regression tier: what each reference deck gives, recorded from a known tree.
+
+``python tests/regression/golden.py`` rewrites ``golden.json`` (do it only deliberately, when a
+change of results is intended, and say so in the commit).  For each case it stores the
+history (every column, full precision), a SHA-256 of its bits, and the summary values;
+:mod:`test_golden` compares a fresh in-memory run against it: to the bit on the machine that
+recorded it, within 1e-3 (so a 1 % shift fails) anywhere.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+GOLDEN = HERE / "golden.json"
+
+# (name, deck, overrides): short enough for the test suite, long enough to cross each branch
+# (elastic, softening, rupture, post-peak; the Hopkinson pulse through the specimen)
+CASES = [
+    ("tiny-compression", "decks/tiny.toml", []),
+    ("tiny-tension", "decks/tiny.toml", ["loading.programme=\"tension\"",
+                                          "loading.stop_strain=0.002",
+                                          "loading.stop_post_peak=0.3"]),
+    ("compression", "decks/compression.toml", []),
+    ("tension-calibrated", "decks/compression-calibrated.toml",
+     ["loading.programme=\"tension\"", "run.max_steps=7500"]),
+    ("hopkinson", "decks/hopkinson.toml", ["specimen.elements=1500", "run.max_steps=600"]),
+]
+
+SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
+                "dissipated_J", "damping_dissipated_J", "broken_links_final")
+
+
+def machine() -> str:
+    """What the bits depend on: CPU model and numpy/numba versions."""
+    import numba
+
+    cpu = numba.config.CPU_NAME or ""
+    try:
+        import llvmlite.binding as ll
+
+        cpu = cpu or ll.get_host_cpu_name()
+    except Exception:  # pragma: no cover
+        pass
+    return f"{platform.machine()} {cpu} numpy {np.__version__} numba {numba.__version__}"
+
+
+def run_case(deck_rel: str, overrides: list[str]) -> tuple[dict, dict]:
+    from sdec_cli.deck import load_deck
+    from sdec_cli.runner import simulate
+
+    deck = load_deck(str(ROOT / deck_rel), overrides)
+    summary = simulate(deck)
+    rows = summary.pop("history")
+    cols = list(rows[0])
+    hist = {c: [float(r[c]) for r in rows] for c in cols}
+    return hist, summary["result"]
+
+
+def digest(hist: dict) -> str:
+    h = hashlib.sha256()
+    for c in hist:
+        h.update(c.encode())
+        h.update(np.asarray(hist[c], np.float64).tobytes())
+    return h.hexdigest()
+
+
+def main() -> None:
+    out = {"machine": machine(), "cases": {}}
+    for name, deck, over in CASES:
+        hist, res = run_case(deck, over)
+        out["cases"][name] = {
+            "deck": deck, "overrides": over, "sha256": digest(hist), "history": hist,
+            "summary": {k: res[k] for k in SUMMARY_KEYS if k in res}}
+        print(name, len(hist["step"]), "rows", out["cases"][name]["summary"], file=sys.stderr)
+    GOLDEN.write_text(json.dumps(out, indent=0))
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    main()
