@@ -35,7 +35,7 @@ SPECIMENS = {
 def build(name: str, extra=()):
     """(deck, simulation) of a benchmark specimen, packing from the cache when possible."""
     from sdec_cli.deck import load_deck
-    from sdec_cli.jobs import build_simulation
+    from sdec_cli.assembly import build_simulation
 
     deck = load_deck(ROOT / "decks" / "compression.toml", SPECIMENS[name] + list(extra))
     _, _, sim = build_simulation(deck)

@@ -38,7 +38,7 @@ def main():
     args = ap.parse_args()
     from sdec_cli import integrate
     from sdec_cli.deck import load_deck
-    from sdec_cli.jobs import get_packing
+    from sdec_cli.assembly import get_packing
     from sdec_cli.packing import specimen_volume
     from sdec_cli.simulation import build
 

@@ -218,13 +218,13 @@ def affine_sample(resolved: dict, seed: int) -> dict:
     """The affine estimate on one packing, without a run: the xi whose Voigt Poisson ratio is
     the deck's, and the energy factor that makes the Voigt modulus of the paper law at that xi
     the deck's E.  Also builds (and caches) the packing for the runs that follow."""
-    from sdec_cli import jobs
+    from sdec_cli import assembly
     from sdec_cli.links import build_links
     from sdec_cli.packing import specimen_volume
 
     deck = _deck_of(resolved, seed)
     t0 = time.perf_counter()
-    packing, origin = jobs.get_packing(deck)
+    packing, origin = assembly.get_packing(deck)
     m = deck.material
     out = {"seed": int(seed), "packing": origin, "host": _host()}
     volume = specimen_volume(deck.specimen)
@@ -1186,7 +1186,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     often the T, c, beta steps are repeated until all hold at once.  ``elastic_only``: stop
     after the energy criterion and xi/e (tests, quick looks).  Returns the output folder.
     """
-    from sdec_cli.runner import RunLog
+    from sdec_cli.runlog import RunLog
     from sdec_cli.writers import fresh_folder
 
     if samples < 1 or iterations < 1 or passes < 1:

@@ -16,107 +16,22 @@ final checkpoint and stop with exit 1.
 from __future__ import annotations
 
 import json
-import os
 import xml.etree.ElementTree as ET
-import signal
-import sys
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UnstableError, UsageError
-from sdec_cli import jobs
+from sdec_cli.assembly import build_simulation, describe_build
+from sdec_cli.runlog import RunLog, Signals, prov_text, provenance
 from sdec_cli.programmes import check_available, make_programme, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
 RESUMABLE_CHANGES = {("run", "max_steps"), ("run", "checkpoint_every"),
                      ("run", "checkpoint_minutes"), ("run", "threads"), ("title",)}
-
-
-def provenance(deck: Deck) -> dict:
-    """What every output records: versions and seed."""
-    return {"sdec_version": __version__, "numpy_version": np.__version__,
-            "numba_version": numba.__version__, "seed": deck.run.seed,
-            "python_version": sys.version.split()[0]}
-
-
-def _prov_text(deck: Deck) -> str:
-    return "written by sdec: " + ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
-
-
-class RunLog:
-    """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty."""
-
-    def __init__(self, path: Path | None, quiet: bool):
-        self.quiet = quiet
-        self.file = open(path, "a", encoding="utf-8") if path else None
-        self.tty = sys.stderr.isatty() and not quiet
-        self._bar = False
-        self._pending: list[str] = []  # lines logged before the run folder exists
-
-    def attach(self, path: Path) -> None:
-        """Start writing to ``path``, with the lines logged so far."""
-        self.file = open(path, "a", encoding="utf-8")
-        for line in self._pending:
-            self.file.write(line + "\n")
-        self._pending.clear()
-        self.file.flush()
-
-    def __call__(self, text: str) -> None:
-        self.file_only(text)
-        if not self.quiet:
-            self.clear_bar()
-            print(text, file=sys.stderr)
-
-    def file_only(self, text: str) -> None:
-        """A line for run.log only (the CLI shows errors itself)."""
-        if self.file:
-            self.file.write(text + "\n")
-            self.file.flush()
-        else:
-            self._pending.append(text)
-
-    def bar(self, text: str) -> None:
-        if self.tty:
-            print("\r" + text[:110].ljust(110), end="", file=sys.stderr, flush=True)
-            self._bar = True
-
-    def clear_bar(self) -> None:
-        if self._bar:
-            print("\r" + " " * 110 + "\r", end="", file=sys.stderr, flush=True)
-            self._bar = False
-
-    def close(self) -> None:
-        self.clear_bar()
-        if self.file:
-            self.file.close()
-
-
-class _Signals:
-    """SIGINT / SIGTERM set a flag that the step loop honours between kernel calls."""
-
-    def __init__(self):
-        self.received: str = ""
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread (e.g. a Dask worker): no handlers
-                pass
-        return self
-
-    def _handle(self, signum, frame):
-        self.received = signal.Signals(signum).name
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 def _diff_keys(a: dict, b: dict, prefix=()) -> list[tuple]:
@@ -166,10 +81,11 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         raise UsageError(f"output folder {out} exists; use --force to replace it "
                          "(or --resume to continue it)")
     log = RunLog(None, quiet)
+    prov = provenance(deck)
     what = "resuming" if resume else "running"
     log(f"sdec {__version__} {what} {deck_path} -> {out} (programme "
-        f"{deck.loading.programme}, seed {deck.run.seed}, numpy {np.__version__}, numba "
-        f"{numba.__version__})")
+        f"{deck.loading.programme}, seed {deck.run.seed}, numpy {prov['numpy_version']}, numba "
+        f"{prov['numba_version']})")
     # everything that can reject the input happens before anything is written
     built = build(deck, log)
     if resume:
@@ -179,7 +95,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
             fresh_folder(out)
         log.attach(out / "run.log")
         write_text_atomic(out / "deck.resolved.toml",
-                          f"# {_prov_text(deck)}, from {deck_path}\n"
+                          f"# {prov_text(deck)}, from {deck_path}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
                           "run\n" + tomli_w.dumps(resolved))
         run_in_folder(deck, out, log, built, resume, str(deck_path))
@@ -198,8 +114,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
 def build(deck: Deck, log: RunLog) -> dict:
     """Packing, simulation and programme: all input checks that need a build."""
     t0 = time.perf_counter()
-    packing, origin, sim = jobs.build_simulation(deck, log)
-    info = jobs.describe_build(deck, packing, origin, sim)
+    packing, origin, sim = build_simulation(deck, log)
+    info = describe_build(deck, packing, origin, sim)
     rep = sim.report
     log(f"specimen: {sim.n_spec} elements ({origin} packing), phi_g {sim.phi_g:.4f}, "
         f"{rep.links} links ({rep.links_per_element:.2f} per element, "
@@ -375,10 +291,10 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
         snaps, hist, rows = [], _NoHistory(), []
     elif resume:
         try:
-            snaps = [SnapshotWriter.resume(out, sim.step, provenance=_prov_text(deck))]
+            snaps = [SnapshotWriter.resume(out, sim.step, provenance=prov_text(deck))]
             if o.axial_cut > 0:
                 snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut",
-                                                   provenance=_prov_text(deck)))
+                                                   provenance=prov_text(deck)))
             hist = HistoryWriter(out / "history.csv", cols,
                                  resume_rows=counters["history_rows"])
             old = read_history(out / "history.csv")
@@ -387,16 +303,16 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
             raise SdecError(f"--resume: the outputs in {out} are damaged ({exc}); start "
                             "again with --force") from None
     else:
-        snaps = [SnapshotWriter(out, provenance=_prov_text(deck))]
+        snaps = [SnapshotWriter(out, provenance=prov_text(deck))]
         if o.axial_cut > 0:
-            snaps.append(SnapshotWriter(out, prefix="cut", provenance=_prov_text(deck)))
+            snaps.append(SnapshotWriter(out, prefix="cut", provenance=prov_text(deck)))
         hist = HistoryWriter(out / "history.csv", cols)
         rows = []
     reason = ""
     wall = counters["wall"]
     last_ckpt = time.monotonic()
     loop_start, wall_start = time.perf_counter(), wall
-    with hist, _Signals() as signals:
+    with hist, Signals() as signals:
         if not resume:
             row = programme.observe()
             hist.write([row[c] for c in cols])

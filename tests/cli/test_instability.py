@@ -6,7 +6,7 @@ import h5py
 import pytest
 from click.testing import CliRunner
 
-import sdec_cli.jobs as jobs
+import sdec_cli.runner as runner
 from sdec_cli.cli import cli
 from sdec_cli.errors import UnstableError
 
@@ -15,7 +15,7 @@ TINY = str(ROOT / "decks" / "tiny.toml")
 
 
 def test_too_large_time_step_stops_with_exit_1_and_keeps_the_checkpoint(tmp_path, monkeypatch):
-    real = jobs.build_simulation
+    real = runner.build_simulation
 
     def unstable_after_a_while(deck, log=None):
         packing, origin, sim = real(deck, log)
@@ -30,7 +30,7 @@ def test_too_large_time_step_stops_with_exit_1_and_keeps_the_checkpoint(tmp_path
         sim.advance = advance
         return packing, origin, sim
 
-    monkeypatch.setattr(jobs, "build_simulation", unstable_after_a_while)
+    monkeypatch.setattr(runner, "build_simulation", unstable_after_a_while)
     out = tmp_path / "run"
     r = CliRunner().invoke(cli, ["run", TINY, "-o", str(out), "--quiet", "--set",
                                  "run.checkpoint_every=500", "--set", "output.history_every=50"])

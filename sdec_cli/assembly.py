@@ -1,0 +1,133 @@
+"""The specimen of a deck, built: its packing (generated, cached or read) and the Simulation.
+
+Shared by every command that needs a built specimen (``run``, ``check``, ``calibrate``).  The
+packing cache is keyed by a hash of the specimen section, the seed and the packing algorithm,
+so it is never stale.  No output folders here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sdec_cli._jit import cache_base
+from sdec_cli.deck import Deck, section_dict
+from sdec_cli.errors import DeckError, Problem, SdecError
+
+PACKING_ALGORITHM = "fcc-forcebiased-fire-2"  # part of the cache key: bump when packing.py changes
+
+
+# --------------------------------------------------------------------------------------------
+# packing: generated from the seed (cached by a hash of the specimen section) or read
+
+def cache_dir() -> Path:
+    return cache_base() / "packings"
+
+
+def packing_key(deck: Deck) -> str:
+    spec = section_dict(deck, "specimen")
+    spec.pop("packing_file", None)
+    # gamma only enters the packing's quality report (coordination at gamma), but that report
+    # is stored with the packing, so it is part of the key too
+    blob = json.dumps({"specimen": spec, "seed": deck.run.seed, "algorithm": PACKING_ALGORITHM,
+                       "gamma": deck.material.interaction_range}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def get_packing(deck: Deck, log=None):
+    """The deck's packing: from specimen.packing_file, the cache, or built and cached."""
+    from sdec_cli import packing as pk
+    from sdec_cli.writers import atomic_path
+
+    gamma = deck.material.interaction_range
+    if deck.specimen.packing_file:
+        packing = pk.read_packing_h5(deck.specimen.packing_file)
+        _check_packing_geometry(deck, packing)
+        return packing, "file"
+    path = cache_dir() / f"{packing_key(deck)}.h5"
+    if path.is_file():
+        try:
+            return pk.read_packing_h5(path), "cache"
+        except SdecError:
+            pass  # unreadable cache entry: rebuild it
+    t0 = time.perf_counter()
+    packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=gamma)
+    if log:
+        log(f"packing built in {time.perf_counter() - t0:.2f} s")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            pk.write_packing_h5(tmp, packing)
+    except OSError:
+        pass  # a read-only cache is not an error
+    return packing, "built"
+
+
+def _check_packing_geometry(deck: Deck, packing) -> None:
+    """A packing file must be of the deck's specimen: its masses, stresses and strains use the
+    deck's volume, section and height."""
+    want = section_dict(deck, "specimen")
+    got = packing.specimen or {}
+    bad = []
+    for k in ("shape", "diameter", "width", "depth", "height"):
+        a, b = want.get(k), got.get(k)
+        if isinstance(a, float) and isinstance(b, (int, float)):
+            if abs(a - b) > 1e-9 * max(abs(a), 1e-30):
+                bad.append(f"{k} {b:g} (deck {a:g})")
+        elif (a or None) != (b or None):
+            bad.append(f"{k} {b!r} (deck {a!r})")
+    if bad:
+        raise DeckError(Problem("specimen.packing_file", "the packing was made for another "
+                                "specimen: " + ", ".join(bad) + "; expected the deck's geometry"))
+
+
+def _interior_mask(deck: Deck, packing) -> np.ndarray:
+    """Elements farther than two largest radii from every face (for 'links inside')."""
+    s = deck.specimen
+    p, r = packing.pos, packing.radius
+    margin = 2.0 * float(r.max())
+    inside = (p[:, 2] > margin) & (p[:, 2] < s.height - margin)
+    if s.shape == "cylinder":
+        inside &= np.hypot(p[:, 0], p[:, 1]) < s.diameter / 2 - margin
+    else:
+        inside &= (np.abs(p[:, 0]) < s.width / 2 - margin) & (np.abs(p[:, 1]) < s.depth / 2 - margin)
+    return inside
+
+
+def build_simulation(deck: Deck, log=None):
+    from sdec_cli import packing as pk
+    from sdec_cli.simulation import build
+
+    packing, origin = get_packing(deck, log)
+    sim = build(deck, packing, pk.specimen_volume(deck.specimen), _interior_mask(deck, packing))
+    return packing, origin, sim
+
+
+def describe_build(deck: Deck, packing, origin: str, sim) -> dict:
+    """The derived quantities of a built specimen (printed by check and run, in the summary)."""
+    rep = sim.report
+    q = {k: v for k, v in packing.quality.items() if isinstance(v, (int, float, str))}
+    return {
+        "packing": dict(q, origin=origin),
+        "links": {
+            "links": rep.links, "platen_links": rep.platen_links,
+            "links_per_element": rep.links_per_element,
+            "links_per_element_interior": rep.links_per_element_interior,
+            "xi_ks_over_kn": rep.xi, "kappa_Pa": rep.kappa,
+            "interaction_surface_sum_m2": rep.interaction_surface_sum},
+        "elastic_estimate": {
+            "voigt_young_modulus_Pa": rep.voigt_young_modulus,
+            "voigt_poisson_ratio": rep.voigt_poisson_ratio,
+            "voigt_isotropic_young_modulus_Pa": rep.voigt_isotropic_young_modulus,
+            "voigt_isotropic_poisson_ratio": rep.voigt_isotropic_poisson_ratio,
+            "deck_young_modulus_Pa": deck.material.young_modulus,
+            "deck_poisson_ratio": deck.material.poisson_ratio},
+        "time_step": {"critical_s": sim.dt_crit, "critical_lower_bound_s": sim.dt_crit_bound,
+                      "used_s": sim.dt, "fraction_of_critical": sim.dt / sim.dt_crit},
+        "elements": {"specimen": sim.n_spec, "platen": int(len(packing.radius) - sim.n_spec),
+                     "global_solid_fraction": sim.phi_g},
+    }

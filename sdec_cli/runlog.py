@@ -1,0 +1,96 @@
+"""What a run tells: the log (run.log and the terminal), the provenance of every output, and
+the signals a run honours between kernel calls.  Imports nothing of sdec's physics.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from sdec_cli import __version__
+
+
+def provenance(deck) -> dict:
+    """What every output records: versions and seed."""
+    return {"sdec_version": __version__, "numpy_version": np.__version__,
+            "numba_version": numba.__version__, "seed": deck.run.seed,
+            "python_version": sys.version.split()[0]}
+
+
+def prov_text(deck) -> str:
+    return "written by sdec: " + ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
+
+
+class RunLog:
+    """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty."""
+
+    def __init__(self, path: Path | None, quiet: bool):
+        self.quiet = quiet
+        self.file = open(path, "a", encoding="utf-8") if path else None
+        self.tty = sys.stderr.isatty() and not quiet
+        self._bar = False
+        self._pending: list[str] = []  # lines logged before the run folder exists
+
+    def attach(self, path: Path) -> None:
+        """Start writing to ``path``, with the lines logged so far."""
+        self.file = open(path, "a", encoding="utf-8")
+        for line in self._pending:
+            self.file.write(line + "\n")
+        self._pending.clear()
+        self.file.flush()
+
+    def __call__(self, text: str) -> None:
+        self.file_only(text)
+        if not self.quiet:
+            self.clear_bar()
+            print(text, file=sys.stderr)
+
+    def file_only(self, text: str) -> None:
+        """A line for run.log only (the CLI shows errors itself)."""
+        if self.file:
+            self.file.write(text + "\n")
+            self.file.flush()
+        else:
+            self._pending.append(text)
+
+    def bar(self, text: str) -> None:
+        if self.tty:
+            print("\r" + text[:110].ljust(110), end="", file=sys.stderr, flush=True)
+            self._bar = True
+
+    def clear_bar(self) -> None:
+        if self._bar:
+            print("\r" + " " * 110 + "\r", end="", file=sys.stderr, flush=True)
+            self._bar = False
+
+    def close(self) -> None:
+        self.clear_bar()
+        if self.file:
+            self.file.close()
+
+
+class Signals:
+    """SIGINT / SIGTERM set a flag that the step loop honours between kernel calls."""
+
+    def __init__(self):
+        self.received: str = ""
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread (e.g. a Dask worker): no handlers
+                pass
+        return self
+
+    def _handle(self, signum, frame):
+        self.received = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
