@@ -48,7 +48,7 @@ def build_loading(name: str, steps: int):
     from sdec_cli import integrate
 
     deck, sim = build(name)
-    sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
+    sim.prescribe(2, integrate.RAMP, [-deck.specimen.height, 1e-5, 1e9])
     sim.advance(steps)
     return deck, sim
 

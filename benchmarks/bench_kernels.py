@@ -27,18 +27,17 @@ def integration_only(sim, nsteps):
     """nsteps of the step kernel on copies of the elements, with no links and no contacts."""
     from sdec_cli import integrate, partition
 
-    e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
-    groups = np.zeros(partition.GROUPS + 1, np.int64)
-    pos, vel, force, damp = e.pos.copy(), e.vel.copy(), e.force.copy(), e.damp_work.copy()
-    acc = sim.acc.copy()
+    b, lk, c, g = sim.kernel_args()
+    empty = np.zeros(partition.GROUPS + 1, np.int64)
     no = slice(0, 0)
-    integrate.advance(
-        nsteps, sim.dt, 0, pos, vel, force, e.radius, e.mass, e.group, damp, lk.i[no],
-        lk.j[no], lk.d_eq[no], lk.area[no], lk.state[no], lk.fs[no], lk.d_min[no],
-        lk.soft[no], lk.fn[no], lk.slip_work[no], lk.rupture_work[no], lk.fvec[no],
-        lk.breakable[no], groups, c.i[no], c.j[no], c.fs[no], c.fn[no], c.slip_work[no],
-        c.fvec[no], groups, partition.LEVEL_PTR, pos.copy(), 1e9, sim.law_vec, sim.damping,
-        sim.n_spec, sim.n_bottom, sim.mode, sim.prog, sim.table, acc)
+    b = b._replace(pos=b.pos.copy(), vel=b.vel.copy(), force=b.force.copy(),
+                   damp_work=b.damp_work.copy(), ref_pos=b.pos.copy())
+    lk = lk._make(x[no] for x in lk)
+    c = c._make(x[no] for x in c)
+    law = sim.law._replace(trigger=1e9)
+    bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())
+    integrate.advance(nsteps, sim.dt, 0, b, lk, c, g._replace(links=empty, contacts=empty),
+                      law, bc, sim.acc.copy())
 
 
 def main():
@@ -53,22 +52,19 @@ def main():
         numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
         deck, sim = build_loading(name, 100)
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
-        lw, _ = timed(lambda: forces.link_forces(
-            e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs,
-            lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable,
-            sim.law_vec), repeat=50, best=True)
+        kb, kl, _, _ = sim.kernel_args()
+        lw, _ = timed(lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0), repeat=50,
+                      best=True)
         # the same link pass with each force added onto the elements, group by group
-        sw, _ = timed(lambda: forces.link_range(
-            0, lk.m, e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state,
-            lk.fs, lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
-            lk.breakable, sim.law_vec, e.force), repeat=50, best=True)
+        sw, _ = timed(lambda: forces.link_range(0, lk.m, kb, kl, sim.dt, sim.law, 0),
+                      repeat=50, best=True)
         # integration alone: the step kernel on copies of the elements with no pair at all
         # (kick, drift, damping, platens, the level loop over empty groups)
         iw, _ = timed(lambda: integration_only(sim, 100), repeat=5, best=True)
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
-        kn = sim.law_vec[0] * lk.area / lk.d_eq
+        kn = sim.law.kappa * lk.area / lk.d_eq
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,
-                                                          kn, sim.law_vec[1] * kn), repeat=1)
+                                                          kn, sim.law.xi * kn), repeat=1)
         rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, lk.m / sw / 1e6,
                      iw / 100 * 1e6, e.n * 100 / iw / 1e6, rw * 1e3, sim.state.contacts.k,
                      tw * 1e3, peak_memory_mib()])

@@ -54,7 +54,7 @@ def main():
     t0 = time.perf_counter()
     sim = build(deck, packing, specimen_volume(deck.specimen))
     t_build = time.perf_counter() - t0
-    sim.set_kinematics(integrate.THREE_PHASE, [-deck.specimen.height, 1e-5, 1e9])
+    sim.prescribe(2, integrate.RAMP, [-deck.specimen.height, 1e-5, 1e9])
     rows = []
     for k in (int(t) for t in args.threads.split(",")):
         numba.set_num_threads(min(k, numba.config.NUMBA_NUM_THREADS))

@@ -55,7 +55,7 @@ def bare_spring_rate(sim, steps) -> float:
     e, lk = sim.state.elements, sim.state.links
     pos, vel, force = e.pos.copy(), e.vel.copy() * 0.0, e.force.copy() * 0.0
     inv_mass = 1.0 / e.mass
-    kn = sim.law_vec[0] * lk.area / lk.d_eq
+    kn = sim.law.kappa * lk.area / lk.d_eq
     bare_spring_steps(2, sim.dt, pos, vel, force, inv_mass, lk.i, lk.j, lk.d_eq, kn)
     wall, _ = timed(lambda: bare_spring_steps(steps, sim.dt, pos, vel, force, inv_mass, lk.i,
                                               lk.j, lk.d_eq, kn), repeat=5, best=True)

@@ -88,6 +88,20 @@ class Material:
                                "(energy criterion, eq. 21)", gt=0)
     platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
                             "breakable", choices=("glued", "breakable"))
+    strength_distribution: str = key("none", "scatter of the link strengths T and c (drawn "
+                                     "independently per link from run.seed, mean the deck's "
+                                     "value): none (the paper: every link alike), weibull or "
+                                     "lognormal", choices=("none", "weibull", "lognormal"))
+    strength_spread: float = key(0.0, "coefficient of variation (std / mean) of the link "
+                                 "strengths when strength_distribution is not none", ge=0, le=2)
+    softening_law: str = key("paper", "tensile softening of a link: paper (extension to "
+                             "rupture (beta + 1) T / K_n, eq. 10) or fracture_energy (each link "
+                             "dissipates link_fracture_energy per unit surface: extension to "
+                             "rupture 2 G_l / T, whatever its length)",
+                             choices=("paper", "fracture_energy"))
+    link_fracture_energy: float = key(20.0, "G_l: energy to break a link per unit interaction "
+                                      "surface (softening_law = \"fracture_energy\")", "J/m^2",
+                                      gt=0)
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,10 @@ Each pair writes only its own slots (its force vector and history); :func:`scatt
 adds the pair's force to its two elements.  :func:`link_range` and :func:`contact_range` run
 one group of pairs; the step kernel (:mod:`sdec_cli.integrate`) calls them group by group so
 that no two threads write the same element (:mod:`sdec_cli.partition`).  The ``link_forces``
-wrapper runs one pass over the links, without the scatter, for tests and benchmarks.  Imports
-numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
+wrapper runs one pass over the links, without the scatter, for tests and benchmarks.  The
+arrays come grouped in the named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L``
+links, ``C`` contacts, ``law``) and are unpacked here, so the compiled loops see plain arrays.
+Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
 """
 
 from __future__ import annotations
@@ -15,15 +17,10 @@ import math
 from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
 from sdec_cli.laws import BROKEN, limit_shear, link_update, shear_trial
 
-# indices into the law parameter vector (built by links.law_vector)
-KAPPA, XI, TENSILE, COHESION, TAN_I, TAN_C, BETA, ALPHA, EFAC = range(9)
-N_LAW = 9
-
-
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-             slip_work, rupture_work, fvec, breakable, kappa, xi, t_str, coh_s, tan_i, tan_c,
-             beta, alpha):
+             slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
+             kappa, xi, tan_i, tan_c, alpha, step):
     """Update link l at the current positions; returns 1 if it broke now, else 0."""
     a = li[l]
     b = lj[l]
@@ -39,7 +36,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     f_n, nx, ny, nz, f0, f1, f2, st, dmin, s, slip, rel = link_update(
         pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
         vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, de, kn, xi,
-        t_str * ar, coh_s * ar, tan_i, tan_c, d0, beta, alpha, breakable[l], was,
+        tensile[l] * ar, cohesion[l] * ar, tan_i, tan_c, d0, beta[l], alpha, breakable[l], was,
         fs[l, 0], fs[l, 1], fs[l, 2], d_min[l], soft[l])
     fs[l, 0] = f0
     fs[l, 1] = f1
@@ -58,32 +55,38 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         state[l] = st
         if st == BROKEN:
             rupture_work[l] += rel
+            broken_step[l] = step
             return 1
     return 0
 
 
 @pjit
-def link_forces(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-                slip_work, rupture_work, fvec, breakable, law):
-    """One pass over all links; returns the number that broke."""
+def link_forces(B, L, dt, law, step):
+    """One pass over all links, without the scatter; returns the number that broke (tests and
+    benchmarks)."""
+    # plain arrays in the parallel loop: numba's parfor loses writes made through the fields
+    # of a named tuple inside it
+    pos, vel, radius = B.pos, B.vel, B.radius
+    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
+     tensile, cohesion, beta, broken_step) = L
     nbroke = 0
     for l in prange(li.shape[0]):
         nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
-                           fn, slip_work, rupture_work, fvec, breakable, law[KAPPA], law[XI],
-                           law[TENSILE], law[COHESION], law[TAN_I], law[TAN_C], law[BETA],
-                           law[ALPHA])
+                           fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
+                           broken_step, law.kappa, law.xi, law.tan_i, law.tan_c, law.alpha, step)
     return nbroke
 
 
 @njit
-def contact_stiffness(ra, rb, law):
-    """K_n of a contact between never-linked elements: D_eq := R_a + R_b (SPEC.md section 3)."""
+def contact_stiffness(ra, rb, kappa, efac):
+    """K_n of a contact between never-linked elements: D_eq := R_a + R_b (docs/model.md)."""
     rmin = ra if ra < rb else rb
-    return law[KAPPA] * law[EFAC] * math.pi * rmin * rmin / (ra + rb)
+    return kappa * efac * math.pi * rmin * rmin / (ra + rb)
 
 
 @njit_inline
-def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
+def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, kappa, xi, tan_c,
+                efac):
     """Frictional contact c of a never-linked pair; returns 1 if the pair touches."""
     a = ci[c]
     b = cj[c]
@@ -95,7 +98,7 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
         if fn[c] != 0.0 or fs[c, 0] != 0.0 or fs[c, 1] != 0.0 or fs[c, 2] != 0.0:
             # the shear energy the contact held is released when it opens
             slip_work[c] += 0.5 * (fs[c, 0] ** 2 + fs[c, 1] ** 2 + fs[c, 2] ** 2) / (
-                law[XI] * contact_stiffness(radius[a], radius[b], law))
+                xi * contact_stiffness(radius[a], radius[b], kappa, efac))
             fs[c, 0] = 0.0
             fs[c, 1] = 0.0
             fs[c, 2] = 0.0
@@ -104,13 +107,13 @@ def contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
             fvec[c, 1] = 0.0
             fvec[c, 2] = 0.0
         return 0
-    kn = contact_stiffness(radius[a], radius[b], law)
-    ks = law[XI] * kn
+    kn = contact_stiffness(radius[a], radius[b], kappa, efac)
+    ks = xi * kn
     d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
         pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2], vel[a, 0], vel[a, 1],
         vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, ks, fs[c, 0], fs[c, 1], fs[c, 2])
     f_n = kn * (d0 - d)
-    f0, f1, f2, slip = limit_shear(f0, f1, f2, f_n * law[TAN_C], ks)
+    f0, f1, f2, slip = limit_shear(f0, f1, f2, f_n * tan_c, ks)
     fs[c, 0] = f0
     fs[c, 1] = f1
     fs[c, 2] = f2
@@ -137,51 +140,48 @@ def scatter_one(p, pi, pj, pfvec, force):
 
 @njit_inline
 def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
-               rupture_work, fvec, breakable, law, force):
-    kappa = law[KAPPA]
-    xi = law[XI]
-    t_str = law[TENSILE]
-    coh_s = law[COHESION]
-    tan_i = law[TAN_I]
-    tan_c = law[TAN_C]
-    beta = law[BETA]
-    alpha = law[ALPHA]
+               rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step, kappa, xi,
+               tan_i, tan_c, alpha, step, force):
     nb = 0
     for l in range(li.shape[0]):
         nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-                       slip_work, rupture_work, fvec, breakable, kappa, xi, t_str, coh_s,
-                       tan_i, tan_c, beta, alpha)
+                       slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
+                       broken_step, kappa, xi, tan_i, tan_c, alpha, step)
         scatter_one(l, li, lj, fvec, force)
     return nb
 
 
 @njit_loop
-def link_range(l0, l1, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-               slip_work, rupture_work, fvec, breakable, law, force):
+def link_range(l0, l1, B, L, dt, law, step):
     """Links l0 .. l1-1 in order, each force added onto its elements; returns how many broke.
 
     A function of its own, called once per group from the step kernel's parallel loop, over
     views of the link arrays: a loop over ``range(len)`` of views compiles to code about 10 %
     faster than the same body in a parallel loop or over ``range(l0, l1)``.
     """
-    return _link_loop(pos, vel, radius, dt, li[l0:l1], lj[l0:l1], d_eq[l0:l1], area[l0:l1],
-                      state[l0:l1], fs[l0:l1], d_min[l0:l1], soft[l0:l1], fn[l0:l1],
-                      slip_work[l0:l1], rupture_work[l0:l1], fvec[l0:l1], breakable[l0:l1],
-                      law, force)
+    return _link_loop(B.pos, B.vel, B.radius, dt, L.i[l0:l1], L.j[l0:l1], L.d_eq[l0:l1],
+                      L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
+                      L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
+                      L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
+                      L.beta[l0:l1], L.broken_step[l0:l1], law.kappa, law.xi, law.tan_i,
+                      law.tan_c, law.alpha, step, B.force)
 
 
 @njit_inline
-def _contact_loop(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law, force):
+def _contact_loop(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, kappa, xi, tan_c,
+                  efac, force):
     touching = 0
     for c in range(ci.shape[0]):
-        if contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law):
+        if contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, kappa, xi,
+                       tan_c, efac):
             touching += 1
             scatter_one(c, ci, cj, fvec, force)
     return touching
 
 
 @njit_loop
-def contact_range(c0, c1, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, law, force):
+def contact_range(c0, c1, B, C, dt, law):
     """Contacts c0 .. c1-1 in order, forces added onto the elements; returns how many touch."""
-    return _contact_loop(pos, vel, radius, dt, ci[c0:c1], cj[c0:c1], fs[c0:c1], fn[c0:c1],
-                         slip_work[c0:c1], fvec[c0:c1], law, force)
+    return _contact_loop(B.pos, B.vel, B.radius, dt, C.i[c0:c1], C.j[c0:c1], C.fs[c0:c1],
+                         C.fn[c0:c1], C.slip_work[c0:c1], C.fvec[c0:c1], law.kappa, law.xi,
+                         law.tan_c, law.efac, B.force)

@@ -19,6 +19,7 @@ numpy and the force kernels only.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,11 +28,110 @@ from sdec_cli.forces import contact_range, link_range
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
-# programme modes: how the platens move
-THREE_PHASE, TABULATED, BAR_COUPLED = 0, 1, 2
+# how the speed of a prescribed group follows time (Boundary.kind); the velocity of each of its
+# elements is speed * direction
+RAMP, TABLE, BAR_INPUT, BAR_OUTPUT = 0, 1, 2, 3
 
 # accumulator slots (acc array)
-EXT_WORK, BROKEN_COUNT, F_BOTTOM, F_TOP, V_BOTTOM, V_TOP, TOUCHING, N_ACC = 0, 1, 2, 3, 4, 5, 6, 8
+EXT_WORK, BROKEN_COUNT, TOUCHING, N_ACC = 0, 1, 2, 4
+
+
+class Bodies(NamedTuple):
+    """Element arrays the step reads and writes (n elements)."""
+
+    pos: np.ndarray        # (n, 3) m
+    vel: np.ndarray        # (n, 3) m/s, over the last half step
+    force: np.ndarray      # (n, 3) N, pair forces at the current positions
+    radius: np.ndarray     # (n,) m
+    mass: np.ndarray       # (n,) kg
+    damp_work: np.ndarray  # (n,) J, dissipated by local damping
+    bc_id: np.ndarray      # (n,) int8: 0 free, g > 0 prescribed by group g of the Boundary
+    ext_force: np.ndarray  # (n, 3) N, applied forces (pressures) on free elements
+    ext_work: np.ndarray   # (n,) J, work of ext_force
+    ref_pos: np.ndarray    # (n, 3) m, positions when the contact list was built
+
+
+class LinkArrays(NamedTuple):
+    """Cohesive links (m): geometry, per-link law parameters, history (see state.Links)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    d_eq: np.ndarray
+    area: np.ndarray
+    state: np.ndarray
+    fs: np.ndarray
+    d_min: np.ndarray
+    soft: np.ndarray
+    fn: np.ndarray
+    slip_work: np.ndarray
+    rupture_work: np.ndarray
+    fvec: np.ndarray
+    breakable: np.ndarray
+    tensile: np.ndarray      # (m,) Pa, T of this link
+    cohesion: np.ndarray     # (m,) Pa, c of this link
+    beta: np.ndarray         # (m,) softening factor of this link
+    broken_step: np.ndarray  # (m,) int64, step of rupture, -1 while cohesive
+
+
+class ContactArrays(NamedTuple):
+    """Frictional contacts of never-linked pairs (k), rebuilt with the Verlet list."""
+
+    i: np.ndarray
+    j: np.ndarray
+    fs: np.ndarray
+    fn: np.ndarray
+    slip_work: np.ndarray
+    fvec: np.ndarray
+
+
+class Groups(NamedTuple):
+    """Pair ranges of the race-free groups (sdec_cli.partition)."""
+
+    links: np.ndarray     # (GROUPS + 1,) int64
+    contacts: np.ndarray  # (GROUPS + 1,) int64
+    levels: np.ndarray    # (LEVELS + 1,) int64: group range of each level
+
+
+class Law(NamedTuple):
+    """Scalars of the interaction law and of the step (per-link values are in LinkArrays)."""
+
+    kappa: float    # Pa, K_n = kappa A / D_eq
+    xi: float       # K_s / K_n
+    tan_i: float    # tan(phi_i)
+    tan_c: float    # tan(phi_c)
+    alpha: float    # unloading factor
+    efac: float     # interaction surface factor e (contacts)
+    damping: float  # local damping coefficient lambda
+    trigger: float  # m, Verlet rebuild distance
+    has_ext: bool   # any non-zero ext_force
+
+
+class Boundary(NamedTuple):
+    """Boundary conditions as data: per group g >= 1 a prescribed velocity ``speed(t) dir``.
+
+    ``elems``: indices of every prescribed element, increasing; ``kind[g]`` one of RAMP,
+    TABLE, BAR_INPUT, BAR_OUTPUT with ``params[g]``:
+
+    * RAMP ``[v, t_ramp, t_stop, -]``: speed rises linearly to v over t_ramp, stays, and is 0
+      from t_stop on (a constant speed is t_ramp = 0; a servo sets v between kernel calls);
+    * TABLE ``[column, -, -, -]``: speed interpolated in ``table[:, column]`` at t;
+    * BAR_INPUT ``[Z, column, -, -]``: elastic input bar of impedance Z with the incident force
+      in ``table[:, column]``: ``v = (2 F_I - F_face) / Z``, F_face the compressive force of
+      the specimen on the group along dir;
+    * BAR_OUTPUT ``[Z, -, -, -]``: elastic output bar, ``v = F_face / Z`` (F_face pushing the
+      group along dir).
+
+    Written by the kernel: ``force[g]`` the sum of the pair forces on the group's elements and
+    ``speed[g]`` its speed, of the last step.  Row 0 (free elements) is unused.
+    """
+
+    elems: np.ndarray   # (p,) int64
+    kind: np.ndarray    # (G,) int64
+    dirn: np.ndarray    # (G, 3)
+    params: np.ndarray  # (G, 4)
+    table: np.ndarray   # (T, c), column 0 time
+    force: np.ndarray   # (G, 3) N
+    speed: np.ndarray   # (G,) m/s
 
 
 @njit
@@ -55,41 +155,38 @@ def interp(table, col, t):
 
 
 @njit
-def platen_velocities(mode, prog, table, t, f_bottom, f_top):
-    """(v_bottom_z, v_top_z) at time t.
-
-    THREE_PHASE, ``prog = [v_top, ramp_time, t_stop]``: constant acceleration up to v_top over
-    ramp_time, constant speed, then rest from t_stop on; bottom fixed.
-    TABULATED: columns time, v_input (bottom), v_output (top) of ``table``.
-    BAR_COUPLED, ``prog = [Z_in, Z_out]``, table columns time, F_I (incident force): elastic
-    bars: ``v_in = (2 F_I - F_input) / Z``, ``v_out = F_output / Z`` with the face forces
-    compression-positive (F_input = -f_bottom, F_output = f_top).
-    """
-    if mode == THREE_PHASE:
-        if t >= prog[2]:
-            return 0.0, 0.0
-        if prog[1] > 0.0 and t < prog[1]:
-            return 0.0, prog[0] * t / prog[1]
-        return 0.0, prog[0]
-    if mode == TABULATED:
-        return interp(table, 1, t), interp(table, 2, t)
-    f_in = -f_bottom
-    f_out = f_top
-    return (2.0 * interp(table, 1, t) - f_in) / prog[0], f_out / prog[1]
+def group_speed(kind, prm, table, t, fx, fy, fz, dx, dy, dz):
+    """Speed of one prescribed group at time t (see :class:`Boundary`); (fx, fy, fz) is the
+    pair force on the group at the last step, (dx, dy, dz) its direction."""
+    if kind == RAMP:
+        if t >= prm[2]:
+            return 0.0
+        if prm[1] > 0.0 and t < prm[1]:
+            return prm[0] * t / prm[1]
+        return prm[0]
+    if kind == TABLE:
+        return interp(table, int(prm[0]), t)
+    along = fx * dx + fy * dy + fz * dz
+    if kind == BAR_INPUT:
+        return (2.0 * interp(table, int(prm[1]), t) + along) / prm[0]
+    return along / prm[0]
 
 
 @njit_inline
-def kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt, ref_pos,
-             trigger2):
+def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, ref_pos, vel_g,
+             dt, damping, has_ext, trigger2):
     """Leapfrog kick + drift of element e, then its force is zeroed; returns (non-finite?,
     past the Verlet trigger?)."""
-    g = group[e]
+    g = bc_id[e]
     bad = 0
     if g == 0:
         inv_m = dt / mass[e]
         w = 0.0
+        ext = 0.0
         for k in range(3):
             f = force[e, k]
+            if has_ext:
+                f += ext_force[e, k]
             v = vel[e, k]
             if damping > 0.0 and v != 0.0:
                 fd = -damping * abs(f) * (1.0 if v > 0.0 else -1.0)
@@ -98,14 +195,18 @@ def kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt, re
             else:
                 vn = v + f * inv_m
             vel[e, k] = vn
+            if has_ext:
+                ext += ext_force[e, k] * 0.5 * (v + vn) * dt
             if not math.isfinite(vn):
                 bad = 1
         if w != 0.0:
             damp_work[e] += w
+        if ext != 0.0:
+            ext_work[e] += ext
     else:
-        vel[e, 0] = 0.0
-        vel[e, 1] = 0.0
-        vel[e, 2] = vb if g == 1 else vt
+        vel[e, 0] = vel_g[g, 0]
+        vel[e, 1] = vel_g[g, 1]
+        vel[e, 2] = vel_g[g, 2]
     force[e, 0] = 0.0  # used: the pair loops of this step add the new forces
     force[e, 1] = 0.0
     force[e, 2] = 0.0
@@ -122,47 +223,72 @@ def kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt, re
 
 
 @njit
-def platen_sums(force, vel, n_spec, n_bot):
-    """(F_bottom_z, F_top_z, power of the platens on the specimen)."""
-    fb = 0.0
-    ft = 0.0
+def boundary_sums(B, bc):
+    """Pair forces on each prescribed group (into bc.force) and their power on the specimen."""
+    ng = bc.force.shape[0]
+    for g in range(ng):
+        bc.force[g, 0] = 0.0
+        bc.force[g, 1] = 0.0
+        bc.force[g, 2] = 0.0
     p = 0.0
-    n = force.shape[0]
-    for e in range(n_spec, n):
-        if e < n_spec + n_bot:
-            fb += force[e, 2]
-        else:
-            ft += force[e, 2]
+    force = B.force
+    vel = B.vel
+    for q in range(bc.elems.shape[0]):
+        e = bc.elems[q]
+        g = B.bc_id[e]
+        bc.force[g, 0] += force[e, 0]
+        bc.force[g, 1] += force[e, 1]
+        bc.force[g, 2] += force[e, 2]
         p -= force[e, 0] * vel[e, 0] + force[e, 1] * vel[e, 1] + force[e, 2] * vel[e, 2]
-    return fb, ft, p
+    return p
 
 
 @pjit
-def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
-            li, lj, d_eq, area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec, breakable,
-            lgroups, ci, cj, cfs, cfn, cslip, cfvec, cgroups, level_ptr, ref_pos, trigger,
-            law, damping, n_spec, n_bot, mode, prog, table, acc):
+def advance(nsteps, dt, step0, B, L, C, G, law, bc, acc):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    ``lgroups``, ``cgroups``: pair ranges of the groups of links and contacts, ``level_ptr``:
-    group ranges of the levels (:mod:`sdec_cli.partition`).
+    Per step: the speed of every prescribed group at mid-step (:func:`group_speed`); kick and
+    drift of every element (free ones under their pair, applied and damping forces, prescribed
+    ones at their group's velocity); pair forces at the new positions, scattered group by
+    group (the groups of one level in parallel: :mod:`sdec_cli.partition`); the forces on the
+    prescribed groups and the external work.
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
-    how a run is cut into calls (outputs, checkpoints, resume).
-
-    ``acc`` accumulates the external work and broken-link count and holds the last platen
-    forces and velocities (slots EXT_WORK ... TOUCHING).
+    how a run is cut into calls (outputs, checkpoints, resume).  ``acc`` accumulates the
+    external work of the prescribed groups and the broken-link count and holds the number of
+    touching contacts (slots EXT_WORK, BROKEN_COUNT, TOUCHING).
     """
-    trigger2 = trigger * trigger
+    trigger2 = law.trigger * law.trigger
+    damping = law.damping
+    has_ext = law.has_ext
+    # plain arrays in the parallel loop (numba's parfor does not write through the fields of
+    # a named tuple there: the writes to B.pos were lost)
+    pos, vel, force, mass = B.pos, B.vel, B.force, B.mass
+    damp_work, bc_id, ext_force, ext_work, ref_pos = (B.damp_work, B.bc_id, B.ext_force,
+                                                      B.ext_work, B.ref_pos)
     n = pos.shape[0]
+    ng = bc.kind.shape[0]
+    vel_g = np.zeros((ng, 3))
     for s in range(nsteps):
         t = (step0 + s) * dt
-        vb, vt = platen_velocities(mode, prog, table, t + 0.5 * dt, acc[F_BOTTOM], acc[F_TOP])
+        p_old = 0.0
+        for g in range(1, ng):
+            d = bc.dirn[g]
+            v = group_speed(bc.kind[g], bc.params[g], bc.table, t + 0.5 * dt, bc.force[g, 0],
+                            bc.force[g, 1], bc.force[g, 2], d[0], d[1], d[2])
+            bc.speed[g] = v
+            vel_g[g, 0] = v * d[0]
+            vel_g[g, 1] = v * d[1]
+            vel_g[g, 2] = v * d[2]
+            # power of the old forces on the new velocities (trapezoid over the step)
+            p_old += (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
+                      + bc.force[g, 2] * vel_g[g, 2])
+        p_old = -p_old
         bad = 0
         far = 0
         for e in prange(n):
-            b_, f_ = kick_one(e, pos, vel, force, mass, group, damp_work, dt, damping, vb, vt,
-                              ref_pos, trigger2)
+            b_, f_ = kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work,
+                              ref_pos, vel_g, dt, damping, has_ext, trigger2)
             bad += b_
             far += f_
         if bad > 0:
@@ -170,30 +296,21 @@ def advance(nsteps, dt, step0, pos, vel, force, radius, mass, group, damp_work,
                 for q in range(3):
                     if not math.isfinite(vel[e, q]):
                         return NONFINITE, s, e
-        # power of the old forces on the platens' new velocities (trapezoid over the step);
-        # a platen element moves along z only, so that is -(F_bottom v_b + F_top v_t)
-        p_old = -(acc[F_BOTTOM] * vb + acc[F_TOP] * vt)
         # pair forces, scattered onto the elements group by group (sdec_cli.partition): the
         # groups of a level share no element, so they run in parallel; each element gets its
         # forces in a fixed order (level, group, links then contacts, pair index)
         nb = 0
         touching = 0
-        for lev in range(level_ptr.shape[0] - 1):
-            g0 = level_ptr[lev]
-            for q in prange(level_ptr[lev + 1] - g0):
+        step = step0 + s + 1
+        for lev in range(G.levels.shape[0] - 1):
+            g0 = G.levels[lev]
+            for q in prange(G.levels[lev + 1] - g0):
                 g = g0 + q
-                nb += link_range(lgroups[g], lgroups[g + 1], pos, vel, radius, dt, li, lj, d_eq,
-                                 area, lstate, lfs, d_min, soft, lfn, lslip, lrupt, lfvec,
-                                 breakable, law, force)
-                touching += contact_range(cgroups[g], cgroups[g + 1], pos, vel, radius, dt, ci,
-                                          cj, cfs, cfn, cslip, cfvec, law, force)
-        fb, ft, p_new = platen_sums(force, vel, n_spec, n_bot)
+                nb += link_range(G.links[g], G.links[g + 1], B, L, dt, law, step)
+                touching += contact_range(G.contacts[g], G.contacts[g + 1], B, C, dt, law)
+        p_new = boundary_sums(B, bc)
         acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
         acc[BROKEN_COUNT] += nb
-        acc[F_BOTTOM] = fb
-        acc[F_TOP] = ft
-        acc[V_BOTTOM] = vb
-        acc[V_TOP] = vt
         acc[TOUCHING] = touching
         if far > 0:
             return REBUILD, s + 1, far

@@ -28,11 +28,15 @@ from sdec_cli.state import SPECIMEN, LawParams, Links
 _VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 
 
+def paper_kappa(young: float, xi: float) -> float:
+    """kappa of eq. 6 for a given xi = K_s / K_n (the one place eq. 6 is written)."""
+    return young * (2.5 + xi) / (0.825 + 2.65 * xi)
+
+
 def paper_stiffness(young: float, poisson: float) -> tuple[float, float]:
     """(xi, kappa) of eqs. 6-7."""
     xi = (1.0 - 2.5 * poisson) / (1.0 + poisson)
-    kappa = young * (2.5 + xi) / (0.825 + 2.65 * xi)
-    return xi, kappa
+    return xi, paper_kappa(young, xi)
 
 
 def isotropic_voigt(s_sum: float, xi: float) -> tuple[float, float]:
@@ -90,6 +94,7 @@ class LinkReport:
     voigt_isotropic_young_modulus: float
     voigt_isotropic_poisson_ratio: float
     interaction_surface_sum: float
+    brittle_links: int = 0  # fracture_energy softening: links too long for their G_l
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -101,7 +106,50 @@ def _pairs(pos, radius, group, gamma):
     return i[keep].astype(np.int32), j[keep].astype(np.int32)
 
 
-def build_links(pos, radius, group, material, volume: float, interior_mask=None):
+def strength_factors(m: int, distribution: str, spread: float, rng) -> np.ndarray:
+    """m factors of mean 1 and coefficient of variation ``spread`` (1.0 each for "none")."""
+    if distribution == "none" or spread == 0.0 or m == 0:
+        return np.ones(m)
+    if distribution == "lognormal":
+        s2 = math.log1p(spread * spread)
+        return rng.lognormal(-0.5 * s2, math.sqrt(s2), m)
+    # Weibull of modulus k: CoV^2 = Gamma(1 + 2/k) / Gamma(1 + 1/k)^2 - 1, solved for k
+    def cov2(k):
+        return math.exp(math.lgamma(1 + 2 / k) - 2 * math.lgamma(1 + 1 / k)) - 1
+
+    lo, hi = 0.05, 1000.0  # cov2 decreases with k
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if cov2(mid) > spread * spread else (lo, mid)
+    k = math.sqrt(lo * hi)
+    return rng.weibull(k, m) / math.gamma(1 + 1 / k)
+
+
+def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int):
+    """Per-link (T, c, beta) and the number of links whose softening was clamped to brittle.
+
+    ``paper``: every link has the deck's T, c and beta.  ``strength_distribution``: T and c
+    drawn independently, mean the deck's value, coefficient of variation ``strength_spread``.
+    ``softening_law = "fracture_energy"``: each link dissipates ``link_fracture_energy`` per
+    unit interaction surface when it breaks, so its softening extension is ``2 G_l / T`` whatever
+    its length, and ``beta = 2 G_l kappa / (T^2 D_eq) - 1`` (0, brittle, if negative).
+    """
+    m = len(d_eq)
+    rng = np.random.default_rng([int(seed), 0x5DEC])  # a stream of its own, apart from packing
+    dist, spread = material.strength_distribution, material.strength_spread
+    tensile = material.tensile_strength * strength_factors(m, dist, spread, rng)
+    cohesion = material.cohesion * strength_factors(m, dist, spread, rng)
+    if material.softening_law == "fracture_energy":
+        beta = 2.0 * material.link_fracture_energy * kappa / (tensile * tensile * d_eq) - 1.0
+        clamped = int(np.sum(beta < 0.0))
+        beta = np.maximum(beta, 0.0)
+    else:
+        beta = np.full(m, material.softening_factor)
+        clamped = 0
+    return tensile, cohesion, beta, clamped
+
+
+def build_links(pos, radius, group, material, volume: float, interior_mask=None, seed: int = 0):
     """Links, law parameters and the build report for a packing and a deck's [material]."""
     gamma = material.interaction_range
     i, j = _pairs(pos, radius, group, gamma)
@@ -121,7 +169,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None)
         xi, kappa = paper_stiffness(material.young_modulus, material.poisson_ratio)
         if material.stiffness_ratio > 0:  # eq. 6 with the given xi
             xi = material.stiffness_ratio
-            kappa = material.young_modulus * (2.5 + xi) / (0.825 + 2.65 * xi)
+            kappa = paper_kappa(material.young_modulus, xi)
     elif material.stiffness_ratio > 0:
         xi = material.stiffness_ratio
         kappa = material.young_modulus / axial_moduli(voigt(xi, 1.0)[0])[0]
@@ -136,6 +184,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None)
     e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * d_eq ** 2)) / volume, xi)
 
     m = len(i)
+    tensile, cohesion, beta, clamped = link_strengths(material, d_eq, kappa, seed)
     spec = group == SPECIMEN
     per = np.bincount(i, minlength=len(radius)) + np.bincount(j, minlength=len(radius))
     inner = spec if interior_mask is None else (spec & interior_mask)
@@ -145,14 +194,15 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None)
         links_per_element_interior=float(per[inner].mean()) if inner.any() else 0.0,
         xi=float(xi), kappa=float(kappa), voigt_young_modulus=e_v, voigt_poisson_ratio=nu_v,
         voigt_isotropic_young_modulus=float(e_iso), voigt_isotropic_poisson_ratio=float(nu_iso),
-        interaction_surface_sum=float(area[~platen].sum()))
+        interaction_surface_sum=float(area[~platen].sum()), brittle_links=clamped)
     breakable = np.ones(m, bool)
     if material.platen_links == "glued":
         breakable[platen] = False
     links = Links(
         i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
-        rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), breakable=breakable)
+        rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), breakable=breakable,
+        tensile=tensile, cohesion=cohesion, beta=beta, broken_step=np.full(m, -1, np.int64))
     law = LawParams(
         xi=float(xi), kappa=float(kappa), tensile_strength=material.tensile_strength,
         cohesion=material.cohesion,
@@ -184,9 +234,3 @@ def _affine_inversion(voigt, material):
         f0, f1 = f1, nu_of(xi1) - nu_t
     e1 = axial_moduli(voigt(xi1, 1.0)[0])[0]
     return xi1, material.young_modulus / e1
-
-
-def law_vector(law: LawParams) -> np.ndarray:
-    """The parameter vector the kernels read (order: forces.KAPPA ... forces.EFAC)."""
-    return np.array([law.kappa, law.xi, law.tensile_strength, law.cohesion, law.tan_internal,
-                     law.tan_contact, law.beta, law.alpha, law.energy_factor], dtype=np.float64)

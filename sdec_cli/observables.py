@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit
-from sdec_cli.forces import ALPHA, BETA, KAPPA, TENSILE, XI, contact_stiffness
+from sdec_cli.forces import contact_stiffness
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
 from sdec_cli.state import SPECIMEN, State
 
@@ -22,12 +22,8 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
-                   slip_work, breakable, ci, cj, cfs, cslip, law):
-    kappa = law[KAPPA]
-    xi = law[XI]
-    t_str = law[TENSILE]
-    beta = law[BETA]
-    alpha = law[ALPHA]
+                   slip_work, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi, alpha,
+                   efac):
     stored = 0.0
     soft_diss = 0.0
     comp_diss = 0.0
@@ -53,8 +49,8 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
                 stored += 0.5 * kn * (d0 - d) ** 2
             stored += shear
             continue
-        st, di = cohesive_energy(d, d_eq[l], kn, t_str * area[l], beta, alpha, d_min[l],
-                                 soft[l])
+        st, di = cohesive_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
+                                 d_min[l], soft[l])
         stored += st + shear
         if soft[l] > 0.0:
             comp = d_eq[l] - d_min[l]
@@ -71,18 +67,19 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
                                    pos[b, 2])
         d0 = radius[a] + radius[b]
         if d < d0:
-            kn = contact_stiffness(radius[a], radius[b], law)
+            kn = contact_stiffness(radius[a], radius[b], kappa, efac)
             stored += 0.5 * kn * (d0 - d) ** 2
             stored += 0.5 * (cfs[c, 0] ** 2 + cfs[c, 1] ** 2 + cfs[c, 2] ** 2) / (xi * kn)
     return stored, soft_diss, rupt, slip, comp_diss
 
 
-def energies(state: State, law_vec: np.ndarray) -> dict:
-    """Stored elastic energy and the dissipation by mechanism, J."""
+def energies(state: State, law) -> dict:
+    """Stored elastic energy and the dissipation by mechanism, J (``law``: integrate.Law)."""
     e, lk, c = state.elements, state.links, state.contacts
     stored, soft, rupt, slip, comp = _pair_energies(
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-        lk.rupture_work, lk.slip_work, lk.breakable, c.i, c.j, c.fs, c.slip_work, law_vec)
+        lk.rupture_work, lk.slip_work, lk.breakable, lk.tensile, lk.beta, c.i, c.j, c.fs,
+        c.slip_work, law.kappa, law.xi, law.alpha, law.efac)
     return dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                 compaction=comp)
 
@@ -113,13 +110,13 @@ def _kinetic(vel, force, mass, group, dt):
 
 def balance_row(sim) -> dict:
     """The energy and link-count columns every programme's history shares (J, counts)."""
-    from sdec_cli.integrate import EXT_WORK, TOUCHING
+    from sdec_cli.integrate import TOUCHING
 
     st = sim.state
-    en = energies(st, sim.law_vec)
+    en = energies(st, sim.law)
     kin = kinetic_energy(st, sim.dt)
     damp = float(st.elements.damp_work.sum())
-    work = float(sim.acc[EXT_WORK])
+    work = sim.external_work()
     accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
                  + en["compaction"])
     counts = link_counts(st)

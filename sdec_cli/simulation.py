@@ -17,14 +17,15 @@ import numpy as np
 from sdec_cli import integrate, partition
 from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
-from sdec_cli.links import LinkReport, build_links, law_vector
+from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
 from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
 
-# version of the checkpoint layout (state.h5): 2 since the links are in partition order
-STATE_FORMAT = 2
+# version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
+# since boundary conditions are data and links carry their own strengths
+STATE_FORMAT = 3
 # Verlet skin of the contact list, in mean specimen radii (rebuilt when an element has moved
 # 0.45 of it).  Quasistatic runs never rebuild; in the Hopkinson deck elements flying off after
 # rupture set the pace: 0.25 gave 123 rebuilds in 2020 steps and 2.68 s of stepping, 0.5 gives
@@ -32,10 +33,35 @@ STATE_FORMAT = 2
 VERLET_SKIN = 0.5
 
 
+N_GROUPS = 3  # prescribed-velocity groups at build: 0 free, 1 bottom platen, 2 top platen
+
+
+def free_boundary(n_groups: int = N_GROUPS, table=None) -> integrate.Boundary:
+    """Every group at rest (RAMP to 0 speed) along z, no table."""
+    dirn = np.zeros((n_groups, 3))
+    dirn[:, 2] = 1.0
+    params = np.zeros((n_groups, 4))
+    params[:, 2] = math.inf
+    return integrate.Boundary(
+        elems=np.zeros(0, np.int64), kind=np.full(n_groups, integrate.RAMP, np.int64),
+        dirn=dirn, params=params,
+        table=np.zeros((2, 3)) if table is None else np.ascontiguousarray(table, np.float64),
+        force=np.zeros((n_groups, 3)), speed=np.zeros(n_groups))
+
+
 @dataclass
 class Simulation:
+    """A built specimen and its boundary conditions, stepped by :meth:`advance`.
+
+    Boundary conditions are data (:class:`sdec_cli.integrate.Boundary`): every element has a
+    group id (``state.elements.bc_id``, 0 free), each group g >= 1 a prescribed velocity set with
+    :meth:`prescribe`; free elements may carry applied forces (``state.elements.ext_force``,
+    then :meth:`applied_forces_changed`).  Programmes set these between kernel calls; the
+    kernel never knows a programme's name.
+    """
+
     state: State
-    law_vec: np.ndarray
+    law: integrate.Law
     dt: float
     dt_crit: float
     dt_crit_bound: float
@@ -46,10 +72,7 @@ class Simulation:
     phi_g: float
     skin: float
     report: LinkReport
-    damping: float
-    mode: int = integrate.THREE_PHASE
-    prog: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, math.inf]))
-    table: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    bc: integrate.Boundary = field(default_factory=free_boundary)
     acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
     contact_groups: np.ndarray = field(
         default_factory=lambda: np.zeros(partition.GROUPS + 1, np.int64))
@@ -66,25 +89,75 @@ class Simulation:
     def step(self) -> int:
         return self.state.clock.step
 
-    def set_kinematics(self, mode: int, prog, table=None) -> None:
-        self.mode = int(mode)
-        self.prog = np.asarray(prog, dtype=np.float64)
-        if table is not None:
-            self.table = np.ascontiguousarray(table, dtype=np.float64)
+    @property
+    def damping(self) -> float:
+        return self.law.damping
 
-    def _kernel(self, nsteps: int):
+    # ---- boundary conditions ----------------------------------------------------------------
+    def set_groups(self, bc_id: np.ndarray, n_groups: int | None = None) -> None:
+        """Assign every element to a group (0 free); groups keep their prescriptions."""
+        e = self.state.elements
+        e.bc_id[...] = np.asarray(bc_id, np.int8)
+        ng = max(int(e.bc_id.max()) + 1, n_groups or 0, self.bc.kind.shape[0])
+        if ng != self.bc.kind.shape[0]:
+            old = self.bc
+            bc = free_boundary(ng, old.table)
+            k = old.kind.shape[0]
+            for name in ("kind", "dirn", "params", "force", "speed"):
+                getattr(bc, name)[:k] = getattr(old, name)
+            self.bc = bc
+        self.bc = self.bc._replace(elems=np.flatnonzero(e.bc_id != 0).astype(np.int64))
+
+    def prescribe(self, group: int, kind: int, params, direction=(0.0, 0.0, 1.0)) -> None:
+        """Group ``group`` moves at ``speed(t) * direction`` (see integrate.Boundary)."""
+        prm = np.zeros(4)
+        prm[:len(params)] = params
+        self.bc.kind[group] = kind
+        self.bc.params[group] = prm
+        d = np.asarray(direction, float)
+        self.bc.dirn[group] = d / np.linalg.norm(d)
+
+    def set_table(self, table) -> None:
+        """The table read by TABLE and BAR_INPUT groups (column 0: time, increasing)."""
+        self.bc = self.bc._replace(table=np.ascontiguousarray(table, dtype=np.float64))
+
+    def group_force(self, group: int) -> np.ndarray:
+        """Sum of the pair forces on the elements of a prescribed group at the last step, N."""
+        return self.bc.force[group]
+
+    def group_speed(self, group: int) -> float:
+        return float(self.bc.speed[group])
+
+    def applied_forces_changed(self) -> None:
+        """Call after writing ``state.elements.ext_force``."""
+        self.law = self.law._replace(has_ext=bool(np.any(self.state.elements.ext_force != 0)))
+
+    def external_work(self) -> float:
+        """Work of the prescribed groups and of the applied forces, J."""
+        return float(self.acc[integrate.EXT_WORK]) + float(self.state.elements.ext_work.sum())
+
+    # ---- stepping ---------------------------------------------------------------------------
+    def kernel_args(self):
+        """The grouped arguments of :func:`sdec_cli.integrate.advance`."""
         st = self.state
         e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
         # the group ranges must cover the pairs exactly, or groups could overlap (a race)
         if self.link_groups[-1] != lk.m or self.contact_groups[-1] != c.k:
             raise RuntimeError("pair groups out of date with the links or contacts")
-        return integrate.advance(
-            nsteps, self.dt, st.clock.step, e.pos, e.vel, e.force, e.radius, e.mass, e.group,
-            e.damp_work, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-            lk.fn, lk.slip_work, lk.rupture_work, lk.fvec, lk.breakable, self.link_groups,
-            c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, self.contact_groups, partition.LEVEL_PTR,
-            c.ref_pos, 0.45 * self.skin, self.law_vec, self.damping, self.n_spec,
-            self.n_bottom, self.mode, self.prog, self.table, self.acc)
+        bodies = integrate.Bodies(e.pos, e.vel, e.force, e.radius, e.mass, e.damp_work,
+                                  e.bc_id, e.ext_force, e.ext_work, c.ref_pos)
+        links = integrate.LinkArrays(lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min,
+                                     lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
+                                     lk.breakable, lk.tensile, lk.cohesion, lk.beta,
+                                     lk.broken_step)
+        contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec)
+        groups = integrate.Groups(self.link_groups, self.contact_groups, partition.LEVEL_PTR)
+        return bodies, links, contacts, groups
+
+    def _kernel(self, nsteps: int):
+        b, lk, c, g = self.kernel_args()
+        return integrate.advance(nsteps, self.dt, self.state.clock.step, b, lk, c, g, self.law,
+                                 self.bc, self.acc)
 
     def compile(self) -> None:
         """Compile (or load from the cache) the step kernel without making a step."""
@@ -166,14 +239,14 @@ class Simulation:
                 if isinstance(value, np.ndarray):
                     arrays[f"{prefix}/{name}"] = value
         arrays["simulation/acc"] = self.acc
-        arrays["simulation/prog"] = self.prog
-        arrays["simulation/table"] = self.table
+        for name in ("kind", "dirn", "params", "table", "force", "speed"):
+            arrays[f"simulation/bc_{name}"] = getattr(self.bc, name)
         return arrays
 
     def state_attrs(self) -> dict:
         st = self.state
         return {"state_format": STATE_FORMAT, "step": st.clock.step, "time": st.clock.time,
-                "dt": self.dt, "mode": self.mode,
+                "dt": self.dt, "has_ext": int(self.law.has_ext),
                 "retired_slip": st.contacts.retired_slip, "rebuilds": self.rebuilds}
 
     def restore(self, arrays: dict, attrs: dict) -> None:
@@ -183,14 +256,15 @@ class Simulation:
         if fmt != STATE_FORMAT:
             raise DeckError(Problem("state.h5", f"state format {fmt} (sdec "
                                     f"{attrs.get('sdec_version', '?')}); this sdec reads format "
-                                    f"{STATE_FORMAT}, whose links are in another order: finish "
+                                    f"{STATE_FORMAT}, whose layout differs: finish "
                                     "the run with the sdec that started it, or start again with "
                                     "--force"))
         if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
             raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
                                     f"deck's {self.dt}: not the same run"))
         fixed = {"elements/radius", "elements/group", "elements/pos0", "links/i", "links/j",
-                 "links/d_eq", "links/area", "links/breakable"}
+                 "links/d_eq", "links/area", "links/breakable", "links/tensile",
+                 "links/cohesion", "links/beta"}
         for prefix, obj in (("elements", st.elements), ("links", st.links)):
             for name, value in vars(obj).items():
                 if not isinstance(value, np.ndarray):
@@ -212,8 +286,11 @@ class Simulation:
                                pair["fs"], pair["fn"], pair["slip_work"], pair["fvec"],
                                c["ref_pos"], float(attrs["retired_slip"]))
         self.acc[...] = arrays["simulation/acc"]
-        self.set_kinematics(int(attrs["mode"]), arrays["simulation/prog"],
-                            arrays["simulation/table"])
+        self.bc = self.bc._replace(
+            elems=np.flatnonzero(st.elements.bc_id != 0).astype(np.int64),
+            **{name: np.ascontiguousarray(arrays[f"simulation/bc_{name}"]) for name in
+               ("kind", "dirn", "params", "table", "force", "speed")})
+        self.law = self.law._replace(has_ext=bool(int(attrs["has_ext"])))
         st.clock.step = int(attrs["step"])
         st.clock.time = st.clock.step * self.dt
         self.rebuilds = int(attrs["rebuilds"])
@@ -241,9 +318,10 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     mass = element_masses(radius, deck.material.density, phi_g) * deck.run.mass_scaling
     elements = Elements(pos=pos.copy(), vel=np.zeros((n, 3)), force=np.zeros((n, 3)),
                         pos0=pos.copy(), radius=radius, mass=mass, group=group,
-                        damp_work=np.zeros(n))
+                        damp_work=np.zeros(n), bc_id=group.copy(), ext_force=np.zeros((n, 3)),
+                        ext_work=np.zeros(n))
     links, law, report = build_links(pos, radius, group, deck.material, specimen_volume,
-                                     interior_mask)
+                                     interior_mask, seed=deck.run.seed)
     leaf = partition.element_leaves(pos)
     order, link_groups = partition.group_order(links.i, links.j, leaf)
     for name, value in vars(links).items():
@@ -265,11 +343,16 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         dt = deck.run.timestep_safety * dt_crit
     state = State(elements, links, Contacts.empty(pos), law, Clock())
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
-    sim = Simulation(state=state, law_vec=law_vector(law), dt=dt, dt_crit=dt_crit,
+    skin = VERLET_SKIN * r_mean
+    kernel_law = integrate.Law(kappa=law.kappa, xi=law.xi, tan_i=law.tan_internal,
+                               tan_c=law.tan_contact, alpha=law.alpha, efac=law.energy_factor,
+                               damping=float(deck.damping), trigger=0.45 * skin, has_ext=False)
+    sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
                      leaf=leaf, link_groups=link_groups,
-                     n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=VERLET_SKIN * r_mean,
-                     report=report, damping=deck.damping)
+                     n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=skin,
+                     report=report)
+    sim.set_groups(group)
     sim.threads = use_threads(deck.run.threads, links.m)
     sim.rebuild_contacts()
     sim.rebuilds = 0

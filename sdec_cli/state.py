@@ -26,6 +26,9 @@ class Elements:
     mass: np.ndarray     # (n,) float64, kg
     group: np.ndarray    # (n,) int8: SPECIMEN, BOTTOM, TOP
     damp_work: np.ndarray  # (n,) float64, J, energy dissipated by local damping per element
+    bc_id: np.ndarray    # (n,) int8: 0 free, g > 0 moves with prescribed group g (platens)
+    ext_force: np.ndarray  # (n, 3) float64, N, applied force on free elements (pressures)
+    ext_work: np.ndarray   # (n,) float64, J, work done by ext_force
 
     @property
     def n(self) -> int:
@@ -47,6 +50,10 @@ class Links:
     rupture_work: np.ndarray  # (m,) float64, J, energy released at rupture
     fvec: np.ndarray     # (m, 3) float64, N, force of a on b of the last step
     breakable: np.ndarray  # (m,) bool: False for glued platen links
+    tensile: np.ndarray  # (m,) float64, Pa, tensile strength T of this link (eq. 9)
+    cohesion: np.ndarray  # (m,) float64, Pa, cohesion c of this link (eq. 13)
+    beta: np.ndarray     # (m,) float64, softening factor of this link (eq. 10)
+    broken_step: np.ndarray  # (m,) int64, step at which the link broke; -1 while cohesive
 
     @property
     def m(self) -> int:
@@ -85,7 +92,8 @@ class Clock:
 
 @dataclass
 class LawParams:
-    """Global parameters of the interaction law (per-link values are in Links)."""
+    """Global parameters of the interaction law (per-link T, c and beta are in Links; the
+    values here are the deck's means)."""
 
     xi: float            # K_s / K_n
     kappa: float         # K_n = kappa A / D_eq, Pa

@@ -40,6 +40,7 @@ from sdec_cli import integrate
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
+from sdec_cli.state import BOTTOM, TOP
 
 VELOCITY_COLUMNS = ("time_s", "v_input_m_per_s", "v_output_m_per_s")
 INCIDENT_COLUMNS = ("time_s", "incident_strain")
@@ -210,11 +211,15 @@ class Hopkinson:
             self.bar = bar_properties(deck)
             self.table = incident_table(deck)
             z = self.bar["impedance"]
-            sim.set_kinematics(integrate.BAR_COUPLED, [z, z], self.table)
+            sim.set_table(self.table)
+            sim.prescribe(BOTTOM, integrate.BAR_INPUT, [z, 1])  # table column 1: F_I
+            sim.prescribe(TOP, integrate.BAR_OUTPUT, [z])
         else:
             self.bar = None
             self.table = velocity_table(deck)
-            sim.set_kinematics(integrate.TABULATED, [0.0], self.table)
+            sim.set_table(self.table)
+            sim.prescribe(BOTTOM, integrate.TABLE, [1])  # columns: time, v_input, v_output
+            sim.prescribe(TOP, integrate.TABLE, [2])
 
     def incident_force(self, t: float) -> float:
         return float(np.interp(t, self.table[:, 0], self.table[:, 1])) if self.bars else 0.0
@@ -226,10 +231,10 @@ class Hopkinson:
         n0, n1 = sim.n_spec, sim.n_spec + sim.n_bottom
         bot_dz = float(e.pos[n0:n1, 2].mean()) - self.bottom_z0
         top_dz = float(e.pos[n1:, 2].mean()) - self.top_z0
-        f_in = -float(sim.acc[integrate.F_BOTTOM])
-        f_out = float(sim.acc[integrate.F_TOP])
-        v_in = float(sim.acc[integrate.V_BOTTOM])
-        v_out = float(sim.acc[integrate.V_TOP])
+        f_in = -float(sim.group_force(BOTTOM)[2])
+        f_out = float(sim.group_force(TOP)[2])
+        v_in = sim.group_speed(BOTTOM)
+        v_out = sim.group_speed(TOP)
         row = dict(
             time_s=st.clock.time, step=st.clock.step, v_input_m_per_s=v_in,
             v_output_m_per_s=v_out, force_input_N=f_in, force_output_N=f_out,
@@ -252,7 +257,7 @@ class Hopkinson:
         return ""
 
     def get_state(self) -> dict:
-        """Checkpoint content (JSON-able): nothing, the kinematics live in sim.prog/table and
+        """Checkpoint content (JSON-able): nothing, the kinematics live in sim.bc and
         the summary is computed from the history rows."""
         return {}
 

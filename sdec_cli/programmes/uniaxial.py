@@ -21,7 +21,7 @@ import numpy as np
 from sdec_cli import integrate
 from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
-from sdec_cli.state import SPECIMEN, TOP
+from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "axial_stress_Pa",
            "force_bottom_N", "force_top_N", "force_imbalance", "kinetic_J", "elastic_J",
@@ -54,8 +54,9 @@ class Uniaxial:
         self.peak_row: dict | None = None
         self.hold_from: float | None = None
         self.stop_reason = ""
-        sim.set_kinematics(integrate.THREE_PHASE,
-                           [self.sign * self.speed, deck.loading.ramp_time, math.inf])
+        sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
+        sim.prescribe(TOP, integrate.RAMP, [self.sign * self.speed, deck.loading.ramp_time,
+                                            math.inf])
 
     def _lateral(self, spec):
         """Outer elements for the radial strain and their outward unit normals at t = 0."""
@@ -96,8 +97,8 @@ class Uniaxial:
             radial = float(np.mean(ur / self.lateral_ref[self.outer]))
         else:
             radial = 0.0
-        fb = float(sim.acc[integrate.F_BOTTOM])
-        ft = float(sim.acc[integrate.F_TOP])
+        fb = float(sim.group_force(BOTTOM)[2])
+        ft = float(sim.group_force(TOP)[2])
         stress = (fb - ft) / (2.0 * self.section)
         imbalance = abs(fb + ft) / max(abs(fb), abs(ft), 1e-300)
         row = dict(time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
@@ -120,7 +121,7 @@ class Uniaxial:
             return f"stress fell below {lp.stop_post_peak:g} of the peak"
         if self.hold_from is None and self.sign * row["axial_strain"] >= lp.stop_strain:
             self.hold_from = row["time_s"]
-            self.sim.prog[2] = row["time_s"]  # the platen stops: hold phase
+            self.sim.bc.params[TOP, 2] = row["time_s"]  # the platen stops: hold phase
         if self.hold_from is not None and row["time_s"] - self.hold_from >= lp.hold_time:
             return f"strain limit {lp.stop_strain:g} reached"
         return ""

@@ -59,13 +59,13 @@ def test_undamped_energy_drift_is_small():
     totals = []
     for _ in range(50):
         sim.advance(200)  # 10 000 steps in all
-        en = energies(sim.state, sim.law_vec)
+        en = energies(sim.state, sim.law)
         totals.append(kinetic_energy(sim.state, sim.dt) + en["elastic"])
     totals = np.array(totals)
     assert sim.state.clock.step == 10_000
     assert np.all(np.abs(totals - e0) / e0 < 5e-3), (totals.min() / e0, totals.max() / e0)
     # energy really moved between kinetic and elastic, so the test could fail
-    assert energies(sim.state, sim.law_vec)["elastic"] > 0.1 * e0
+    assert energies(sim.state, sim.law)["elastic"] > 0.1 * e0
 
 
 def test_compression_wave_speed_in_a_bonded_chain():
@@ -83,11 +83,12 @@ def test_compression_wave_speed_in_a_bonded_chain():
                    volume=n * 8 * r ** 3, safety=0.3)
     lk = sim.state.links
     assert lk.m == n - 1  # nearest neighbours only
-    kn = sim.law_vec[forces.KAPPA] * lk.area[0] / lk.d_eq[0]
+    kn = sim.law.kappa * lk.area[0] / lk.d_eq[0]
     m = sim.state.elements.mass[0]
     c = 2 * r * math.sqrt(kn / m)
     v0 = 1e-3
-    sim.set_kinematics(integrate.TABULATED, [0.0], np.array([[0.0, v0, 0.0], [1.0, v0, 0.0]]))
+    sim.set_table(np.array([[0.0, v0], [1.0, v0]]))
+    sim.prescribe(1, integrate.TABLE, [1])
     z0 = sim.state.elements.pos0[:, 2]
     probes = [100, 200]  # distance in elements from the driven end
     idx = [int(np.argmin(np.abs(z0 - k * 2 * r))) for k in probes]
@@ -109,13 +110,12 @@ def test_uniform_stretch_gives_eq19_element_stress():
     e, lk = sim.state.elements, sim.state.links
     strain = 1e-4
     e.pos[:, 2] *= 1 + strain
-    forces.link_forces(e.pos, e.vel, e.radius, sim.dt, lk.i, lk.j, lk.d_eq, lk.area, lk.state,
-                       lk.fs, lk.d_min, lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
-                       lk.breakable, sim.law_vec)
+    bodies, links, _, _ = sim.kernel_args()
+    forces.link_forces(bodies, links, sim.dt, sim.law, 0)
     sig = element_stress(sim.state, sim.phi_g)
     centre = int(np.argmin(np.linalg.norm(pos - pos.mean(0), axis=1)))
     # by hand: two z links, each with tension T = K_n * strain * 2r and lever arm D/2
-    kn = sim.law_vec[forces.KAPPA] * math.pi * r ** 2 / (2 * r)
+    kn = sim.law.kappa * math.pi * r ** 2 / (2 * r)
     d = 2 * r * (1 + strain)
     tension = kn * (d - 2 * r)
     vol = 4 / 3 * math.pi * r ** 3 / sim.phi_g
@@ -128,7 +128,7 @@ def test_critical_timestep_of_a_two_mass_spring():
     """Two free equal masses on one link: omega^2 = 2 K_n / m exactly."""
     r = 1e-3
     sim = make_sim([[0, 0, 0], [0, 0, 2 * r]], [r, r], [0, 0])
-    kn = sim.law_vec[forces.KAPPA] * math.pi * r ** 2 / (2 * r)
+    kn = sim.law.kappa * math.pi * r ** 2 / (2 * r)
     m = sim.state.elements.mass[0]
     assert sim.dt_crit == pytest.approx(2 / math.sqrt(2 * kn / m), rel=1e-6)
     assert sim.dt_crit_bound <= sim.dt_crit * (1 + 1e-12)

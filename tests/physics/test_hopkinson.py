@@ -72,7 +72,7 @@ def test_velocity_csv_round_trip_and_the_platens_follow_it(tmp_path):
                            "loading.velocity_file", 20e-6)
     np.testing.assert_array_equal(table, np.column_stack([times, v_in, v_out]))
     deck, sim, prog = make({"velocity_file": path})
-    assert sim.mode == integrate.TABULATED
+    assert list(sim.bc.kind[1:]) == [integrate.TABLE, integrate.TABLE]
     e = sim.state.elements
     bot = slice(sim.n_spec, sim.n_spec + sim.n_bottom)
     top = slice(sim.n_spec + sim.n_bottom, None)
@@ -219,7 +219,7 @@ def test_bar_coupled_velocities_follow_the_formulas_step_by_step():
         deck.loading.bar_density * math.sqrt(deck.loading.bar_young_modulus
                                              / deck.loading.bar_density)
         * math.pi * deck.loading.bar_diameter ** 2 / 4)
-    assert sim.mode == integrate.BAR_COUPLED
+    assert list(sim.bc.kind[1:]) == [integrate.BAR_INPUT, integrate.BAR_OUTPUT]
     assert tuple(prog.columns) == COLUMNS + BAR_COLUMNS
     z = bar["impedance"]
     c1 = math.sqrt(sim.report.voigt_young_modulus / RHO)
@@ -227,14 +227,14 @@ def test_bar_coupled_velocities_follow_the_formulas_step_by_step():
     transit = deck.specimen.height / c1
     n_before = 0
     while sim.time < 0.5 * transit:
-        f_in_prev = -sim.acc[integrate.F_BOTTOM]
-        f_out_prev = sim.acc[integrate.F_TOP]
+        f_in_prev = -sim.group_force(1)[2]
+        f_out_prev = sim.group_force(2)[2]
         t_mid = sim.time + 0.5 * sim.dt
         sim.advance(1)
         f_i = bar["rigidity"] * amp * min(t_mid / deck.loading.pulse_rise_time, 1.0)
-        assert sim.acc[integrate.V_BOTTOM] == pytest.approx((2 * f_i - f_in_prev) / z,
+        assert sim.group_speed(1) == pytest.approx((2 * f_i - f_in_prev) / z,
                                                             rel=1e-9, abs=1e-15)
-        assert sim.acc[integrate.V_TOP] == pytest.approx(f_out_prev / z, rel=1e-9, abs=1e-15)
+        assert sim.group_speed(2) == pytest.approx(f_out_prev / z, rel=1e-9, abs=1e-15)
         row = prog.observe()
         # the wave has not reached the output face: no force there, the output bar is still
         assert abs(row["force_output_N"]) <= 1e-4 * abs(row["force_input_N"])

@@ -32,6 +32,9 @@ CASES = [
     ("tension-calibrated", "decks/compression-calibrated.toml",
      ["loading.programme=\"tension\"", "run.max_steps=7500"]),
     ("hopkinson", "decks/hopkinson.toml", ["specimen.elements=1500", "run.max_steps=600"]),
+    ("hopkinson-bars", "decks/hopkinson.toml", ["specimen.elements=1500", "run.max_steps=600",
+                                                "loading.bars=true"]),
+    ("tiny-compression-2-threads", "decks/tiny.toml", ["run.threads=2"]),
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
