@@ -16,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 from sdec_cli import calibrate as cal
+from sdec_cli.calibrate import samples as cal_samples
 from sdec_cli.cli import cli
 from sdec_cli.errors import UsageError
 
@@ -233,8 +234,11 @@ def test_serial_and_dask_give_identical_results(scheduler, serial_elastic, tmp_p
 # --------------------------------------------------------------------------------------------
 # failures: retried once, never dropped; twice stops with exit 1 naming the seed
 
+# the executors call the sample function by its name in sdec_cli.calibrate.samples: the
+# replacement goes there
+
 def _fail_once(monkeypatch, seed):
-    real = cal.run_sample
+    real = cal_samples.run_sample
     calls = {"n": 0}
 
     def flaky(resolved, s):
@@ -243,7 +247,7 @@ def _fail_once(monkeypatch, seed):
             raise RuntimeError("worker lost (test)")
         return real(resolved, s)
 
-    monkeypatch.setattr(cal, "run_sample", flaky)
+    monkeypatch.setattr(cal_samples, "run_sample", flaky)
     return calls
 
 
@@ -273,14 +277,14 @@ def test_a_failed_sample_is_retried_once_dask(monkeypatch, serial_elastic, tmp_p
 
 
 def test_a_sample_failing_twice_stops_with_exit_1(monkeypatch, tmp_path):
-    real = cal.run_sample
+    real = cal_samples.run_sample
 
     def broken(resolved, s):
         if s == 2:
             raise RuntimeError("segfault (test)")
         return real(resolved, s)
 
-    monkeypatch.setattr(cal, "run_sample", broken)
+    monkeypatch.setattr(cal_samples, "run_sample", broken)
     out = tmp_path / "broken"
     r = run(["calibrate", TINY, "--samples", "2", "--workers", "1", "-o", str(out), "-q"])
     assert r.exit_code == 1

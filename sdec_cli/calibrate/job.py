@@ -1,0 +1,138 @@
+"""``sdec calibrate`` as one call, :func:`calibrate_job`: check the deck and the targets,
+choose the executor, prepare the output folder and the log, run the procedure, write the
+reports (also when it stops), print the summary.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from sdec_cli import __version__
+from sdec_cli.calibrate.executors import make_executor
+from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, Calibration, Targets
+from sdec_cli.calibrate.report import report_text, write_outputs
+from sdec_cli.deck import Deck, load_deck
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
+
+
+def _targets(targets, deck: Deck) -> Targets:
+    if targets is None:
+        t = Targets()
+    elif isinstance(targets, Targets):
+        t = targets
+    elif isinstance(targets, dict):
+        try:
+            t = Targets(**targets)
+        except TypeError as exc:
+            raise UsageError(f"calibration targets: {exc}") from None
+    else:
+        raise UsageError("calibration targets must be a Targets or a dict")
+    t = t.resolved(deck)
+    for name in ("young_modulus", "compressive_strength", "tensile_strength",
+                 "fracture_energy", "elastic_tolerance", "strength_tolerance",
+                 "fracture_energy_tolerance"):
+        v = getattr(t, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise UsageError(f"calibration target {name} must be a positive number, got {v!r}")
+    if not (-1 < t.poisson_ratio < 0.4):
+        raise UsageError(f"calibration target poisson_ratio must be in (-1, 0.4), got "
+                         f"{t.poisson_ratio!r}")
+    return t
+
+
+def _check_deck(deck: Deck, deck_path: str) -> None:
+    from sdec_cli.programmes import check_available, validate_inputs
+
+    check_available(deck.loading.programme)
+    validate_inputs(deck)
+    m = deck.material
+    if m.stiffness_law != "paper":
+        raise DeckError(Problem("material.stiffness_law", 'calibrate identifies the energy '
+                                'factor of the paper law (eqs. 6-7, 21); "affine" already '
+                                "scales each packing's stiffness to the deck's E, so there is "
+                                'no e to identify: use stiffness_law = "paper"', deck_path))
+    if deck.specimen.packing_file:
+        raise DeckError(Problem("specimen.packing_file", "calibrate makes its own packings "
+                                "from the seeds run.seed + k; remove packing_file", deck_path))
+
+
+def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
+                  scheduler: str | None = None, outdir: str | None = None,
+                  overrides: list[str] | tuple = (), force: bool = False, quiet: bool = False,
+                  *, targets: Targets | dict | None = None, iterations: int = 4,
+                  passes: int = 3, elastic_only: bool = False,
+                  elastic_strain: float = ELASTIC_STRAIN) -> Path:
+    """``sdec calibrate``: validate, prepare the folder, run the calibration, write it.
+
+    ``targets``: :class:`Targets` or a dict of its fields (defaults: the deck's E and nu within
+    3 %, sigma_c 50 MPa and sigma_t 5 MPa within 5 %, G_f 60 J/m2 within 20 % with every tension
+    sample softening).  ``iterations``: runs per identification step and pass; ``passes``: how
+    often the T, c, beta steps are repeated until all hold at once.  ``elastic_only``: stop
+    after the energy criterion and xi/e (tests, quick looks).  Returns the output folder.
+    """
+    from sdec_cli.runlog import RunLog
+    from sdec_cli.writers import fresh_folder
+
+    if samples < 1 or iterations < 1 or passes < 1:
+        raise UsageError("samples, iterations and passes must be >= 1")
+    if workers is not None and workers < 1:
+        raise UsageError("--workers must be >= 1")
+    if not (0 < elastic_strain < 0.01):
+        raise UsageError(f"elastic_strain must be in (0, 0.01), got {elastic_strain!r}")
+    deck = load_deck(deck_path, list(overrides))
+    _check_deck(deck, deck_path)
+    t = _targets(targets, deck)
+    out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-calibration")
+    if out.exists():
+        if not out.is_dir():
+            raise UsageError(f"{out} exists and is not a folder")
+        if not force:
+            raise UsageError(f"output folder {out} exists; use --force to replace it")
+    seeds = [deck.run.seed + k for k in range(samples)]
+    log = RunLog(None, quiet)
+    executor = make_executor(workers, scheduler, samples, log)
+    try:
+        fresh_folder(out)
+        log.attach(out / "calibration.log")
+        log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
+            f"{seeds[0]}..{seeds[-1]}), {executor.description}")
+        log(f"targets: E {t.young_modulus / 1e9:g} GPa and nu {t.poisson_ratio:g} within "
+            f"{100 * t.elastic_tolerance:g} %" + ("" if elastic_only else
+            f"; sigma_c {t.compressive_strength / 1e6:g} MPa and sigma_t "
+            f"{t.tensile_strength / 1e6:g} MPa within {100 * t.strength_tolerance:g} %; G_f "
+            f"{t.fracture_energy:g} J/m2 within {100 * t.fracture_energy_tolerance:g} %"
+            + (" with every tension sample softening" if t.require_softening else "")))
+        cal = Calibration(deck, deck_path, seeds, t, executor, log, iterations, passes,
+                          elastic_only, elastic_strain)
+        try:
+            cal.run()
+        except SdecError as exc:
+            write_outputs(cal, out, "stopped", str(exc), executor.description)
+            log(f"error: {exc}")
+            raise
+        res = cal.results()
+        missed = [k for k, v in res.items() if not v["reached"]]
+        notes = list(cal.stage_notes)
+        if missed:
+            notes.insert(0, "not reached within the iteration budget (iterations "
+                         f"{iterations} per step, {passes} passes): {', '.join(missed)}")
+        status = "all targets reached" if not missed else "targets NOT all reached"
+        if elastic_only:
+            status = ("elastic targets reached" if not missed else
+                      "elastic targets NOT reached") + " (elastic phase only)"
+            notes = [n for n in notes if not n.startswith("elastic phase only")] + [
+                "T, c, beta are the deck's, not identified"]
+        rec, rows = write_outputs(cal, out, status, "; ".join(notes), executor.description)
+        text = report_text(rec, rows)
+        log.file.write(text + "\n")
+        log.file.flush()
+        log.clear_bar()
+        print(text, flush=True)
+        print(f"wrote {out}/calibration.toml, samples.csv, calibrated.toml, calibration.log",
+              flush=True)
+    finally:
+        executor.close()
+        log.close()
+    return out
+
