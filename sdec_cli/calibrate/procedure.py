@@ -40,6 +40,7 @@ import numpy as np
 from sdec_cli.calibrate.samples import ELASTIC_STRENGTH
 from sdec_cli.deck import Deck, resolved_dict
 from sdec_cli.errors import SdecError
+from sdec_cli.links import paper_kappa
 
 ELASTIC_STRAIN = 3e-4
 # compression runs of the identification stop once the stress is back below this fraction of
@@ -109,7 +110,7 @@ def set_statistics(values) -> dict:
 def affine_modulus_shape(xi: float) -> float:
     """How the affine (isotropic Voigt) modulus of the paper law varies with xi at fixed E, e:
     ``kappa(xi) / E * (2 + 3 xi) / (3 (4 + xi))`` (eqs. 6-7 and SPEC.md section 3)."""
-    return (2.5 + xi) / (0.825 + 2.65 * xi) * (2 + 3 * xi) / (3 * (4 + xi))
+    return paper_kappa(1.0, xi) * (2 + 3 * xi) / (3 * (4 + xi))
 
 
 def secant_log(history: list[tuple[float, float]], target: float, slope: float,
@@ -224,7 +225,7 @@ class Calibration:
         elif kind == "tension":
             # until the stress is below 5 % of the peak: at least 15 elastic peak strains, and
             # 2.5 times the strain at which a link breaks, (beta + 1) T / kappa (eqs. 6, 10)
-            kappa = self.deck.material.young_modulus * (2.5 + p.xi) / (0.825 + 2.65 * p.xi)
+            kappa = paper_kappa(self.deck.material.young_modulus, p.xi)
             ld.update(programme="tension", stop_post_peak=TENSION_STOP_POST_PEAK,
                       stop_strain=min(0.05, max(15.0 * t.tensile_strength / t.young_modulus,
                                                 2.5 * (p.softening_factor + 1.0)

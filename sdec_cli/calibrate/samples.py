@@ -17,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from sdec_cli.deck import Deck, parse_deck
+from sdec_cli.links import paper_kappa
 
 # strengths "set to very high values, so the material remains elastic" (paper)
 ELASTIC_STRENGTH = 1e15
@@ -87,7 +88,7 @@ def affine_sample(resolved: dict, seed: int) -> dict:
         aff = replace(m, stiffness_law="affine", stiffness_ratio=0.0)
         _, law, rep = build_links(packing.pos, packing.radius, packing.group, aff, volume)
         xi = float(law.xi)
-        kappa_paper = m.young_modulus * (2.5 + xi) / (0.825 + 2.65 * xi)
+        kappa_paper = paper_kappa(m.young_modulus, xi)
         # the affine kappa makes E_V = E with the deck's e; the paper kappa at the same xi gives
         # E_V = E kappa_paper / kappa_affine, so e_affine = e kappa_affine / kappa_paper
         out.update(xi_affine=xi, energy_factor_affine=m.energy_factor * law.kappa / kappa_paper,
