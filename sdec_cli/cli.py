@@ -14,6 +14,7 @@ import click
 
 from sdec_cli import __version__
 from sdec_cli.errors import SdecError
+from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES
 
 DECK = click.Path(dir_okay=False, path_type=str)
 SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
@@ -70,7 +71,7 @@ def check(deck, overrides, no_build):
 
 
 @cli.command()
-@click.argument("programme", type=click.Choice(["compression", "tension", "hopkinson"]))
+@click.argument("programme", type=click.Choice(PROGRAMME_NAMES))
 def new(programme):
     """Print a commented template deck for PROGRAMME on stdout."""
     from sdec_cli.deck import template

@@ -30,7 +30,7 @@ from typing import Any
 from sdec_cli import __version__
 from sdec_cli.errors import DeckError, Problem
 
-PROGRAMMES = ("compression", "tension", "hopkinson")
+from sdec_cli.programmes.registry import NAMES as PROGRAMMES, REGISTRY
 
 
 def key(default: Any, doc: str, unit: str = "", *, ge=None, gt=None, le=None, lt=None,
@@ -119,6 +119,21 @@ class Loading:
                                 "peak after the peak; 0 never", ge=0, lt=1)
     damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
                                 "0.4 quasistatic, 0 for hopkinson", ge=0, lt=1)
+    control: str = key("platen", "what the servo holds to a constant rate: platen (the platen "
+                       "moves at strain_rate: the first version), gauge (tension: the axial "
+                       "opening over gauge_length, wherever the crack forms) or lateral "
+                       "(compression: the radial strain at mid-height), as laboratories run "
+                       "post-peak tests", choices=("platen", "gauge", "lateral"))
+    gauge_length: float = key(0.0, "control = gauge: length of the gauge; the opening is the "
+                              "largest elongation over any window of this length along the "
+                              "axis; 0 is a quarter of the height", "m", ge=0)
+    control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
+                              "(gauge opening / gauge_length, or radial strain); 0 derives it: "
+                              "strain_rate (gauge), 0.2 strain_rate (lateral)", "1/s", ge=0)
+    control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
+                             "platen velocity by the servo", ge=1)
+    control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
+                              "two transit times of an elastic wave over the height", "s", ge=0)
     duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0)
     velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
                              "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
@@ -189,7 +204,7 @@ class Deck:
         """The damping coefficient in force: the deck's, or the programme's default."""
         if self.loading.damping is not None:
             return self.loading.damping
-        return 0.0 if self.loading.programme == "hopkinson" else 0.4
+        return 0.4 if REGISTRY[self.loading.programme].quasistatic else 0.0
 
 
 _SECTION_TYPES = {"specimen": Specimen, "material": Material, "loading": Loading, "run": Run,
@@ -328,9 +343,20 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         for k in ("width", "depth"):
             if getattr(s, k) is None:
                 out.append(Problem(f"specimen.{k}", 'is required for shape = "box"', file))
-    if deck.run.mass_scaling != 1.0 and deck.loading.programme == "hopkinson":
+    if deck.run.mass_scaling != 1.0 and not REGISTRY.get(
+            deck.loading.programme, REGISTRY["compression"]).quasistatic:
         out.append(Problem("run.mass_scaling", "must be 1 for hopkinson: the dynamic test "
                            "needs the true inertia", file))
+    ld = deck.loading
+    if ld.control == "gauge" and ld.programme != "tension":
+        out.append(Problem("loading.control", f"\"gauge\" is a tension control, got programme "
+                           f"{ld.programme!r}; use \"lateral\" in compression", file))
+    if ld.control == "lateral" and ld.programme != "compression":
+        out.append(Problem("loading.control", f"\"lateral\" is a compression control, got "
+                           f"programme {ld.programme!r}; use \"gauge\" in tension", file))
+    if ld.gauge_length > deck.specimen.height:
+        out.append(Problem("loading.gauge_length", f"{ld.gauge_length:g} m is longer than the "
+                           f"specimen ({deck.specimen.height:g} m)", file))
     m = deck.material
     if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
         out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
@@ -473,16 +499,6 @@ def section_dict(deck: Deck, name: str) -> dict:
 # --------------------------------------------------------------------------------------------
 # templates and documentation, generated from the schema
 
-_TEMPLATE_VALUES = {
-    "compression": {"loading": {"programme": "compression"}},
-    "tension": {"loading": {"programme": "tension", "stop_strain": 0.002,
-                            "stop_post_peak": 0.2}},
-    "hopkinson": {"specimen": {"diameter": 0.036, "height": 0.036, "radius_min": 0.45e-3,
-                               "radius_max": 2.35e-3, "size_law": "fuller", "elements": 6200},
-                  "loading": {"programme": "hopkinson", "strain_rate": 350.0},
-                  "output": {"snapshot_every": 1000}},
-}
-
 _SKIP_IN_TEMPLATE = {"sdec_version"}
 
 
@@ -518,7 +534,9 @@ def _key_comment(f, tp) -> str:
 
 def template(programme: str) -> str:
     """A commented deck for a programme that passes ``sdec check``."""
-    values = _TEMPLATE_VALUES[programme]
+    entry = REGISTRY[programme]
+    values = {sec: dict(v) for sec, v in entry.template.items()}
+    values.setdefault("loading", {})["programme"] = programme
     lines = [f"# sdec deck: {programme} (generated by `sdec new {programme}`)",
              "# Units are SI; angles in degrees. Every key is optional: defaults are shown.",
              "# Reference: docs/deck.md", "",
@@ -528,14 +546,8 @@ def template(programme: str) -> str:
         hints = _hints(cls)
         for f in fields(cls):
             value = values.get(section, {}).get(f.name, f.default)
-            if programme == "hopkinson" and section == "loading" and f.name in (
-                    "ramp_time", "hold_time", "stop_strain", "stop_post_peak"):
-                continue
-            if programme != "hopkinson" and (f.name in ("duration", "velocity_file",
-                                                          "pulse_rise_time", "pulse_duration",
-                                                          "bars", "incident_strain_file")
-                                             or f.name.startswith("bar_")):
-                continue
+            if section == "loading" and f.name != "programme" and f.name not in entry.keys:
+                continue  # a key of another programme
             comment = _key_comment(f, hints[f.name])
             if value is None:
                 lines.append(f"# {f.name} =   # {comment}")

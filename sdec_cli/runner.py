@@ -326,10 +326,15 @@ def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counter
                 events.append(o.snapshot_every - step % o.snapshot_every)
             if r.checkpoint_every:
                 events.append(r.checkpoint_every - step % r.checkpoint_every)
+            servo = getattr(programme, "control_every", 0)
+            if servo:
+                events.append(servo - step % servo)
             t0 = time.perf_counter()
             sim.advance(max(1, min(events)))
             wall += time.perf_counter() - t0
             step = sim.step
+            if servo and step % servo == 0:
+                programme.control()  # a servo sets the boundary conditions between calls
             if step % o.history_every == 0 or step >= r.max_steps:
                 row = programme.observe()
                 _check_energy(row, sim)

@@ -9,25 +9,36 @@ constructor ``Programme(deck, sim, spec)`` and provides
 * ``progress(row) -> float`` (0..1) and ``status(row) -> str``: the progress bar;
 * ``summary(rows) -> dict``: the ``[result]`` table of summary.toml.
 
-A programme module may also provide ``validate_inputs(deck)`` (checks of its input files that
+Programmes are listed in :mod:`sdec_cli.programmes.registry` (one entry each).  A programme
+module may also provide ``validate_inputs(deck)`` (checks of its input files that
 the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dispatches to it and
 is meant to be called before the run folder is created.
 
-The step loop lives in :mod:`sdec_cli.runner`; snapshots add ``programme.snapshot_extra()`` arrays
-if the programme has that method.
+It drives the specimen only through the boundary-condition API of the Simulation
+(``prescribe``, ``set_groups``, ``set_table``, ``state.elements.ext_force``), never through
+the kernel.  Optional: ``control_every`` (steps) and ``control()``, a servo called between
+kernel calls; ``snapshot_extra()`` arrays for the snapshots; ``get_state()/set_state()`` for
+checkpoints.  The step loop lives in :mod:`sdec_cli.runner`.
 """
 
 from __future__ import annotations
 
+import importlib
+
 from sdec_cli.errors import MissingFeatureError
+from sdec_cli.programmes.registry import REGISTRY
 
 
-AVAILABLE = ("compression", "tension", "hopkinson")
+
+
+def _module(name: str):
+    entry = REGISTRY[name]
+    return importlib.import_module(f"sdec_cli.programmes.{entry.target.split(':')[0]}")
 
 
 def check_available(name: str, strict: bool = True) -> bool:
     """Whether a programme exists; with ``strict`` a missing one raises (exit 1, nothing run)."""
-    if name in AVAILABLE:
+    if name in REGISTRY:
         return True
     if strict:
         raise MissingFeatureError(
@@ -37,25 +48,20 @@ def check_available(name: str, strict: bool = True) -> bool:
 
 
 def make_programme(deck, sim, geometry):
-    """The programme object for ``deck.loading.programme``."""
+    """The programme object for ``deck.loading.programme`` (looked up in the registry)."""
     name = deck.loading.programme
-    if name in ("compression", "tension"):
-        from sdec_cli.programmes.uniaxial import Uniaxial
-
-        return Uniaxial(deck, sim, geometry)
-    if name == "hopkinson":
-        from sdec_cli.programmes.hopkinson import Hopkinson
-
-        return Hopkinson(deck, sim, geometry)
     check_available(name)
+    cls = getattr(_module(name), REGISTRY[name].target.split(":")[1])
+    return cls(deck, sim, geometry)
 
 
 def validate_inputs(deck) -> None:
     """Programme-specific checks of a validated deck (input files...), raising DeckError.
 
     Cheap (no packing, no build): call it right after loading the deck, before anything is
-    written."""
-    if deck.loading.programme == "hopkinson":
-        from sdec_cli.programmes.hopkinson import validate_inputs as check
-
+    written.  Dispatches to the programme module's ``validate_inputs(deck)`` if it has one."""
+    if deck.loading.programme not in REGISTRY:
+        return
+    check = getattr(_module(deck.loading.programme), "validate_inputs", None)
+    if check is not None:
         check(deck)

@@ -23,7 +23,8 @@ from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
-COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "axial_stress_Pa",
+COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "gauge_opening_m",
+           "platen_velocity_m_per_s", "axial_stress_Pa",
            "force_bottom_N", "force_top_N", "force_imbalance", "kinetic_J", "elastic_J",
            "external_work_J", "damping_J", "slip_J", "softening_J", "rupture_J", "compaction_J",
            "energy_error", "kinetic_to_elastic", "links_intact", "links_softening",
@@ -31,6 +32,9 @@ COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "axial_st
 
 FIT_RANGE = (0.10, 0.40)
 END_FRACTION = 0.05  # G_f counts dissipation until the stress is below 5 % of the peak
+SECANT_AT = 0.70     # secant modulus at 70 % of the peak on the rising branch
+BAND_SHARE = 0.80    # damage band: the thinnest slab holding 80 % of the broken links
+SERVO_SPEED_LIMIT = 40.0  # |platen speed| <= this times the nominal speed under a servo
 
 
 class Uniaxial:
@@ -49,6 +53,8 @@ class Uniaxial:
         bottom = np.arange(sim.n_spec, sim.n_spec + sim.n_bottom)
         self.bottom_z0 = float(e.pos0[bottom, 2].mean())
         self._lateral(spec)
+        self._gauge_layers(spec)
+        self._servo_setup(deck, spec)
         self.peak = 0.0
         self.peak_strain = 0.0
         self.peak_row: dict | None = None
@@ -57,6 +63,85 @@ class Uniaxial:
         sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
         sim.prescribe(TOP, integrate.RAMP, [self.sign * self.speed, deck.loading.ramp_time,
                                             math.inf])
+        if self.control_every:
+            self.control()
+
+    # ---- gauge and servo --------------------------------------------------------------------
+    def _gauge_layers(self, spec):
+        """Specimen elements in layers of two mean radii along z; a gauge spans n_gauge
+        layers, and its opening is the largest over every position along the axis."""
+        e = self.sim.state.elements
+        n = self.sim.n_spec
+        r_mean = float(e.radius[:n].mean())
+        self.layer_h = 2.0 * r_mean
+        z = e.pos0[:n, 2]
+        self.layer = np.clip((z / self.layer_h).astype(np.int64), 0, None)
+        self.n_layers = int(self.layer.max()) + 1
+        self.layer_count = np.bincount(self.layer, minlength=self.n_layers)
+        want = self.deck.loading.gauge_length or 0.25 * spec.height
+        self.n_gauge = int(min(max(1, round(want / self.layer_h)), self.n_layers - 1))
+        self.gauge_length = self.n_gauge * self.layer_h
+
+    def gauge_opening(self) -> float:
+        """Largest axial elongation over a window of gauge_length (m; tension-positive)."""
+        e = self.sim.state.elements
+        n = self.sim.n_spec
+        uz = e.pos[:n, 2] - e.pos0[:n, 2]
+        cnt = self.layer_count
+        mean = np.bincount(self.layer, uz, minlength=self.n_layers) / np.maximum(cnt, 1)
+        k = self.n_gauge
+        ok = (cnt[k:] > 0) & (cnt[:-k] > 0)
+        d = (mean[k:] - mean[:-k])[ok]
+        return float(d.max()) if len(d) else 0.0
+
+    def _servo_setup(self, deck, spec):
+        ld = deck.loading
+        self.control_mode = ld.control
+        self.control_every = 0 if ld.control == "platen" else int(ld.control_every)
+        if not self.control_every:
+            return
+        nu = max(float(deck.material.poisson_ratio), 0.05)
+        if ld.control == "gauge":
+            self.control_rate = ld.control_rate or ld.strain_rate
+            # elastic: the gauge opens by gauge_length / height of the platen displacement
+            self.control_ratio = self.gauge_length / spec.height
+            self.control_scale = self.gauge_length
+        else:
+            self.control_rate = ld.control_rate or nu * ld.strain_rate
+            # elastic: the radial strain is nu times the axial strain
+            self.control_ratio = nu / spec.height
+            self.control_scale = 1.0
+        c = math.sqrt(deck.material.young_modulus / deck.material.density)
+        self.control_time = ld.control_time or 2.0 * spec.height / c
+
+    def _ramped(self, t: float) -> float:
+        """Time integral of the ramp factor min(t / ramp_time, 1)."""
+        tr = self.deck.loading.ramp_time
+        if tr > 0 and t < tr:
+            return 0.5 * t * t / tr
+        return t - 0.5 * tr if tr > 0 else t
+
+    def controlled(self) -> float:
+        """The servo's measure: the gauge opening (m) or the radial strain."""
+        return self.gauge_opening() if self.control_mode == "gauge" else self.radial_strain()
+
+    def control(self) -> None:
+        """Set the top platen's speed so that the controlled measure follows its ramp:
+        feed-forward from the elastic ratio plus the error over the servo time constant."""
+        sim = self.sim
+        t = sim.time
+        tr = self.deck.loading.ramp_time
+        ramp = min(t / tr, 1.0) if tr > 0 else 1.0
+        rate = self.control_rate * self.control_scale  # m/s of gauge, or 1/s of radial strain
+        target = rate * self._ramped(t)
+        err = target - self.controlled()
+        v = (rate * ramp + err / self.control_time) / self.control_ratio
+        limit = SERVO_SPEED_LIMIT * self.speed
+        v = min(max(v, -limit), limit)
+        if self.hold_from is not None:
+            v = 0.0
+        sim.bc.params[TOP, 0] = self.sign * v
+        sim.bc.params[TOP, 1] = 0.0
 
     def _lateral(self, spec):
         """Outer elements for the radial strain and their outward unit normals at t = 0."""
@@ -83,6 +168,15 @@ class Uniaxial:
         self.outer = np.flatnonzero(outer)
         self.outer_normal = nrm[self.outer]
 
+    def radial_strain(self) -> float:
+        """Mean relative radial displacement of the outer elements at mid-height."""
+        if not len(self.outer):
+            return 0.0
+        e = self.sim.state.elements
+        u = e.pos[self.outer] - e.pos0[self.outer]
+        ur = np.einsum("ij,ij->i", u, self.outer_normal)
+        return float(np.mean(ur / self.lateral_ref[self.outer]))
+
     def observe(self) -> dict:
         sim = self.sim
         st = sim.state
@@ -91,18 +185,14 @@ class Uniaxial:
         bot_dz = float(e.pos[sim.n_spec:sim.n_spec + sim.n_bottom, 2].mean()) - self.bottom_z0
         gap = self.height + top_dz - bot_dz
         strain = (top_dz - bot_dz) / self.height
-        if len(self.outer):
-            u = e.pos[self.outer] - e.pos0[self.outer]
-            ur = np.einsum("ij,ij->i", u, self.outer_normal)
-            radial = float(np.mean(ur / self.lateral_ref[self.outer]))
-        else:
-            radial = 0.0
+        radial = self.radial_strain()
         fb = float(sim.group_force(BOTTOM)[2])
         ft = float(sim.group_force(TOP)[2])
         stress = (fb - ft) / (2.0 * self.section)
         imbalance = abs(fb + ft) / max(abs(fb), abs(ft), 1e-300)
         row = dict(time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
-                   radial_strain=radial, axial_stress_Pa=stress, force_bottom_N=fb,
+                   radial_strain=radial, gauge_opening_m=self.gauge_opening(),
+                   platen_velocity_m_per_s=sim.group_speed(TOP), axial_stress_Pa=stress, force_bottom_N=fb,
                    force_top_N=ft, force_imbalance=imbalance)
         row.update(balance_row(sim))
         row["kinetic_to_elastic"] = row["kinetic_J"] / max(row["elastic_J"], 1e-300)
@@ -119,7 +209,13 @@ class Uniaxial:
         if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None
                 and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
             return f"stress fell below {lp.stop_post_peak:g} of the peak"
-        if self.hold_from is None and self.sign * row["axial_strain"] >= lp.stop_strain:
+        if self.control_mode == "gauge":
+            reached = row["gauge_opening_m"] / self.gauge_length
+        elif self.control_mode == "lateral":
+            reached = row["radial_strain"] / max(float(self.deck.material.poisson_ratio), 0.05)
+        else:
+            reached = self.sign * row["axial_strain"]
+        if self.hold_from is None and reached >= lp.stop_strain:
             self.hold_from = row["time_s"]
             self.sim.bc.params[TOP, 2] = row["time_s"]  # the platen stops: hold phase
         if self.hold_from is not None and row["time_s"] - self.hold_from >= lp.hold_time:
@@ -156,6 +252,9 @@ class Uniaxial:
 
     def progress(self, row: dict) -> float:
         """Fraction of the run done (an upper bound on what is left: the strain limit)."""
+        if self.control_mode == "gauge":
+            return min(1.0, row["gauge_opening_m"] / self.gauge_length
+                       / self.deck.loading.stop_strain)
         return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)
 
     def status(self, row: dict) -> str:

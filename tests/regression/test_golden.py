@@ -30,8 +30,11 @@ def test_same_bits_on_the_recording_machine(case):
     name, ref, hist, _ = case
     if machine() != DATA["machine"]:
         pytest.skip(f"recorded on {DATA['machine']}, this is {machine()}: bits may differ")
-    assert list(hist) == list(ref["history"]), "history columns changed"
-    assert digest(hist) == ref["sha256"], f"{name}: history differs from the golden bits"
+    missing = [c for c in ref["history"] if c not in hist]
+    assert not missing, f"history columns gone: {missing}"
+    # columns added since the recording are not part of the golden bits
+    assert digest({c: hist[c] for c in ref["history"]}) == ref["sha256"], (
+        f"{name}: history differs from the golden bits")
 
 
 def test_within_a_tenth_of_a_percent(case):

@@ -1,0 +1,50 @@
+"""The programme registry: one entry per loading programme, nothing else to edit to add one.
+
+Each :class:`Entry` names the class that runs the programme (``"module:Class"`` inside
+``sdec_cli.programmes``, imported only when a run needs it), the ``[loading]`` keys it reads
+(the ``sdec new`` templates and docs/deck.md show only those), the values its template sets,
+and whether it is quasistatic (default damping 0.4, mass scaling allowed) or dynamic (default
+damping 0).  Pure data: imported by :mod:`sdec_cli.deck`, so it imports nothing.
+
+To add a programme: write ``sdec_cli/programmes/<module>.py`` with a class that has the
+methods listed in :mod:`sdec_cli.programmes`, then add one ``Entry`` below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+# [loading] keys shared by the quasistatic platen programmes
+_PLATEN = ("strain_rate", "ramp_time", "hold_time", "stop_strain", "stop_post_peak", "damping")
+_CONTROL = ("control", "gauge_length", "control_rate", "control_every", "control_time")
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    target: str                 # "module:Class" in sdec_cli.programmes
+    doc: str
+    keys: tuple[str, ...]       # [loading] keys the programme reads
+    quasistatic: bool = True
+    template: dict = field(default_factory=dict)  # section -> key -> value for `sdec new`
+
+
+ENTRIES = (
+    Entry("compression", "uniaxial:Uniaxial", "quasistatic uniaxial compression between "
+          "glued platens", _PLATEN + _CONTROL + ("cycles",)),
+    Entry("tension", "uniaxial:Uniaxial", "quasistatic uniaxial tension between glued platens",
+          _PLATEN + _CONTROL,
+          template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}}),
+    Entry("hopkinson", "hopkinson:Hopkinson", "split Hopkinson pressure bar: prescribed face "
+          "velocities or elastic bars",
+          ("strain_rate", "damping", "duration", "velocity_file", "pulse_rise_time",
+           "pulse_duration", "bars", "bar_young_modulus", "bar_density", "bar_diameter",
+           "incident_strain_file"), quasistatic=False,
+          template={"specimen": {"diameter": 0.036, "height": 0.036, "radius_min": 0.45e-3,
+                                 "radius_max": 2.35e-3, "size_law": "fuller",
+                                 "elements": 6200},
+                    "loading": {"strain_rate": 350.0}, "output": {"snapshot_every": 1000}}),
+)
+
+REGISTRY = {e.name: e for e in ENTRIES}
+NAMES = tuple(REGISTRY)
