@@ -138,12 +138,41 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
 
 
 @cli.command()
+@click.argument("deck", type=DECK)
+@click.option("--grid", "grids", multiple=True, metavar="KEY=V1,V2,...",
+              help="Values of one deck key (TOML values); several --grid: every combination.")
+@click.option("--table", type=click.Path(dir_okay=False), default=None, metavar="FILE.csv",
+              help="A CSV whose header names deck keys, one job a row.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help=SET_HELP + " Applies to every job.")
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="Batch folder (default: runs/<deck name>-batch).")
+@click.option("--workers", type=click.IntRange(0), default=None,
+              help="Local Dask worker processes (default: the number of cores; 0: serial).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="A running Dask scheduler, e.g. tcp://127.0.0.1:8786.")
+@click.option("-q", "--quiet", is_flag=True, help="Only failures on the terminal.")
+def batch(deck, grids, table, overrides, outdir, workers, scheduler, quiet):
+    """Run a parameter study of DECK: one run folder per job, results.csv; finished jobs are
+    skipped on a rerun (needs sdec[cluster] for Dask; serial without it)."""
+    from sdec_cli import batch as bt
+
+    bt.batch_job(deck, list(grids), table, list(overrides), outdir, workers, scheduler, quiet)
+
+
+@cli.command()
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
-def plot(run_dir):
-    """Write PNG figures of a run or calibration folder (needs the optional extra sdec[plot])."""
+@click.option("--x", "x", default=None, metavar="KEY",
+              help="Batch folder: the override key on the x axis (default: the first).")
+@click.option("--y", "y", default=None, metavar="COLUMN",
+              help="Batch folder: the results.csv column on the y axis "
+                   "(default: result.peak_stress_Pa).")
+def plot(run_dir, x, y):
+    """Write PNG figures of a run, calibration or batch folder (needs the optional extra
+    sdec[plot])."""
     from sdec_cli import jobs
 
-    for path in jobs.plot_job(run_dir):
+    for path in jobs.plot_job(run_dir, x, y):
         click.echo(path)
 
 

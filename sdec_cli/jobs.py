@@ -1,5 +1,6 @@
 """What the ``check``, ``pack`` and ``plot`` commands do (``run`` is :mod:`sdec_cli.runner`,
-``calibrate`` :mod:`sdec_cli.calibrate`); the build they share is :mod:`sdec_cli.assembly`.
+``calibrate`` :mod:`sdec_cli.calibrate`, ``batch`` :mod:`sdec_cli.batch`); the build they
+share is :mod:`sdec_cli.assembly`.
 """
 
 from __future__ import annotations
@@ -60,7 +61,13 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         "size_histogram.csv, quality.toml"
 
 
-def plot_job(run_dir: str) -> list[str]:
+def plot_job(run_dir: str, x: str | None = None, y: str | None = None) -> list[str]:
+    if (Path(run_dir) / "results.csv").is_file():
+        from sdec_cli.plot import plot_batch
+
+        return [plot_batch(Path(run_dir), x, y)]
+    if x is not None or y is not None:
+        raise UsageError("--x and --y are for a batch folder (one with results.csv)")
     if (Path(run_dir) / "calibration.toml").is_file():
         from sdec_cli.calibrate import plot_calibration
 

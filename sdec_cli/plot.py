@@ -7,6 +7,9 @@ against the stress), ``energy.png``, and ``waves.png`` in bar-coupled mode.
 
 matplotlib is an optional extra (``pip install 'sdec[plot]'``); without it the command says so
 and exits 2.  Reads only the run folder's ``history.csv`` and ``summary.toml``.
+
+A batch folder (``sdec batch``, detected by its ``results.csv``): :func:`plot_batch` draws one
+results column against one override key, ``<y>_vs_<x>.png``.
 """
 
 from __future__ import annotations
@@ -175,3 +178,68 @@ def _hopkinson_figures(plt, h: dict, run_dir: Path, summary: dict) -> list[str]:
         ax.set_title(f"{name}: bar waves (eqs. 22-25)")
         out.append(_finish(fig, ax, run_dir / "waves.png", legend_size=8))
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# a batch folder (sdec batch): one results.csv column against one override key
+
+DEFAULT_BATCH_Y = "result.peak_stress_Pa"
+
+
+def _number(text: str):
+    """A results.csv cell as a float, or None (strings, empty cells)."""
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return v if v == v else None
+
+
+def plot_batch(folder: Path, x: str | None = None, y: str | None = None) -> str:
+    """``<y>_vs_<x>.png`` in the batch folder: y (a results.csv column) against the override
+    key x over the finished jobs, one series per combination of the other override keys."""
+    import re
+
+    try:
+        with open(folder / "results.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        keys = tomllib.loads((folder / "batch.toml").read_text())["keys"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"{folder}: not a readable batch folder ({exc})") from None
+    columns = list(rows[0]) if rows else []
+    x = x or (keys[0] if keys else None)
+    y = y or DEFAULT_BATCH_Y
+    if x not in keys:
+        raise UsageError(f"--x {x}: not an override key of this batch ({', '.join(keys)})")
+    if y not in columns:
+        raise UsageError(f"--y {y}: not a column of {folder / 'results.csv'} (e.g. "
+                         + ", ".join(c for c in columns if c.startswith("result.")) + ")")
+    others = [k for k in keys if k != x]
+    series: dict[tuple, list[tuple]] = {}
+    for r in rows:
+        yv = _number(r[y])
+        if r["status"] == "done" and yv is not None:
+            series.setdefault(tuple(r[k] for k in others), []).append((r[x], yv))
+    if not series:
+        raise UsageError(f"{folder}: no finished job has a number in {y}")
+    numeric = all(_number(v) is not None for pts in series.values() for v, _ in pts)
+    labels = sorted({v for pts in series.values() for v, _ in pts})  # categorical x
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for combo, pts in sorted(series.items()):
+        if numeric:
+            pts = sorted((_number(v), w) for v, w in pts)
+        else:
+            pts = sorted((labels.index(v), w) for v, w in pts)
+        name = ", ".join(f"{k.rsplit('.', 1)[-1]} = {v or 'deck'}" for k, v in zip(others, combo))
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=name or None)
+    if not numeric:
+        ax.set_xticks(range(len(labels)), labels)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.set_title(f"{folder.name}: {y} against {x}", fontsize=9)
+    ax.grid(alpha=0.3)
+    if others:
+        ax.legend(fontsize=8)
+    safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", f"{y}_vs_{x}")
+    return _save(fig, folder / f"{safe}.png")

@@ -1,0 +1,500 @@
+"""``sdec batch``: parameter studies, one run folder per job, on Dask or serially.
+
+This module owns the batch: the jobs made from ``--grid`` (a Cartesian product) or ``--table``
+(one CSV row per job), their validation through the deck schema before anything runs, the
+folder name of each job, the batch folder (``batch.toml``, ``jobs.csv``, ``results.csv``,
+``batch.log``), the decision which jobs are already finished, the executors (serial in this
+process, a Dask LocalCluster, or an existing scheduler) and the progress lines.
+
+A job is the pure call ``runner.run_deck(deck, job folder, overrides, quiet=True)`` made by
+:func:`run_job` inside the worker; it never raises, it reports.  A job is *finished* when its
+folder holds ``summary.toml`` and its ``deck.resolved.toml`` is the deck this job resolves to
+today (``run.threads`` and the sdec version aside): a rerun skips it, an interrupted or changed
+job is run again from the start.  Folder names are unique (case-insensitively) among the jobs
+and duplicate jobs are refused, so two jobs never share a folder.
+
+Dask is optional (``pip install 'sdec[cluster]'``); without it, or with ``--workers 0``, the
+jobs run one after the other in this process.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import math
+import os
+import re
+import sys
+import time
+import tomllib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sdec_cli.deck import load_deck, parse_override, resolved_dict
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
+
+CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
+WORKERS_TIMEOUT = 60.0  # s, for a reached scheduler to show one worker
+MAX_NAME = 80  # characters of a job folder name before it is shortened with a hash
+RUN_COLUMNS = ("steps", "stepping_wall_time_s")  # of the summary's [run], in results.csv
+IGNORED_FOR_MATCH = {("sdec_version",), ("run", "threads")}  # do not change the results
+THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "OPENBLAS_NUM_THREADS": "1"}
+
+
+@dataclass
+class Job:
+    """One run of the study: its overrides ``(dotted key, value text)`` and its folder."""
+
+    id: int
+    overrides: list[tuple[str, str]]
+    folder: str = ""
+    resolved: dict = field(default_factory=dict, repr=False)
+    status: str = "pending"  # pending, done, failed
+    values: dict = field(default_factory=dict, repr=False)  # flattened summary scalars
+    message: str = ""
+
+    extra: list[str] = field(default_factory=list)  # run.threads=1 unless the user sets it
+
+    def set_items(self) -> list[str]:
+        return [f"{k}={v}" for k, v in self.overrides]
+
+
+# --------------------------------------------------------------------------------------------
+# the jobs: --grid or --table
+
+def grid_jobs(grids: list[str]) -> list[list[tuple[str, str]]]:
+    """``KEY=V1,V2,...`` options -> the Cartesian product, the first option varying slowest."""
+    axes, problems, seen = [], [], set()
+    for item in grids:
+        if "=" not in item:
+            problems.append(Problem("--grid", f"expected KEY=V1,V2,..., got {item!r}"))
+            continue
+        name, text = (s.strip() for s in item.split("=", 1))
+        values = [v.strip() for v in text.split(",")]
+        if not text or any(v == "" for v in values):
+            problems.append(Problem("--grid", f"{item!r}: an empty value in the list"))
+            continue
+        if name in seen:
+            problems.append(Problem("--grid", f"{name} is given twice"))
+            continue
+        seen.add(name)
+        axes.append([(name, v) for v in values])
+    if problems:
+        raise DeckError(problems)
+    return [list(combo) for combo in itertools.product(*axes)]
+
+
+def table_jobs(path: str) -> list[list[tuple[str, str]]]:
+    """A CSV whose header names dotted deck keys, one job a row; an empty cell leaves that key
+    at the deck's value."""
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"--table {path}: cannot read it ({exc})") from None
+    rows = [r for r in csv.reader(io.StringIO(text)) if any(c.strip() for c in r)]
+    if len(rows) < 2:
+        raise UsageError(f"--table {path}: expected a header of deck keys and one row per job")
+    header = [h.strip() for h in rows[0]]
+    problems = []
+    if len(set(header)) != len(header) or "" in header:
+        problems.append(Problem("header", "every column needs its own deck key", path))
+    out = []
+    for n, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            problems.append(Problem(f"line {n}", f"{len(row)} cells for {len(header)} columns",
+                                    path))
+            continue
+        out.append([(k, c.strip()) for k, c in zip(header, row) if c.strip()])
+    if problems:
+        raise DeckError(problems)
+    return out
+
+
+def _canonical(pairs: list[tuple[str, str]]) -> str:
+    """What a job is, independent of how its values were spelt (5e6 and 5000000.0 agree)."""
+    parsed = []
+    for k, v in pairs:
+        parsed.append(f"{k}={parse_override(f'{k}={v}')[1]!r}")
+    return ";".join(sorted(parsed))
+
+
+def _name_part(key: str, value: str, full_key: bool) -> str:
+    label = key if full_key else key.rsplit(".", 1)[-1]
+    value = value.strip().strip("\"'")
+    return f"{label}-{re.sub(r'[^A-Za-z0-9.+-]+', '_', value).strip('_') or 'empty'}"
+
+
+def folder_names(jobs: list[list[tuple[str, str]]]) -> list[str]:
+    """Readable, filesystem-safe, unique folder names: ``tensile_strength-5e6_seed-2`` (the
+    last part of each key; the whole key where two keys end alike).  A name that is too long,
+    empty or shared (also when only the letter case differs) gets a hash of its overrides."""
+    keys = {k for pairs in jobs for k, _ in pairs}
+    short = [k.rsplit(".", 1)[-1] for k in keys]
+    clash = {k for k in keys if short.count(k.rsplit(".", 1)[-1]) > 1}
+    names = ["_".join(_name_part(k, v, k in clash) for k, v in pairs) for pairs in jobs]
+    count: dict[str, int] = {}
+    for n in names:
+        count[n.lower()] = count.get(n.lower(), 0) + 1
+    out = []
+    for pairs, n in zip(jobs, names):
+        if not n or len(n) > MAX_NAME or count[n.lower()] > 1:
+            digest = hashlib.sha1(_canonical(pairs).encode()).hexdigest()[:10]
+            n = f"{n[:MAX_NAME - 12]}-{digest}" if n else f"job-{digest}"
+        out.append(n)
+    return out
+
+
+def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str]) -> list[Job]:
+    """Validate every job's deck (all problems at once, DeckError) and name its folder."""
+    from sdec_cli.programmes import check_available, validate_inputs
+
+    if not specs:
+        raise UsageError("the batch has no jobs")
+    base_keys = {parse_override(s)[0] for s in base}
+    problems: list[Problem] = []
+    seen: dict[str, int] = {}
+    jobs = []
+    for idx, pairs in enumerate(specs, start=1):
+        job = Job(idx, pairs)
+        jobs.append(job)
+        where = f"job {idx} ({' '.join(job.set_items()) or 'no overrides'})"
+        given = {k for k, _ in pairs}
+        for k in sorted(given & base_keys):
+            problems.append(Problem(k, "is set by --set and varied by the batch", where))
+        job.extra = [] if "run.threads" in given | base_keys else ["run.threads=1"]
+        try:
+            deck = load_deck(deck_path, base + job.set_items() + job.extra)
+            check_available(deck.loading.programme)
+            validate_inputs(deck)
+        except DeckError as exc:
+            problems += [Problem(p.key, p.message, where if p.file == "--set" else p.file)
+                         for p in exc.problems]
+            continue
+        job.resolved = resolved_dict(deck)
+        canon = _canonical(pairs)
+        if canon in seen:
+            problems.append(Problem("", f"the same overrides as job {seen[canon]}", where))
+        seen.setdefault(canon, idx)
+    unique = list(dict.fromkeys(problems))  # a problem of the deck itself is said once
+    if unique:
+        raise DeckError(unique)
+    for job, name in zip(jobs, folder_names(specs)):
+        job.folder = name
+    return jobs
+
+
+# --------------------------------------------------------------------------------------------
+# one job: a pure function of its inputs, run in the worker
+
+def flat_summary(summary: dict) -> dict:
+    """The scalars of ``[result]`` as ``result.<key>`` and a few of ``[run]``."""
+    out = {f"result.{k}": v for k, v in summary.get("result", {}).items()
+           if isinstance(v, (int, float, str, bool))}
+    run = summary.get("run", {})
+    out.update({f"run.{k}": run[k] for k in RUN_COLUMNS if k in run})
+    return out
+
+
+def read_summary(folder: Path) -> dict:
+    return flat_summary(tomllib.loads((folder / "summary.toml").read_text()))
+
+
+def run_job(deck_path: str, folder: str, overrides: list[str]) -> dict:
+    """Run one job into ``folder`` (replacing what an interrupted run left); report, never
+    raise (except KeyboardInterrupt).  The summary scalars come back with the report, so the
+    caller needs no access to the worker's files."""
+    from sdec_cli import runner
+
+    t0 = time.perf_counter()
+    report = {"ok": False, "exit_code": 1, "message": "", "values": {}}
+    try:
+        out = runner.run_deck(deck_path, folder, list(overrides),
+                              force=Path(folder).exists(), quiet=True)
+        report.update(ok=True, exit_code=0, values=read_summary(Path(out)))
+    except SdecError as exc:
+        report.update(exit_code=exc.exit_code, message=str(exc))
+    except Exception as exc:  # noqa: BLE001 - a job's bug is that job's failure, reported
+        report["message"] = f"{type(exc).__name__}: {exc}"
+    report["wall_s"] = time.perf_counter() - t0
+    return report
+
+
+def is_finished(job: Job, folder: Path) -> bool:
+    """``summary.toml`` present and the run's resolved deck is this job's (threads aside)."""
+    import tomli_w
+
+    if not (folder / "summary.toml").is_file():
+        return False
+    try:
+        old = tomllib.loads((folder / "deck.resolved.toml").read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+    new = tomllib.loads(tomli_w.dumps(job.resolved))
+    return _strip(old) == _strip(new)
+
+
+def _strip(d: dict) -> dict:
+    d = {s: (dict(v) if isinstance(v, dict) else v) for s, v in d.items()}
+    for path in IGNORED_FOR_MATCH:
+        holder = d if len(path) == 1 else d.get(path[0], {})
+        holder.pop(path[-1], None)
+    return d
+
+
+# --------------------------------------------------------------------------------------------
+# executors
+
+class Serial:
+    description = "serial, in this process"
+
+    def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
+        for job, args in tasks:
+            report = run_job(*args)
+            if report["message"].startswith("stopped by SIG"):  # Ctrl-C inside the step loop
+                finished(job, report)
+                raise KeyboardInterrupt
+            finished(job, report)
+
+    def close(self) -> None:
+        pass
+
+
+class DaskPool:
+    def __init__(self, client, cluster, description: str):
+        self.client, self.cluster, self.description = client, cluster, description
+
+    def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
+        import uuid
+
+        from distributed import as_completed
+
+        tag = uuid.uuid4().hex[:8]
+        futures = {}
+        for job, args in tasks:
+            fut = self.client.submit(run_job, *args, pure=False, retries=0,
+                                     key=f"sdec-batch-{tag}-job{job.id}")
+            futures[fut] = job
+        try:
+            for fut in as_completed(list(futures), loop=self.client.loop):
+                job = futures.pop(fut)
+                try:
+                    report = fut.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. the worker died
+                    report = {"ok": False, "exit_code": 1, "values": {}, "wall_s": math.nan,
+                              "message": f"the Dask task failed: {type(exc).__name__}: {exc}"}
+                finished(job, report)
+        except BaseException:
+            self.client.cancel(list(futures))
+            raise
+
+    def close(self) -> None:
+        for part in (self.client, self.cluster):
+            try:
+                if part is not None:
+                    part.close()
+            except Exception:  # noqa: BLE001 - shutting down must not hide the outcome
+                pass
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def dask_client(scheduler: str | None, workers: int):
+    """``(client, cluster, description)``: connected to ``scheduler`` (at most
+    CONNECT_TIMEOUT s; dask's own connect timeout if shorter) or on a new LocalCluster of
+    ``workers`` single-threaded processes (``cluster`` None for a scheduler).  An unreachable
+    or malformed address is a UsageError; Dask must be importable."""
+    import logging
+
+    import dask
+    from dask.utils import parse_timedelta
+    from distributed import Client, LocalCluster
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    if scheduler is None:
+        try:
+            with warnings.catch_warnings():  # its HTTP server moves off a busy port 8787
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None,
+                                       silence_logs=logging.CRITICAL, env=dict(THREAD_ENV))
+            return (Client(cluster, set_as_default=False), cluster,
+                    f"Dask LocalCluster ({workers} processes, 1 thread each)")
+        except Exception as exc:  # noqa: BLE001 - no ports, no processes...
+            raise SdecError(f"cannot start a Dask LocalCluster of {workers} workers "
+                            f"({type(exc).__name__}: {exc}); --workers 0 runs serially") from None
+    address = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+    try:
+        scheme, where = parse_address(address)
+        if scheme == "tcp" and not all(parse_host_port(where)):
+            raise ValueError("no host or port")
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"--scheduler {scheduler}: not an address like "
+                         f"tcp://127.0.0.1:8786 ({exc})") from None
+    limit = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
+    try:
+        client = Client(address, timeout=min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT),
+                        set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answers there "
+                         f"({type(exc).__name__}: {exc})") from None
+    try:
+        client.wait_for_workers(1, timeout=WORKERS_TIMEOUT)
+    except (OSError, TimeoutError):
+        client.close()
+        raise UsageError(f"--scheduler {scheduler}: no worker joined within "
+                         f"{WORKERS_TIMEOUT:.0f} s (start them with `dask worker {address} "
+                         "--nthreads 1`)") from None
+    n = len(client.scheduler_info().get("workers", {}))
+    return client, None, f"Dask scheduler {address} ({n} workers)"
+
+
+def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
+    """Serial for ``--workers 0``, without Dask, or for a single job with no workers asked."""
+    if pending == 0 or (scheduler is None and (workers == 0 or
+                                               (workers is None and pending == 1))):
+        return Serial()
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        if scheduler is not None:
+            raise UsageError("--scheduler needs Dask: pip install 'sdec[cluster]'") from None
+        say("Dask is not installed (pip install 'sdec[cluster]'): the jobs run serially")
+        return Serial()
+    n = max(1, min(workers or _cores(), pending))
+    return DaskPool(*dask_client(scheduler, n))
+
+
+# --------------------------------------------------------------------------------------------
+# the batch folder
+
+def _csv(header: list[str], rows: list[list]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _cell(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def write_results(out: Path, jobs: list[Job], keys: list[str]) -> None:
+    """``results.csv``: a row a job, its override columns, then the summary scalars."""
+    from sdec_cli.writers import write_text_atomic
+
+    values: list[str] = []
+    for job in jobs:
+        values += [k for k in job.values if k not in values]
+    values.sort(key=lambda k: not k.startswith("result."))  # result.* first, then run.*
+    rows = []
+    for job in jobs:
+        given = dict(job.overrides)
+        rows.append([job.id, job.folder, job.status] + [given.get(k, "") for k in keys]
+                    + [_cell(job.values[k]) if k in job.values else "" for k in values]
+                    + [job.message])
+    header = ["job", "folder", "status"] + keys + values + ["message"]
+    write_text_atomic(out / "results.csv", _csv(header, rows))
+
+
+def _write_index(out: Path, deck_path: str, jobs: list[Job], keys: list[str],
+                 base: list[str]) -> None:
+    import tomli_w
+
+    from sdec_cli.writers import write_text_atomic
+
+    write_text_atomic(out / "jobs.csv", _csv(["job", "folder", "overrides"], [
+        [j.id, j.folder, " ".join(j.set_items())] for j in jobs]))
+    write_text_atomic(out / "batch.toml", tomli_w.dumps(
+        {"deck": str(deck_path), "keys": keys, "set": list(base), "jobs": len(jobs)}))
+
+
+def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
+              overrides: list[str] = (), outdir: str | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              quiet: bool = False) -> Path:
+    """``sdec batch``: validate every job, skip the finished ones, run the others, keep
+    ``results.csv`` current.  Raises SdecError (exit 1) if a job failed; returns the folder."""
+    from sdec_cli.runlog import RunLog
+
+    if bool(grids) == bool(table):
+        raise UsageError("give either --grid KEY=V1,V2,... (one or more) or --table FILE.csv")
+    if workers is not None and workers < 0:
+        raise UsageError("--workers must be >= 0")
+    base = list(overrides)
+    specs = grid_jobs(list(grids)) if grids else table_jobs(table)
+    jobs = make_jobs(deck_path, specs, base)
+    keys = list(dict.fromkeys(k for pairs in specs for k, _ in pairs))
+    out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-batch")
+    if out.exists() and (not out.is_dir() or (any(out.iterdir())
+                                               and not (out / "jobs.csv").is_file())):
+        raise UsageError(f"{out} exists and is not a batch folder (no jobs.csv); choose "
+                         "another -o")
+    todo = []
+    for job in jobs:
+        if is_finished(job, out / job.folder):
+            job.status, job.values = "done", read_summary(out / job.folder)
+        else:
+            todo.append(job)
+    log = RunLog(None, quiet)
+    pool = make_pool(workers, scheduler, len(todo), log)
+    deck_abs = str(Path(deck_path).resolve())
+    left = len(todo)
+    failed: list[Job] = []
+
+    def finished(job: Job, report: dict) -> None:
+        nonlocal left
+        left -= 1
+        job.values = report["values"]
+        job.status = "done" if report["ok"] else "failed"
+        line = (f"batch: {job.status:<6} {job.folder}  {report['wall_s']:.1f} s  "
+                f"({left} left)")
+        if not report["ok"]:
+            first = report["message"].splitlines()[0] if report["message"] else ""
+            job.message = f"exit {report['exit_code']}: {first}"
+            failed.append(job)
+            line += f": {job.message}"
+        if quiet and not report["ok"]:
+            log.file_only(line)
+            print(line, file=sys.stderr)  # a failure is said even with --quiet
+        else:
+            log(line)
+        write_results(out, jobs, keys)
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        log.attach(out / "batch.log")
+        _write_index(out, deck_path, jobs, keys, base)
+        write_results(out, jobs, keys)
+        log(f"batch {deck_path} -> {out}: {len(jobs)} jobs, {len(jobs) - len(todo)} finished "
+            f"before, {len(todo)} to run ({pool.description})")
+        for job in jobs:
+            if job.status == "done":
+                log(f"batch: skipped {job.folder} (finished)")
+        pool.map([(j, (deck_abs, str((out / j.folder).resolve()),
+                       base + j.set_items() + j.extra)) for j in todo], finished)
+    except KeyboardInterrupt:
+        log.file_only("batch: interrupted")
+        raise
+    finally:
+        pool.close()
+        log.close()
+    done = sum(j.status == "done" for j in jobs)
+    summary = f"{done} of {len(jobs)} jobs done, {len(failed)} failed; results in " \
+              f"{out / 'results.csv'}"
+    if failed:
+        names = ", ".join(j.folder for j in failed[:5]) + (" ..." if len(failed) > 5 else "")
+        raise SdecError(f"{summary} (failed: {names})")
+    print(summary, flush=True)
+    return out
