@@ -578,8 +578,12 @@ def reference_markdown() -> str:
                                                                    meta["choices"])
                                             if meta.get("choices") else _type_word(base))
             default = "(none)" if f.default is None else f"`{_toml_value(f.default)}`"
+            doc = meta["doc"]
+            if section == "loading" and f.name != "programme":
+                users = [e.name for e in REGISTRY.values() if f.name in e.keys]
+                doc += " *(read by: " + ", ".join(users) + ")*"
             out.append(f"| `{f.name}` | {default} | {meta.get('unit') or ''} | {allowed} | "
-                       f"{meta['doc']} |")
+                       f"{doc} |")
         out.append("")
     out += ["## Rules across keys", "",
             '- `specimen.shape = "cylinder"` needs `diameter` and forbids `width`, `depth`; '

@@ -31,7 +31,7 @@ class Entry:
 
 ENTRIES = (
     Entry("compression", "uniaxial:Uniaxial", "quasistatic uniaxial compression between "
-          "glued platens", _PLATEN + _CONTROL + ("cycles",)),
+          "glued platens", _PLATEN + _CONTROL),
     Entry("tension", "uniaxial:Uniaxial", "quasistatic uniaxial tension between glued platens",
           _PLATEN + _CONTROL,
           template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}}),

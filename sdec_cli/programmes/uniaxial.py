@@ -246,9 +246,54 @@ class Uniaxial:
         edges = np.linspace(0.0, self.height - slab, 41)
         counts = [int(np.sum((z >= a) & (z < a + slab))) for a in edges]
         k = int(np.argmax(counts))
+        zs = np.sort(z)
+        need = max(1, int(math.ceil(BAND_SHARE * len(zs))))
+        widths = zs[need - 1:] - zs[:len(zs) - need + 1]
         return {"broken_links_final": int(br.sum()),
+                "damage_band_width_m": float(widths.min()),
+                "damage_band_width_over_height": float(widths.min() / self.height),
                 "broken_fraction_in_densest_fifth_of_height": counts[k] / int(br.sum()),
                 "densest_slab_centre_m": float(edges[k] + slab / 2)}
+
+    def _fracture_measures(self, rows, load, strain, ipk, end, out) -> dict:
+        """What separates a crack from bulk damage (energies per specimen section, J/m^2)."""
+        peak = float(load[ipk])
+        res: dict = {"control": self.control_mode}
+        if peak <= 0:
+            return res
+        e_fit = out.get("young_modulus_Pa", math.nan)
+        pk, er = rows[ipk], rows[end]
+
+        def diss(r):
+            return r["softening_J"] + r["rupture_J"] + r["slip_J"]
+
+        res["dissipated_before_peak_J_per_m2"] = float(diss(pk) / self.section)
+        res["crack_fracture_energy_J_per_m2"] = float((diss(er) - diss(pk)) / self.section)
+        total = diss(er)
+        res["sliding_share_of_dissipation"] = float(er["slip_J"] / total) if total > 0 else 0.0
+        if math.isfinite(e_fit) and e_fit > 0:
+            res["peak_strain_over_elastic"] = float(strain[ipk] * e_fit / peak)
+            rise = np.flatnonzero(load[:ipk + 1] >= SECANT_AT * peak)
+            k = int(rise[0]) if len(rise) else ipk
+            if strain[k] > 0:
+                res["secant_modulus_at_70_percent_Pa"] = float(load[k] / strain[k])
+                res["secant_over_young_modulus"] = float(load[k] / strain[k] / e_fit)
+        after = np.arange(ipk, len(rows))
+        res["lowest_stress_after_peak_over_peak"] = float(load[after].min() / peak)
+        stored = max(pk["elastic_J"], 1e-300)
+        res["kinetic_after_peak_over_elastic_at_peak"] = float(
+            max(r["kinetic_J"] for r in rows[ipk:]) / stored)
+        res["no_dynamic_drop"] = bool(res["kinetic_after_peak_over_elastic_at_peak"] < 0.01)
+        if self.deck.loading.programme == "tension" and math.isfinite(e_fit) and e_fit > 0:
+            # crack opening: the gauge minus its elastic part; the sigma-w curve after the peak
+            g = np.array([r["gauge_opening_m"] for r in rows[ipk:end + 1]])
+            sig = load[ipk:end + 1]
+            w = g - sig * self.gauge_length / e_fit
+            res["gauge_length_m"] = float(self.gauge_length)
+            res["crack_opening_at_peak_m"] = float(w[0])
+            res["crack_opening_at_end_m"] = float(w[-1])
+            res["sigma_w_area_J_per_m2"] = float(np.sum(0.5 * (sig[1:] + sig[:-1]) * np.diff(w)))
+        return res
 
     def progress(self, row: dict) -> float:
         """Fraction of the run done (an upper bound on what is left: the strain limit)."""
@@ -314,6 +359,7 @@ class Uniaxial:
         else:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
+        out.update(self._fracture_measures(rows, load, strain, ipk, end, out))
         out.update(self._damage_pattern())
         out["stop_reason"] = self.stop_reason
         return out
