@@ -196,7 +196,7 @@ def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, re
                 vn = v + f * inv_m
             vel[e, k] = vn
             if has_ext:
-                ext += ext_force[e, k] * 0.5 * (v + vn) * dt
+                ext += ext_force[e, k] * vn * dt  # the drift of this step is vn dt
             if not math.isfinite(vn):
                 bad = 1
         if w != 0.0:
