@@ -182,6 +182,8 @@ class Output:
                               "first and last", ge=0)
     snapshot_links: bool = key(False, "add the links as line cells (state, normal force) to "
                                "the snapshots")
+    cracks: bool = key(True, "write the broken links as cracks with each snapshot "
+                       "(snapshots/cracks_*.vtp, cracks.pvd) and all of them in cracks.csv")
     axial_cut: float = key(0.0, "also write the elements within this distance of the plane "
                            "y = 0 through the axis as snapshots/cut_*.vtu with cut.pvd (the paper's axial "
                            "cuts); 0 none", "m", ge=0)

@@ -20,7 +20,7 @@ from sdec_cli.laws import BROKEN, limit_shear, link_update, shear_trial
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-             kappa, xi, tan_i, tan_c, alpha, step):
+             rupture_mode, kappa, xi, tan_i, tan_c, alpha, step):
     """Update link l at the current positions; returns 1 if it broke now, else 0."""
     a = li[l]
     b = lj[l]
@@ -33,6 +33,10 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         rsum = radius[a] + radius[b]
         if rsum < de:
             d0 = rsum
+    fn_old = fn[l]
+    fs_old0 = fs[l, 0]
+    fs_old1 = fs[l, 1]
+    fs_old2 = fs[l, 2]
     f_n, nx, ny, nz, f0, f1, f2, st, dmin, s, slip, rel = link_update(
         pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
         vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, de, kn, xi,
@@ -56,6 +60,11 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         if st == BROKEN:
             rupture_work[l] += rel
             broken_step[l] = step
+            # shear mode when the link was sliding on its Mohr-Coulomb limit (eq. 13) at the
+            # step before it broke, tension otherwise
+            lim = cohesion[l] * ar + fn_old * tan_i
+            fs2_old = fs_old0 * fs_old0 + fs_old1 * fs_old1 + fs_old2 * fs_old2
+            rupture_mode[l] = 2 if lim > 0.0 and fs2_old >= 0.98 * lim * lim else 1
             return 1
     return 0
 
@@ -68,12 +77,12 @@ def link_forces(B, L, dt, law, step):
     # of a named tuple inside it
     pos, vel, radius = B.pos, B.vel, B.radius
     (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
-     tensile, cohesion, beta, broken_step) = L
+     tensile, cohesion, beta, broken_step, rupture_mode) = L
     nbroke = 0
     for l in prange(li.shape[0]):
         nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                            fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                           broken_step, law.kappa, law.xi, law.tan_i, law.tan_c, law.alpha, step)
+                           broken_step, rupture_mode, law.kappa, law.xi, law.tan_i, law.tan_c, law.alpha, step)
     return nbroke
 
 
@@ -140,13 +149,13 @@ def scatter_one(p, pi, pj, pfvec, force):
 
 @njit_inline
 def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
-               rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step, kappa, xi,
-               tan_i, tan_c, alpha, step, force):
+               rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
+               rupture_mode, kappa, xi, tan_i, tan_c, alpha, step, force):
     nb = 0
     for l in range(li.shape[0]):
         nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
                        slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                       broken_step, kappa, xi, tan_i, tan_c, alpha, step)
+                       broken_step, rupture_mode, kappa, xi, tan_i, tan_c, alpha, step)
         scatter_one(l, li, lj, fvec, force)
     return nb
 
@@ -163,7 +172,8 @@ def link_range(l0, l1, B, L, dt, law, step):
                       L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
                       L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
                       L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
-                      L.beta[l0:l1], L.broken_step[l0:l1], law.kappa, law.xi, law.tan_i,
+                      L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law.kappa,
+                      law.xi, law.tan_i,
                       law.tan_c, law.alpha, step, B.force)
 
 

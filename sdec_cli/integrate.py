@@ -71,6 +71,7 @@ class LinkArrays(NamedTuple):
     cohesion: np.ndarray     # (m,) Pa, c of this link
     beta: np.ndarray         # (m,) softening factor of this link
     broken_step: np.ndarray  # (m,) int64, step of rupture, -1 while cohesive
+    rupture_mode: np.ndarray  # (m,) int8, 0 cohesive, 1 tension, 2 shear
 
 
 class ContactArrays(NamedTuple):

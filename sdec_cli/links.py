@@ -202,7 +202,8 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
         rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), breakable=breakable,
-        tensile=tensile, cohesion=cohesion, beta=beta, broken_step=np.full(m, -1, np.int64))
+        tensile=tensile, cohesion=cohesion, beta=beta, broken_step=np.full(m, -1, np.int64),
+        rupture_mode=np.zeros(m, np.int8))
     law = LawParams(
         xi=float(xi), kappa=float(kappa), tensile_strength=material.tensile_strength,
         cohesion=material.cohesion,

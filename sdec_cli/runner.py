@@ -5,8 +5,8 @@ The run folder contract (README): ``deck.resolved.toml``, ``run.log``, ``history
 rejected before anything is written; an existing folder is untouched unless ``--force`` (start
 again) or ``--resume`` (continue from its ``state.h5``).
 
-The step loop (:func:`step_loop`) is one page: advance to the next event (history row,
-snapshot, checkpoint, step limit), record, decide, write.  ``state.h5`` holds everything needed
+The step loop is :class:`sdec_cli.loop.Run` (its docstring has the pseudocode): advance to the
+next trigger (history row, snapshot, checkpoint, servo, step limit), record, decide, write.  ``state.h5`` holds everything needed
 to continue bit for bit: element, link and contact arrays, platen kinematics, clock, programme
 state and output counters; it is written atomically, so a run killed at any moment resumes from
 its last checkpoint and reproduces the uninterrupted run exactly.  SIGINT and SIGTERM write a
@@ -16,17 +16,17 @@ final checkpoint and stop with exit 1.
 from __future__ import annotations
 
 import json
-import xml.etree.ElementTree as ET
 import time
 from pathlib import Path
 
-import numpy as np
 
 from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict
-from sdec_cli.errors import DeckError, Problem, SdecError, UnstableError, UsageError
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.assembly import build_simulation, describe_build
-from sdec_cli.runlog import RunLog, Signals, prov_text, provenance
+from sdec_cli.cracks import crack_summary, write_crack_csv
+from sdec_cli.loop import Run
+from sdec_cli.runlog import RunLog, prov_text, provenance
 from sdec_cli.programmes import check_available, make_programme, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
@@ -141,8 +141,8 @@ def simulate(deck: Deck, quiet: bool = True) -> dict:
     log = RunLog(None, quiet)
     built = build(deck, log)
     counters = {"history_rows": 0, "wall": 0.0}
-    rows, wall, reason = step_loop(deck, built["sim"], built["programme"], None, log,
-                                   counters, False)
+    rows, wall, reason = Run(deck, built["sim"], built["programme"], None, log, counters,
+                             False).run()
     summary = _summary(deck, built, rows, wall, reason, counters)
     summary["history"] = rows
     return summary
@@ -160,6 +160,7 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
                         "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
                         "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0,
                         "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},
+                   cracks=crack_summary(sim, getattr(programme, "load_axis", (0.0, 0.0, 1.0))),
                    **built["info"])
     summary["result"]["stop_reason"] = reason
     return summary
@@ -197,8 +198,11 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
 
     sim, programme = built["sim"], built["programme"]
     counters = built.get("counters", {"history_rows": 0, "wall": 0.0})
-    rows, wall, reason = step_loop(deck, sim, programme, out, log, counters, resume, deck_path)
+    rows, wall, reason = Run(deck, sim, programme, out, log, counters, resume, deck_path,
+                             checkpoint=checkpoint).run()
     summary = _summary(deck, built, rows, wall, reason, counters)
+    if deck.output.cracks:
+        write_crack_csv(out / "cracks.csv", sim, getattr(programme, "load_axis", (0, 0, 1)))
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
     log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
@@ -215,29 +219,6 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
     return summary
 
 
-def snapshot(writers, sim, programme, deck: Deck) -> None:
-    """One snapshot: all elements (and links), plus the axial cut when asked."""
-    from sdec_cli.observables import damage, element_strain, element_stress
-
-    st = sim.state
-    e = st.elements
-    data = {"radius": e.radius, "group": e.group.astype(np.int32),
-            "displacement": e.pos - e.pos0, "velocity": e.vel, "damage": damage(st),
-            "stress": element_stress(st, sim.phi_g), "strain": element_strain(st)}
-    if hasattr(programme, "snapshot_extra"):
-        data.update(programme.snapshot_extra())
-    lk = st.links
-    links = link_data = None
-    if deck.output.snapshot_links:
-        links = np.column_stack([lk.i, lk.j])
-        link_data = {"link_state": lk.state.astype(np.int32), "normal_force": lk.fn}
-    writers[0].write(st.clock.step, st.clock.time, e.pos, data, links, link_data)
-    if len(writers) > 1:
-        keep = np.flatnonzero(np.abs(e.pos0[:, 1]) <= deck.output.axial_cut)
-        writers[1].write(st.clock.step, st.clock.time, e.pos[keep],
-                         {k: v[keep] for k, v in data.items()})
-
-
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
                finished: str = "") -> None:
     from sdec_cli.writers import write_state_h5
@@ -246,130 +227,3 @@ def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: 
                  stepping_wall_time_s=wall, finished=finished,
                  programme_state=json.dumps(getattr(programme, "get_state", dict)()))
     write_state_h5(path, sim.state_arrays(), attrs)
-
-
-def _check_energy(row: dict, sim) -> None:
-    """Energy created from nothing means the integration diverges (it is not physics)."""
-    work = max(row.get("external_work_J", 0.0), 0.0)
-    held = row.get("kinetic_J", 0.0) + row.get("elastic_J", 0.0)
-    if held > 2.0 * work + 1e-9 and held > 10.0 * (work + 1e-12):
-        e = sim.state.elements
-        spec = np.flatnonzero(e.group == 0)
-        worst = int(spec[np.argmax(np.einsum("ij,ij->i", e.vel[spec], e.vel[spec]))])
-        raise UnstableError(
-            f"energy blow-up at step {sim.step}, time {sim.time:.6g} s: kinetic + elastic "
-            f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}. "
-            f"Likely cause: the time step {sim.dt:.3g} s (critical {sim.dt_crit:.3g} s) or a "
-            "stiffness too high for it; the last good state.h5 is kept")
-
-
-class _NoHistory:
-    """Stands in for the history file of an in-memory run."""
-
-    def write(self, values):
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        pass
-
-
-def step_loop(deck: Deck, sim, programme, out: Path | None, log: RunLog, counters: dict,
-              resume: bool, deck_path: str = ""):
-    """Advance to the next event; record; snapshot; checkpoint; stop.
-
-    With ``out = None`` nothing is written (in-memory runs of :func:`simulate`).
-    """
-    from sdec_cli.plot import read_history
-    from sdec_cli.writers import HistoryWriter, SnapshotWriter
-
-    o, r = deck.output, deck.run
-    cols = list(programme.columns)
-    if out is None:
-        snaps, hist, rows = [], _NoHistory(), []
-    elif resume:
-        try:
-            snaps = [SnapshotWriter.resume(out, sim.step, provenance=prov_text(deck))]
-            if o.axial_cut > 0:
-                snaps.append(SnapshotWriter.resume(out, sim.step, prefix="cut",
-                                                   provenance=prov_text(deck)))
-            hist = HistoryWriter(out / "history.csv", cols,
-                                 resume_rows=counters["history_rows"])
-            old = read_history(out / "history.csv")
-            rows = [{c: old[c][k] for c in cols} for k in range(counters["history_rows"])]
-        except (ValueError, KeyError, IndexError, ET.ParseError) as exc:
-            raise SdecError(f"--resume: the outputs in {out} are damaged ({exc}); start "
-                            "again with --force") from None
-    else:
-        snaps = [SnapshotWriter(out, provenance=prov_text(deck))]
-        if o.axial_cut > 0:
-            snaps.append(SnapshotWriter(out, prefix="cut", provenance=prov_text(deck)))
-        hist = HistoryWriter(out / "history.csv", cols)
-        rows = []
-    reason = ""
-    wall = counters["wall"]
-    last_ckpt = time.monotonic()
-    loop_start, wall_start = time.perf_counter(), wall
-    with hist, Signals() as signals:
-        if not resume:
-            row = programme.observe()
-            hist.write([row[c] for c in cols])
-            rows.append(row)
-            if snaps:
-                snapshot(snaps, sim, programme, deck)
-        while not reason:
-            step = sim.step
-            events = [o.history_every - step % o.history_every, r.max_steps - step]
-            if o.snapshot_every:
-                events.append(o.snapshot_every - step % o.snapshot_every)
-            if r.checkpoint_every:
-                events.append(r.checkpoint_every - step % r.checkpoint_every)
-            servo = getattr(programme, "control_every", 0)
-            if servo:
-                events.append(servo - step % servo)
-            t0 = time.perf_counter()
-            sim.advance(max(1, min(events)))
-            wall += time.perf_counter() - t0
-            step = sim.step
-            if servo and step % servo == 0:
-                programme.control()  # a servo sets the boundary conditions between calls
-            if step % o.history_every == 0 or step >= r.max_steps:
-                row = programme.observe()
-                _check_energy(row, sim)
-                hist.write([row[c] for c in cols])
-                rows.append(row)
-                reason = programme.update(row)
-                frac = programme.progress(row)
-                eta = wall / frac * (1 - frac) if frac > 0 else float("nan")
-                log.bar(f"step {step}  {programme.status(row)}  ETA <= {eta:.0f} s")
-            if not reason and step >= r.max_steps:
-                reason = f"step limit run.max_steps = {r.max_steps} reached"
-            if snaps and o.snapshot_every and step % o.snapshot_every == 0:
-                snapshot(snaps, sim, programme, deck)
-            due = out is not None and (
-                (r.checkpoint_every and step % r.checkpoint_every == 0)
-                or (r.checkpoint_minutes
-                    and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes))
-            if due or (signals.received and out is not None):
-                checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall)
-                last_ckpt = time.monotonic()
-            if signals.received and not reason:
-                log.clear_bar()
-                if out is None:
-                    raise SdecError(f"stopped by {signals.received} at step {sim.step}")
-                raise SdecError(f"stopped by {signals.received} at step {sim.step}; state.h5 "
-                                f"written: continue with `sdec run {deck_path or 'DECK'} -o "
-                                f"{out} --resume`")
-        programme.stop_reason = reason
-        if snaps and not (o.snapshot_every and sim.step % o.snapshot_every == 0):
-            snapshot(snaps, sim, programme, deck)
-        if out is not None:
-            checkpoint(out / "state.h5", sim, deck, programme, len(rows), wall,
-                       finished=reason)
-    log.clear_bar()
-    loop = time.perf_counter() - loop_start
-    # what the loop spends outside the step kernel: records, snapshots, checkpoints
-    counters["outside_kernel_fraction"] = 1.0 - (wall - wall_start) / loop if loop > 0 else 0.0
-    return rows, wall, reason

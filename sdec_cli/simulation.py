@@ -149,7 +149,7 @@ class Simulation:
         links = integrate.LinkArrays(lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min,
                                      lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
                                      lk.breakable, lk.tensile, lk.cohesion, lk.beta,
-                                     lk.broken_step)
+                                     lk.broken_step, lk.rupture_mode)
         contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec)
         groups = integrate.Groups(self.link_groups, self.contact_groups, partition.LEVEL_PTR)
         return bodies, links, contacts, groups

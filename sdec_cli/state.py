@@ -54,6 +54,8 @@ class Links:
     cohesion: np.ndarray  # (m,) float64, Pa, cohesion c of this link (eq. 13)
     beta: np.ndarray     # (m,) float64, softening factor of this link (eq. 10)
     broken_step: np.ndarray  # (m,) int64, step at which the link broke; -1 while cohesive
+    rupture_mode: np.ndarray  # (m,) int8: 0 cohesive, 1 tension, 2 shear (it was sliding on
+    #                           its Mohr-Coulomb limit when it broke)
 
     @property
     def m(self) -> int:

@@ -49,7 +49,7 @@ def test_energy_blow_up_is_detected():
 
     import numpy as np
 
-    from sdec_cli.runner import _check_energy
+    from sdec_cli.loop import check_energy as _check_energy
 
     e = SimpleNamespace(group=np.zeros(3, np.int8), vel=np.array([[0, 0, 1.0], [0, 0, 9.0],
                                                                    [0, 0, 0]]))

@@ -1,0 +1,144 @@
+"""Cracks: every broken link, recorded by the kernel (step, mode), as data and as VTK polydata.
+
+A crack is a link that broke: at the contact point of its two elements at rupture
+(``p_a + R_a n``, from the initial positions), with the link normal ``n`` (a to b), the radius
+of its interaction surface ``sqrt(A / pi)`` (a disc in ParaView: Glyph filter, disc or
+cylinder oriented by ``normal`` and scaled by ``disc_radius``), its time and step of rupture,
+its mode (1 tension; 2 shear: the link was sliding on its Mohr-Coulomb limit, eq. 13, when it
+broke), its element pair and the angle between its normal and the load axis.
+
+:class:`CrackWriter` writes ``snapshots/cracks_<step>.vtp`` with each snapshot (all cracks so
+far) and their time series ``cracks.pvd``; :func:`write_crack_csv` writes ``cracks.csv`` at the
+end of a run; :func:`crack_summary` gives the counts by mode and the histogram of normals.
+Imports numpy only (and the atomic writers).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+TENSION, SHEAR = 1, 2
+MODE_NAMES = {TENSION: "tension", SHEAR: "shear"}
+ANGLE_BINS = (0, 15, 30, 45, 60, 75, 90)  # degrees between the crack normal and the load axis
+CSV_COLUMNS = ("step", "time_s", "x_m", "y_m", "z_m", "normal_x", "normal_y", "normal_z",
+               "disc_radius_m", "mode", "element_a", "element_b", "angle_to_axis_deg")
+
+
+def crack_table(sim, axis=(0.0, 0.0, 1.0)) -> dict:
+    """Arrays of every broken (breakable) link, in rupture order."""
+    st = sim.state
+    lk, e = st.links, st.elements
+    idx = np.flatnonzero((lk.broken_step >= 0) & lk.breakable)
+    idx = idx[np.argsort(lk.broken_step[idx], kind="stable")]
+    a, b = lk.i[idx], lk.j[idx]
+    d = e.pos0[b] - e.pos0[a]
+    n = d / np.linalg.norm(d, axis=1)[:, None] if len(idx) else np.zeros((0, 3))
+    where = e.pos0[a] + e.radius[a][:, None] * n
+    ax = np.asarray(axis, float) / np.linalg.norm(axis)
+    cosang = np.clip(np.abs(n @ ax), 0.0, 1.0)
+    return {"step": lk.broken_step[idx], "time_s": lk.broken_step[idx] * sim.dt,
+            "position": where, "normal": n, "disc_radius_m": np.sqrt(lk.area[idx] / math.pi),
+            "mode": lk.rupture_mode[idx].astype(np.int32), "element_a": a.astype(np.int32),
+            "element_b": b.astype(np.int32),
+            "angle_to_axis_deg": np.degrees(np.arccos(cosang))}
+
+
+def crack_summary(sim, axis=(0.0, 0.0, 1.0)) -> dict:
+    """Counts by mode and the histogram of crack normals against the load axis: a crack
+    across the axis (tension) has normals near 0 degrees; axial splitting near 90."""
+    t = crack_table(sim, axis)
+    hist, _ = np.histogram(t["angle_to_axis_deg"], bins=ANGLE_BINS)
+    return {"cracks": int(len(t["step"])),
+            "cracks_tension": int(np.sum(t["mode"] == TENSION)),
+            "cracks_shear": int(np.sum(t["mode"] == SHEAR)),
+            "normal_angle_bins_deg": list(ANGLE_BINS),
+            "normal_angle_counts": [int(k) for k in hist]}
+
+
+def write_crack_csv(path: Path, sim, axis=(0.0, 0.0, 1.0)) -> None:
+    from sdec_cli.writers import write_text_atomic
+
+    t = crack_table(sim, axis)
+    lines = [",".join(CSV_COLUMNS)]
+    for k in range(len(t["step"])):
+        p, n = t["position"][k], t["normal"][k]
+        lines.append(",".join([str(int(t["step"][k])), repr(float(t["time_s"][k])),
+                               *(repr(float(v)) for v in p), *(repr(float(v)) for v in n),
+                               repr(float(t["disc_radius_m"][k])),
+                               MODE_NAMES.get(int(t["mode"][k]), "?"),
+                               str(int(t["element_a"][k])), str(int(t["element_b"][k])),
+                               f"{float(t['angle_to_axis_deg'][k]):.3f}"]))
+    write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def _array(name: str, values: np.ndarray, comps: int = 1) -> str:
+    kind = "Int32" if np.issubdtype(values.dtype, np.integer) else "Float64"
+    flat = " ".join(repr(float(v)) if kind == "Float64" else str(int(v))
+                    for v in np.ravel(values))
+    return (f'<DataArray type="{kind}" Name="{name}" NumberOfComponents="{comps}" '
+            f'format="ascii">{flat}</DataArray>')
+
+
+def vtp_text(t: dict) -> str:
+    """VTK XML polydata: one vertex per crack with its attributes as point data."""
+    n = len(t["step"])
+    pts = _array("Points", t["position"].astype(float), 3)
+    verts = " ".join(str(k) for k in range(n))
+    offsets = " ".join(str(k + 1) for k in range(n))
+    data = "".join([_array("normal", t["normal"].astype(float), 3),
+                    _array("disc_radius", t["disc_radius_m"].astype(float)),
+                    _array("time", t["time_s"].astype(float)),
+                    _array("step", t["step"].astype(np.int32)),
+                    _array("mode", t["mode"]),
+                    _array("element_a", t["element_a"]), _array("element_b", t["element_b"]),
+                    _array("angle_to_axis", t["angle_to_axis_deg"].astype(float))])
+    return ('<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" '
+            'byte_order="LittleEndian">\n<PolyData>\n'
+            f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" '
+            'NumberOfStrips="0" NumberOfPolys="0">\n'
+            f'<PointData Normals="normal" Scalars="mode">{data}</PointData>\n'
+            f'<Points>{pts}</Points>\n'
+            f'<Verts><DataArray type="Int32" Name="connectivity" format="ascii">{verts}'
+            f'</DataArray><DataArray type="Int32" Name="offsets" format="ascii">{offsets}'
+            '</DataArray></Verts>\n</Piece>\n</PolyData>\n</VTKFile>\n')
+
+
+class CrackWriter:
+    """snapshots/cracks_<step>.vtp at every snapshot and cracks.pvd (rewritten atomically);
+    on a resume, the entries after the checkpoint's step are dropped."""
+
+    def __init__(self, out: Path, resume_step: int | None = None, provenance: str = ""):
+        self.out = Path(out)
+        self.dir = self.out / "snapshots"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.provenance = provenance
+        self.entries: list[tuple[float, str]] = []
+        pvd = self.out / "cracks.pvd"
+        if resume_step is not None and pvd.is_file():
+            import xml.etree.ElementTree as ET
+
+            for ds in ET.parse(pvd).getroot().iter("DataSet"):
+                name = ds.get("file", "")
+                step = int(Path(name).stem.split("_")[-1])
+                if step <= resume_step:
+                    self.entries.append((float(ds.get("timestep")), name))
+
+    def write(self, sim, programme=None) -> None:
+        from sdec_cli.writers import write_text_atomic
+
+        axis = getattr(programme, "load_axis", (0.0, 0.0, 1.0))
+        step = sim.step
+        name = f"snapshots/cracks_{step:08d}.vtp"
+        write_text_atomic(self.out / name, vtp_text(crack_table(sim, axis)))
+        self.entries = [(t, f) for t, f in self.entries if f != name]
+        self.entries.append((sim.time, name))
+        note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
+        rows = "".join(f'<DataSet timestep="{t!r}" group="" part="0" file="{f}"/>\n'
+                       for t, f in self.entries)
+        write_text_atomic(self.out / "cracks.pvd",
+                          '<?xml version="1.0"?>\n' + note +
+                          '<VTKFile type="Collection" version="0.1">\n<Collection>\n' + rows +
+                          "</Collection>\n</VTKFile>\n")
