@@ -18,7 +18,8 @@ from sdec_cli._jit import cache_base
 from sdec_cli.deck import Deck, section_dict
 from sdec_cli.errors import DeckError, Problem, SdecError
 
-PACKING_ALGORITHM = "fcc-forcebiased-fire-2"  # part of the cache key: bump when packing.py changes
+PACKING_ALGORITHM = "fcc-forcebiased-fire-2-h5v2"  # part of the cache key: bump when packing.py
+# or the packing file layout changes (h5v2: packing.h5 carries its checksum)
 
 
 # --------------------------------------------------------------------------------------------
@@ -51,9 +52,11 @@ def get_packing(deck: Deck, log=None):
     path = cache_dir() / f"{packing_key(deck)}.h5"
     if path.is_file():
         try:
-            return pk.read_packing_h5(path), "cache"
+            cached = pk.read_packing_h5(path)
+            _check_packing_geometry(deck, cached)
+            return cached, "cache"
         except SdecError:
-            pass  # unreadable cache entry: rebuild it
+            pass  # unreadable, corrupt or foreign cache entry: rebuild it
     t0 = time.perf_counter()
     packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=gamma)
     if log:
@@ -62,8 +65,8 @@ def get_packing(deck: Deck, log=None):
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(path) as tmp:
             pk.write_packing_h5(tmp, packing)
-    except OSError:
-        pass  # a read-only cache is not an error
+    except (OSError, RuntimeError):
+        pass  # a cache that cannot be written (read-only, full, not a folder) is not an error
     return packing, "built"
 
 
@@ -83,6 +86,38 @@ def _check_packing_geometry(deck: Deck, packing) -> None:
     if bad:
         raise DeckError(Problem("specimen.packing_file", "the packing was made for another "
                                 "specimen: " + ", ".join(bad) + "; expected the deck's geometry"))
+    outside = _outside_specimen(deck, packing)
+    if outside:
+        raise DeckError(Problem("specimen.packing_file", f"{outside}; expected the specimen "
+                                "elements inside the specimen and radii of its size"))
+
+
+def _outside_specimen(deck: Deck, packing) -> str:
+    """What in a packing's geometry cannot be of the deck's specimen ("" if nothing)."""
+    s = deck.specimen
+    p, r = packing.pos, packing.radius
+    if not (np.isfinite(p).all() and np.isfinite(r).all() and (r > 0).all()):
+        return "positions and radii must be finite, radii > 0"
+    size = min(v for v in (s.diameter if s.shape == "cylinder" else None, s.width, s.depth,
+                           s.height) if v is not None)
+    lo, hi = float(r.min()), float(r.max())
+    if lo < 1e-3 * s.radius_min or hi >= size / 2:
+        return (f"radii {lo:g}..{hi:g} m, the deck's size law spans {s.radius_min:g}.."
+                f"{s.radius_max:g} m")
+    spec = packing.group == 0
+    if not spec.any():
+        return "no specimen element (group 0)"
+    q = p[spec]
+    tol = 1e-9 * size
+    z_ok = (q[:, 2] >= -tol) & (q[:, 2] <= s.height + tol)
+    if s.shape == "cylinder":
+        xy_ok = np.hypot(q[:, 0], q[:, 1]) <= s.diameter / 2 + tol
+    else:
+        xy_ok = (np.abs(q[:, 0]) <= s.width / 2 + tol) & (np.abs(q[:, 1]) <= s.depth / 2 + tol)
+    n_out = int((~(z_ok & xy_ok)).sum())
+    if n_out:
+        return f"{n_out} specimen element centre(s) lie outside the specimen"
+    return ""
 
 
 def _interior_mask(deck: Deck, packing) -> np.ndarray:

@@ -1187,7 +1187,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     after the energy criterion and xi/e (tests, quick looks).  Returns the output folder.
     """
     from sdec_cli.runlog import RunLog
-    from sdec_cli.writers import fresh_folder
+    from sdec_cli.folders import fresh_folder
 
     if samples < 1 or iterations < 1 or passes < 1:
         raise UsageError("samples, iterations and passes must be >= 1")
@@ -1208,7 +1208,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     log = RunLog(None, quiet)
     executor = _make_executor(workers, scheduler, samples, log)
     try:
-        fresh_folder(out)
+        fresh_folder(out, "calibration", deck_path)
         log.attach(out / "calibration.log")
         log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
             f"{seeds[0]}..{seeds[-1]}), {executor.description}")

@@ -16,6 +16,26 @@ from sdec_cli import __version__
 from sdec_cli.errors import SdecError
 
 DECK = click.Path(dir_okay=False, path_type=str)
+
+
+class _OutDir(click.Path):
+    """An output folder name the file system can hold (checked before any work)."""
+
+    def convert(self, value, param, ctx):
+        import os
+
+        limit = os.pathconf("/", "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+        for part in str(value).split(os.sep):
+            if len(part.encode()) > limit:
+                self.fail(f"the folder name {part[:40]}... is {len(part.encode())} bytes long; "
+                          f"expected at most {limit} bytes per name", param, ctx)
+        try:
+            return super().convert(value, param, ctx)
+        except OSError as exc:  # e.g. the whole path too long
+            self.fail(f"{exc.strerror or exc}", param, ctx)
+
+
+OUTDIR = _OutDir(file_okay=False)
 SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
 
 
@@ -44,7 +64,7 @@ def cli():
 
 @cli.command()
 @click.argument("deck", type=DECK)
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Run folder (default: runs/<deck name>).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
 @click.option("--force", is_flag=True, help="Replace an existing run folder.")
@@ -80,7 +100,7 @@ def new(programme):
 
 @cli.command()
 @click.argument("deck", type=DECK)
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Output folder (default: runs/<deck name>-packing).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
@@ -99,7 +119,7 @@ def pack(deck, outdir, overrides, force):
               help="Local Dask workers (default: the number of cores).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A running Dask scheduler, e.g. tcp://127.0.0.1:8786.")
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Output folder (default: runs/<deck name>-calibration).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")

@@ -31,6 +31,9 @@ from sdec_cli import __version__
 from sdec_cli.errors import DeckError, Problem
 
 PROGRAMMES = ("compression", "tension", "hopkinson")
+MAX_DECK_BYTES = 1 << 20  # a deck is a small text file; anything larger is refused unread
+MAX_SEED = 2**32 - 1  # numpy's seed range
+MAX_RADIUS_SPREAD = 1000  # radius_max / radius_min at most (element volumes stay representable)
 
 
 def key(default: Any, doc: str, unit: str = "", *, ge=None, gt=None, le=None, lt=None,
@@ -126,7 +129,8 @@ class Loading:
 class Run:
     """Time stepping and run control."""
 
-    seed: int = key(1, "seed of every random choice (packing); same seed, same result", ge=0)
+    seed: int = key(1, "seed of every random choice (packing); same seed, same result", ge=0,
+                    le=MAX_SEED)
     max_steps: int = key(2_000_000, "hard limit on the number of time steps", ge=1)
     timestep_safety: float = key(0.5, "time step as a fraction of the critical step 2/omega_max",
                                  gt=0, le=1)
@@ -205,7 +209,8 @@ def _range_text(meta: dict) -> str:
     parts = []
     for op, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
         if meta.get(op) is not None:
-            parts.append(f"{sym} {meta[op]:g}")
+            v = meta[op]
+            parts.append(f"{sym} {v}" if isinstance(v, int) else f"{sym} {v:g}")
     return " and ".join(parts)
 
 
@@ -325,6 +330,10 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
     if s.radius_min > s.radius_max:
         out.append(Problem("specimen.radius_min", f"must be <= specimen.radius_max "
                            f"({s.radius_max:g} m), got {s.radius_min:g}", file))
+    elif s.radius_min * MAX_RADIUS_SPREAD < s.radius_max:
+        out.append(Problem("specimen.radius_min", f"must be >= specimen.radius_max / "
+                           f"{MAX_RADIUS_SPREAD} ({s.radius_max / MAX_RADIUS_SPREAD:g} m), got "
+                           f"{s.radius_min:g}", file))
     sizes = [v for v in ((s.diameter if s.shape == "cylinder" else None), s.width, s.depth,
                          s.height) if v is not None]
     if sizes and 2 * s.radius_max >= min(sizes):
@@ -344,7 +353,14 @@ def read_toml(path: str | os.PathLike) -> dict:
         raise DeckError(Problem("", f"deck file does not exist", name))
     if p.is_dir():
         raise DeckError(Problem("", "is a folder, expected a TOML deck file", name))
-    data = p.read_bytes()
+    try:
+        with open(p, "rb") as f:
+            data = f.read(MAX_DECK_BYTES + 1)
+    except OSError as exc:
+        raise DeckError(Problem("", f"cannot read the deck: {exc.strerror or exc}", name)) from None
+    if len(data) > MAX_DECK_BYTES:
+        raise DeckError(Problem("", f"is larger than {MAX_DECK_BYTES >> 20} MiB; expected a "
+                                "TOML deck (a small text file)", name))
     if not data.strip():
         raise DeckError(Problem("", "the deck is empty; `sdec new compression` prints a "
                                 "template", name))
@@ -359,6 +375,12 @@ def read_toml(path: str | os.PathLike) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DeckError(Problem("", f"TOML syntax error: {exc}", name)) from None
+    except RecursionError:
+        raise DeckError(Problem("", _TOO_DEEP, name)) from None
+
+
+_TOO_DEEP = ("arrays or tables are nested too deeply (hundreds of levels); expected sections "
+             "of plain values")
 
 
 def parse_deck(raw: dict, file: str = "", base_dir: Path | None = None) -> Deck:
@@ -384,6 +406,8 @@ def parse_override(item: str) -> tuple[str, Any]:
                                 "material.tensile_strength"))
     try:
         value = tomllib.loads(f"v = {text}")["v"]
+    except RecursionError:
+        raise DeckError(Problem(dotted, f"--set value: {_TOO_DEEP}")) from None
     except tomllib.TOMLDecodeError:
         if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", text):
             value = text  # a bare word: a string, e.g. loading.programme=tension
@@ -558,8 +582,9 @@ def reference_markdown() -> str:
     out += ["## Rules across keys", "",
             '- `specimen.shape = "cylinder"` needs `diameter` and forbids `width`, `depth`; '
             '`"box"` needs `width` and `depth`.',
-            "- `specimen.radius_min <= specimen.radius_max`, and the largest element must fit "
-            "in the specimen.",
+            "- `specimen.radius_max / 1000 <= specimen.radius_min <= specimen.radius_max`, and "
+            "the largest element must fit in the specimen (which holds at most 20 000 000 "
+            "elements).",
             "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
             "must exist.",
             "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "

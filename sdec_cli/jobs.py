@@ -37,34 +37,61 @@ def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
 
 
 def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bool) -> str:
+    from sdec_cli import folders
     from sdec_cli import packing as pk
-    from sdec_cli.writers import fresh_folder
+    from sdec_cli.writers import atomic_path, write_toml_atomic
 
     deck = load_deck(deck_path, overrides)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-packing")
+    inputs = folders.deck_inputs(deck)
     if out.exists() and not force:
         raise UsageError(f"output folder {out} exists; use --force to replace it")
+    if out.exists():
+        folders.check_replaceable(out, "pack", deck_path, inputs)
+    folders.check_writable(out)  # before the build: an unwritable -o is told at once
     t0 = time.perf_counter()
     packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=deck.material.interaction_range)
     elapsed = time.perf_counter() - t0
-    fresh_folder(out)
-    pk.write_packing_h5(out / "packing.h5", packing)
-    pk.write_packing_vtu(out / "packing.vtu", packing)
-    pk.write_histogram_csv(out / "size_histogram.csv", packing)
     q = {k: v for k, v in packing.quality.items() if isinstance(v, (int, float, str))}
     q["build_time_s"] = elapsed
-    from sdec_cli.writers import write_toml_atomic
-
-    write_toml_atomic(out / "quality.toml", {"quality": q})
+    lock = folders.fresh_folder(out, "pack", deck_path, inputs)
+    name = "packing.h5"
+    try:
+        for name, write in (("packing.h5", pk.write_packing_h5),
+                            ("packing.vtu", pk.write_packing_vtu),
+                            ("size_histogram.csv", pk.write_histogram_csv)):
+            with atomic_path(out / name) as tmp:
+                write(tmp, packing)
+        name = "quality.toml"
+        write_toml_atomic(out / name, {"quality": q})
+    except (OSError, RuntimeError) as exc:
+        folders.discard(out)
+        raise UsageError(f"cannot write {out / name}: "
+                         f"{getattr(exc, 'strerror', None) or exc}; nothing was kept") from None
+    finally:
+        lock.release()
     return tomli_w.dumps({"quality": q}) + f"\nwrote {out}/packing.h5, packing.vtu, " \
         "size_histogram.csv, quality.toml"
 
 
 def plot_job(run_dir: str) -> list[str]:
-    if (Path(run_dir) / "calibration.toml").is_file():
-        from sdec_cli.calibrate import plot_calibration
+    """Figures of a run or calibration folder; a folder that cannot take them is a UsageError
+    and no partial figure is left."""
+    from sdec_cli.folders import check_writable
 
-        return plot_calibration(Path(run_dir))
-    from sdec_cli.plot import plot_run
+    folder = Path(run_dir)
+    check_writable(folder)
+    before = set(folder.iterdir())
+    try:
+        if (folder / "calibration.toml").is_file():
+            from sdec_cli.calibrate import plot_calibration
 
-    return plot_run(Path(run_dir))
+            return plot_calibration(folder)
+        from sdec_cli.plot import plot_run
+
+        return plot_run(folder)
+    except OSError as exc:
+        for p in set(folder.iterdir()) - before:
+            p.unlink(missing_ok=True)
+        raise UsageError(f"cannot write the figures in {folder}: "
+                         f"{exc.strerror or exc}") from None

@@ -28,7 +28,7 @@ GROUP_BOTTOM = 1
 GROUP_TOP = 2
 
 FORMAT_NAME = "sdec-packing"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the file carries a sha256 of its content
 
 # --- growth schedule (see docs/packing.md for the measurements behind these numbers) -------
 INITIAL_NOMINAL = 0.85  # nominal solid fraction of the outer spheres at the first sweep
@@ -164,6 +164,14 @@ def _check_sizes(spec):
         problems.append(Problem(
             "specimen.compacity",
             f"got {phi!r}; expected a solid fraction in (0, {MAX_COMPACITY}] (FCC is 0.7405)"))
+    if not problems:
+        # compared without dividing: a radius of 1e-300 m has a volume of 0 in floating point
+        vol = specimen_volume(spec) * float(phi)
+        if vol > MAX_ELEMENTS * 4.0 / 3.0 * math.pi * float(rmax) ** 3:
+            problems.append(Problem(
+                "specimen.radius_max", f"{rmax:g} m is too small for the specimen "
+                f"({_dimension_text(spec)}): it would take more than {MAX_ELEMENTS} elements; "
+                "expected larger radii"))
     n = _get(spec, "elements", 0)
     if n is None:
         n = 0
@@ -648,38 +656,51 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
 _FILE_KEY = "specimen.packing_file"
 
 
-def _plain(v):
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, bytes):
-        v = v.decode()
-    return v
+def _digest(arrays: dict, seed, specimen: dict, quality: dict) -> str:
+    from sdec_cli.integrity import content_digest
+
+    return content_digest(arrays, {"seed": seed, "specimen": specimen, "quality": quality})
 
 
 def write_packing_h5(path, packing: Packing) -> None:
-    """HDF5: datasets pos, radius, group, histogram; attributes format, version, seed;
-    groups ``specimen`` and ``quality`` holding their dicts as attributes."""
+    """HDF5: datasets pos, radius, group, histogram; attributes format, version, seed, sha256
+    (of the datasets, the seed and both dicts); groups ``specimen`` and ``quality`` holding
+    their dicts as attributes."""
     import h5py
 
+    from sdec_cli.integrity import CHECKSUM_ATTR, plain
+
+    arrays = {"pos": np.asarray(packing.pos, dtype=np.float64),
+              "radius": np.asarray(packing.radius, dtype=np.float64),
+              "group": np.asarray(packing.group, dtype=np.int8),
+              "histogram": np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3)}
     with h5py.File(path, "w") as f:
         f.attrs["format"] = FORMAT_NAME
         f.attrs["version"] = FORMAT_VERSION
         f.attrs["seed"] = int(packing.seed)
-        f.create_dataset("pos", data=np.asarray(packing.pos, dtype=np.float64))
-        f.create_dataset("radius", data=np.asarray(packing.radius, dtype=np.float64))
-        f.create_dataset("group", data=np.asarray(packing.group, dtype=np.int8))
-        f.create_dataset("histogram", data=np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3))
+        for name, a in arrays.items():
+            f.create_dataset(name, data=a)
+        meta = {}
         for name, d in (("specimen", packing.specimen), ("quality", packing.quality)):
             g = f.create_group(name)
             for k, v in d.items():
                 if v is not None:
                     g.attrs[k] = v
+            meta[name] = {k: plain(v) for k, v in g.attrs.items()}  # as a reader sees them
+        f.attrs[CHECKSUM_ATTR] = _digest(arrays, int(packing.seed), meta["specimen"],
+                                         meta["quality"])
+
+
+_SHAPES = {"pos": "(n, 3)", "radius": "(n,)", "group": "(n,)", "histogram": "(nbins, 3)"}
 
 
 def read_packing_h5(path) -> Packing:
     """Read a packing written by :func:`write_packing_h5`; DeckError naming
-    ``specimen.packing_file`` if the file is not one."""
+    ``specimen.packing_file`` if the file is not one, is damaged or fails its checksum.
+    Shapes and declared sizes are checked before any array is read."""
     import h5py
+
+    from sdec_cli.integrity import CHECKSUM_ATTR, oversized_dataset, plain
 
     def bad(msg):
         return DeckError(Problem(_FILE_KEY, f"{path}: {msg}"))
@@ -690,31 +711,52 @@ def read_packing_h5(path) -> Packing:
         raise bad("no such file") from None
     except OSError as e:
         raise bad(f"not a readable HDF5 file ({e}); expected a packing written by sdec") from None
-    with f:
-        missing = [k for k in ("pos", "radius", "group") if k not in f or not isinstance(f[k], h5py.Dataset)]
-        if missing:
-            raise bad(f"missing dataset(s) {', '.join(missing)}; expected pos (n, 3), radius (n,), group (n,)")
-        pos = np.asarray(f["pos"][()], dtype=np.float64)
-        radius = np.asarray(f["radius"][()], dtype=np.float64)
-        group_raw = np.asarray(f["group"][()])
-        hist = np.asarray(f["histogram"][()], dtype=np.float64) if "histogram" in f else np.zeros((0, 3))
-        seed = int(_plain(f.attrs.get("seed", 0)))
-        specimen = {k: _plain(v) for k, v in f["specimen"].attrs.items()} if "specimen" in f else {}
-        quality = {k: _plain(v) for k, v in f["quality"].attrs.items()} if "quality" in f else {}
-    if pos.ndim != 2 or pos.shape[1] != 3:
-        raise bad(f"dataset pos has shape {pos.shape}; expected (n, 3)")
-    n = pos.shape[0]
-    if radius.shape != (n,):
-        raise bad(f"dataset radius has shape {radius.shape}; expected ({n},)")
-    if group_raw.shape != (n,):
-        raise bad(f"dataset group has shape {group_raw.shape}; expected ({n},)")
-    if not (np.issubdtype(group_raw.dtype, np.integer) and np.isin(group_raw, (0, 1, 2)).all()):
+    try:
+        with f:
+            missing = [k for k in _SHAPES if k not in f or not isinstance(f[k], h5py.Dataset)]
+            if set(missing) - {"histogram"}:
+                raise bad(f"missing dataset(s) {', '.join(missing)}; expected pos (n, 3), "
+                          "radius (n,), group (n,), histogram (nbins, 3)")
+            shapes = {k: f[k].shape if k in f else (0, 3) for k in _SHAPES}
+            n = shapes["pos"][0] if len(shapes["pos"]) == 2 else -1
+            want = {"pos": (n, 3), "radius": (n,), "group": (n,)}
+            for k, shape in want.items():
+                if shapes[k] != shape:
+                    raise bad(f"dataset {k} has shape {shapes[k]}; expected {_SHAPES[k]}"
+                              + (f" with n = {n}" if n >= 0 and k != "pos" else ""))
+            if len(shapes["histogram"]) != 2 or shapes["histogram"][1] != 3:
+                raise bad(f"dataset histogram has shape {shapes['histogram']}; expected (nbins, 3)")
+            for k in _SHAPES:
+                if k in f and f[k].dtype.kind not in "iuf":
+                    raise bad(f"dataset {k} holds {f[k].dtype}; expected numbers")
+            oversized = oversized_dataset(f, path)
+            if oversized:
+                raise bad(oversized)
+            version = plain(f.attrs.get("version", 0))
+            if plain(f.attrs.get("format", "")) != FORMAT_NAME or CHECKSUM_ATTR not in f.attrs:
+                raise bad(f"packing format {version} without a checksum (written by an older "
+                          f"sdec or not by sdec); this sdec reads format {FORMAT_VERSION}: "
+                          "write it again with `sdec pack`")
+            stored = plain(f.attrs[CHECKSUM_ATTR])
+            raw = {"pos": np.asarray(f["pos"][()], dtype=np.float64),
+                   "radius": np.asarray(f["radius"][()], dtype=np.float64),
+                   "group": np.asarray(f["group"][()]),
+                   "histogram": np.asarray(f["histogram"][()], dtype=np.float64)
+                   if "histogram" in f else np.zeros((0, 3))}
+            seed = plain(f.attrs.get("seed", 0))
+            specimen = {k: plain(v) for k, v in f["specimen"].attrs.items()} if "specimen" in f else {}
+            quality = {k: plain(v) for k, v in f["quality"].attrs.items()} if "quality" in f else {}
+    except (OSError, ValueError, TypeError, KeyError, RuntimeError) as e:
+        raise bad(f"damaged HDF5 file ({e}); expected a packing written by sdec") from None
+    if raw["group"].dtype != np.int8 or stored != _digest(raw, seed, specimen, quality):
+        raise bad("corrupt: its checksum does not match its content; write it again with "
+                  "`sdec pack`")
+    pos, radius, group_raw, hist = raw["pos"], raw["radius"], raw["group"], raw["histogram"]
+    if not np.isin(group_raw, (0, 1, 2)).all():
         raise bad("dataset group must hold integers 0 (specimen), 1 (bottom platen), 2 (top platen)")
     if not (np.isfinite(pos).all() and np.isfinite(radius).all() and (radius > 0).all()):
         raise bad("positions and radii must be finite, radii > 0")
-    if hist.ndim != 2 or hist.shape[1] != 3:
-        raise bad(f"dataset histogram has shape {hist.shape}; expected (nbins, 3)")
-    return Packing(pos=pos, radius=radius, group=group_raw.astype(np.int8), seed=seed,
+    return Packing(pos=pos, radius=radius, group=group_raw.astype(np.int8), seed=int(seed),
                    specimen=specimen, quality=quality, histogram=hist)
 
 

@@ -36,11 +36,16 @@ def read_history(path: Path) -> dict[str, list[float]]:
     if not rows:
         raise UsageError(f"{path} is empty")
     cols = {name: [] for name in rows[0]}
-    for row in rows[1:]:
+    for k, row in enumerate(rows[1:], start=2):
         if len(row) != len(rows[0]):
             continue
-        for name, value in zip(rows[0], row):
-            cols[name].append(float(value))
+        try:
+            values = [float(v) for v in row]
+        except ValueError:
+            raise UsageError(f"{path}: line {k} holds a value that is not a number; expected "
+                             "the history.csv of an sdec run") from None
+        for name, value in zip(rows[0], values):
+            cols[name].append(value)
     return cols
 
 
@@ -107,8 +112,11 @@ def _finish(fig, ax, path: Path, legend_size=None) -> str:
 
 
 def _save(fig, path: Path) -> str:
+    from sdec_cli.writers import atomic_path
+
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:  # a full disk leaves the old figure, not half a new one
+        fig.savefig(tmp, dpi=120, format="png")
     import matplotlib.pyplot as plt
 
     plt.close(fig)

@@ -52,7 +52,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     """Validate, prepare the run folder, run; returns the folder."""
     import tomli_w
 
-    from sdec_cli.writers import fresh_folder, write_text_atomic
+    from sdec_cli import folders
+    from sdec_cli.writers import write_text_atomic
 
     deck = load_deck(deck_path, overrides)
     check_available(deck.loading.programme)
@@ -61,10 +62,12 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     if force and resume:
         raise UsageError("--force and --resume exclude each other")
     resolved = resolved_dict(deck)
+    inputs = folders.deck_inputs(deck)
     if resume:
         state_file = out / "state.h5"
         if not state_file.is_file():
             raise UsageError(f"--resume: {state_file} does not exist; nothing to continue")
+        folders.check_marked(out, "run")
         import tomllib
 
         try:
@@ -80,6 +83,10 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     elif out.exists() and not force:
         raise UsageError(f"output folder {out} exists; use --force to replace it "
                          "(or --resume to continue it)")
+    elif out.exists():
+        folders.check_replaceable(out, "run", deck_path, inputs)
+    folders.check_writable(out)  # before the build: an unwritable -o is told at once
+    lock = folders.FolderLock(out) if out.is_dir() else None  # one run per folder
     log = RunLog(None, quiet)
     prov = provenance(deck)
     what = "resuming" if resume else "running"
@@ -87,12 +94,17 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         f"{deck.loading.programme}, seed {deck.run.seed}, numpy {prov['numpy_version']}, numba "
         f"{prov['numba_version']})")
     # everything that can reject the input happens before anything is written
-    built = build(deck, log)
-    if resume:
-        restore(deck, out, built, log)
+    try:
+        built = build(deck, log)
+        if resume:
+            restore(deck, out, built, log)
+    except BaseException:
+        if lock:
+            lock.release()
+        raise
     try:
         if not resume:
-            fresh_folder(out)
+            lock = folders.fresh_folder(out, "run", deck_path, inputs, lock)
         log.attach(out / "run.log")
         write_text_atomic(out / "deck.resolved.toml",
                           f"# {prov_text(deck)}, from {deck_path}\n"
@@ -108,6 +120,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         raise
     finally:
         log.close()
+        if lock:
+            lock.release()
     return out
 
 
@@ -167,10 +181,19 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
 
 def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
     """Load the checkpoint of ``out`` into the built simulation (raises before any write)."""
+    from sdec_cli.folders import folder_id
+    from sdec_cli.integrity import deck_digest
     from sdec_cli.writers import read_state_h5
 
     sim, programme = built["sim"], built["programme"]
     arrays, attrs = read_state_h5(out / "state.h5")
+    if attrs.get("deck_sha256") != deck_digest(resolved_dict(deck), RESUMABLE_CHANGES):
+        raise DeckError(Problem("--resume", f"{out / 'state.h5'} was written by a run of "
+                                "another deck (or deck.resolved.toml was edited); expected the "
+                                "checkpoint of this deck: start again with --force"))
+    if attrs.get("folder_id") != folder_id(out):
+        raise DeckError(Problem("--resume", f"{out / 'state.h5'} belongs to another run folder "
+                                f"than {out}; expected the folder's own checkpoint"))
     finished = str(attrs.get("finished", ""))
     if finished:
         by_limit = finished.startswith("step limit")
@@ -240,9 +263,13 @@ def snapshot(writers, sim, programme, deck: Deck) -> None:
 
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
                finished: str = "") -> None:
+    from sdec_cli.folders import folder_id
+    from sdec_cli.integrity import deck_digest
     from sdec_cli.writers import write_state_h5
 
     attrs = dict(sim.state_attrs(), **provenance(deck), history_rows=history_rows,
+                 deck_sha256=deck_digest(resolved_dict(deck), RESUMABLE_CHANGES),
+                 folder_id=folder_id(path.parent),
                  stepping_wall_time_s=wall, finished=finished,
                  programme_state=json.dumps(getattr(programme, "get_state", dict)()))
     write_state_h5(path, sim.state_arrays(), attrs)

@@ -23,8 +23,9 @@ from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
 
-# version of the checkpoint layout (state.h5): 2 since the links are in partition order
-STATE_FORMAT = 2
+# version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
+# since the file carries its checksum and the digest of its deck
+STATE_FORMAT = 3
 # Verlet skin of the contact list, in mean specimen radii (rebuilt when an element has moved
 # 0.45 of it).  Quasistatic runs never rebuild; in the Hopkinson deck elements flying off after
 # rupture set the pace: 0.25 gave 123 rebuilds in 2020 steps and 2.68 s of stepping, 0.5 gives
@@ -183,9 +184,8 @@ class Simulation:
         if fmt != STATE_FORMAT:
             raise DeckError(Problem("state.h5", f"state format {fmt} (sdec "
                                     f"{attrs.get('sdec_version', '?')}); this sdec reads format "
-                                    f"{STATE_FORMAT}, whose links are in another order: finish "
-                                    "the run with the sdec that started it, or start again with "
-                                    "--force"))
+                                    f"{STATE_FORMAT} only: finish the run with the sdec that "
+                                    "started it, or start again with --force"))
         if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
             raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
                                     f"deck's {self.dt}: not the same run"))

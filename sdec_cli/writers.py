@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import numbers
 import os
-import shutil
 import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator, Mapping, Sequence
@@ -30,7 +29,8 @@ import meshio
 import numpy as np
 import tomli_w
 
-from sdec_cli.errors import SdecError
+from sdec_cli.errors import DeckError, Problem, SdecError
+from sdec_cli.integrity import CHECKSUM_ATTR, content_digest, oversized_dataset, plain
 
 __all__ = [
     "atomic_path",
@@ -86,22 +86,6 @@ def atomic_path(path: PathLike, *, fsync: bool = False) -> Iterator[Path]:
         except FileNotFoundError:
             pass
         raise
-
-
-def fresh_folder(path: PathLike) -> Path:
-    """Make ``path`` an empty folder (replacing an existing folder); a clear error otherwise."""
-    from sdec_cli.errors import UsageError
-
-    out = Path(path)
-    try:
-        if out.exists():
-            if not out.is_dir():
-                raise UsageError(f"{out} exists and is not a folder")
-            shutil.rmtree(out)
-        out.mkdir(parents=True)
-    except OSError as exc:
-        raise SdecError(f"cannot create the folder {out}: {exc.strerror or exc}") from None
-    return out
 
 
 def write_text_atomic(path: PathLike, text: str, *, fsync: bool = False) -> None:
@@ -564,6 +548,7 @@ def write_state_h5(
             raise ValueError(f"state array {name!r} has dtype {a.dtype}; expected numbers")
         prepared[str(name).strip("/")] = a
     attrs_ok = {str(k): _check_attr(k, v) for k, v in (attrs or {}).items() if v is not None}
+    attrs_ok[CHECKSUM_ATTR] = content_digest(prepared, attrs_ok)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for name, a in prepared.items():
@@ -576,25 +561,39 @@ def write_state_h5(
 def read_state_h5(path: PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a file of :func:`write_state_h5`: ``(arrays by name, root attributes)``.
 
-    Attribute values come back as Python bool/int/float/str.
+    Attribute values come back as Python bool/int/float/str.  The file must carry the checksum
+    :func:`write_state_h5` stores and match it; arrays declared larger than the file can hold
+    are refused before they are read.  Any failure is a DeckError naming the file.
     """
+
+    def bad(msg: str) -> DeckError:
+        return DeckError(Problem("", f"{msg}; expected a state.h5 written by this sdec",
+                                 str(path)))
+
     arrays: dict[str, np.ndarray] = {}
     attrs: dict[str, Any] = {}
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        raise SdecError(f"cannot read state file {path}: {exc}") from None
-    with f:
+        raise bad(f"cannot read the state file ({exc})") from None
+    try:
+        with f:
+            oversized = oversized_dataset(f, path)
+            if oversized:
+                raise bad(oversized)
 
-        def visit(name: str, obj) -> None:
-            if isinstance(obj, h5py.Dataset):
-                arrays[name] = np.asarray(obj[()])
+            def visit(name: str, obj) -> None:
+                if isinstance(obj, h5py.Dataset):
+                    arrays[name] = np.asarray(obj[()])
 
-        f.visititems(visit)
-        for k, v in f.attrs.items():
-            if isinstance(v, bytes):
-                v = v.decode("utf-8")
-            elif isinstance(v, np.generic):
-                v = v.item()
-            attrs[k] = v
+            f.visititems(visit)
+            attrs = {k: plain(v) for k, v in f.attrs.items()}
+    except (OSError, ValueError, TypeError, RuntimeError) as exc:
+        raise bad(f"is damaged ({exc})") from None
+    stored = attrs.pop(CHECKSUM_ATTR, None)
+    if stored is None:
+        raise bad(f"has no checksum (state format {attrs.get('state_format', 1)}, sdec "
+                  f"{attrs.get('sdec_version', '?')}: written by an older sdec or not by sdec)")
+    if stored != content_digest(arrays, attrs):
+        raise bad("is corrupt: its checksum does not match its content")
     return arrays, attrs

@@ -60,12 +60,13 @@ def test_energy_blow_up_is_detected():
         _check_energy({"external_work_J": 1e-3, "kinetic_J": 5.0, "elastic_J": 1.0}, sim)
 
 
-def test_unwritable_run_folder_gives_exit_1(tmp_path):
+def test_unwritable_run_folder_gives_exit_2_before_the_build(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     r = CliRunner().invoke(cli, ["run", TINY, "-o", str(blocker / "run"), "--quiet"])
-    assert r.exit_code == 1, r.output
-    assert "cannot create the folder" in r.output and "Traceback" not in r.output
+    assert r.exit_code == 2, r.output
+    assert "cannot write the output folder" in r.output and "Traceback" not in r.output
+    assert "specimen:" not in r.output  # told before the packing is built
 
 
 def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):

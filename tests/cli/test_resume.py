@@ -132,6 +132,7 @@ def test_a_checkpoint_of_an_older_state_format_is_refused_with_a_reason(tmp_path
     assert r.exit_code == 0, r.output
     with h5py.File(out / "state.h5", "r+") as f:
         del f.attrs["state_format"]  # as written before the links were put in partition order
+        del f.attrs["sha256"]  # and before checkpoints carried a checksum
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 2 and "state format 1" in r.output, r.output
