@@ -88,8 +88,9 @@ def _check_packing_geometry(deck: Deck, packing) -> None:
                                 "specimen: " + ", ".join(bad) + "; expected the deck's geometry"))
     outside = _outside_specimen(deck, packing)
     if outside:
-        raise DeckError(Problem("specimen.packing_file", f"{outside}; expected the specimen "
-                                "elements inside the specimen and radii of its size"))
+        raise DeckError(Problem("specimen.packing_file", f"{deck.specimen.packing_file}: "
+                                f"{outside}; expected the specimen elements inside the "
+                                "specimen and radii of its size"))
 
 
 def _outside_specimen(deck: Deck, packing) -> str:

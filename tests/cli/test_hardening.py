@@ -1,0 +1,305 @@
+"""Hostile inputs and environments: --force never deletes what sdec did not write, corrupt or
+foreign state is refused, one run per folder, no traceback for absurd inputs, unwritable
+output told before the build.  The contract of every refusal: exit 2, one message naming the
+file or key, the value and what is expected, nothing written, no traceback.  (Hostile decks and
+packing files live in tests/bad_inputs/ and run through test_bad_inputs.py.)"""
+
+import errno
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sdec_cli import assembly
+from sdec_cli.cli import cli
+from sdec_cli.deck import load_deck
+from sdec_cli.folders import MARKER, FolderLock
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = str(ROOT / "decks" / "tiny.toml")
+SHORT = ["--set", "run.max_steps=200", "--set", "run.checkpoint_every=100",
+         "--set", "output.history_every=50", "--quiet"]
+
+
+def sdec(args):
+    r = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+    assert "Traceback" not in r.output
+    return r
+
+
+def listing(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.stat().st_mtime_ns
+            for p in sorted(folder.rglob("*"))}
+
+
+def marked(folder: Path, kind="run") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / MARKER).write_text(f'kind = "{kind}"\n')
+    return folder
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hard") / "run"
+    r = sdec(["run", TINY, "-o", out] + SHORT)
+    assert r.exit_code == 0, r.output
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# 1. --force deletes only sdec's own folders
+
+def test_run_and_pack_folders_are_marked(tiny_run, tmp_path):
+    assert 'kind = "run"' in (tiny_run / MARKER).read_text()
+    r = sdec(["pack", TINY, "-o", tmp_path / "p"])
+    assert r.exit_code == 0, r.output
+    assert 'kind = "pack"' in (tmp_path / "p" / MARKER).read_text()
+    (tmp_path / "p" / "stale.txt").write_text("x")
+    r = sdec(["pack", TINY, "-o", tmp_path / "p", "--force"])  # its own folder: replaced
+    assert r.exit_code == 0, r.output
+    assert not (tmp_path / "p" / "stale.txt").exists() and (tmp_path / "p" / MARKER).is_file()
+
+
+@pytest.mark.parametrize("case", ["cwd", "parent", "deck_folder", "home", "unrelated",
+                                  "symlink_to_cwd", "other_kind", "file"])
+def test_force_refuses_what_sdec_did_not_write(case, tmp_path, monkeypatch):
+    work = marked(tmp_path / "work")  # even a marked folder is protected in these places
+    (work / "precious.dat").write_text("data")
+    deck = work / "tiny.toml"
+    shutil.copy(TINY, deck)
+    monkeypatch.chdir(work)
+    command, target, why = "run", ".", "it is the current directory"
+    if case == "parent":
+        marked(tmp_path)
+        command, target, why = "pack", "..", "it contains the current directory"
+    elif case == "deck_folder":
+        monkeypatch.chdir(tmp_path)
+        target, why = work, "it holds the deck"
+    elif case == "home":
+        monkeypatch.chdir(tmp_path)
+        monkeypatch.setenv("HOME", str(work))
+        deck = shutil.copy(TINY, tmp_path / "tiny.toml")
+        target, why = work, "home folder"
+    elif case == "unrelated":
+        monkeypatch.chdir(tmp_path)
+        deck = shutil.copy(TINY, tmp_path / "tiny.toml")
+        (work / MARKER).unlink()
+        target, why = work, "not made by sdec (no .sdec-folder marker)"
+    elif case == "symlink_to_cwd":
+        os.symlink(work, work / "link")
+        target, why = "link", "it is the current directory"
+    elif case == "other_kind":
+        monkeypatch.chdir(tmp_path)
+        deck = shutil.copy(TINY, tmp_path / "tiny.toml")
+        marked(work, "calibration")
+        target, why = work, "it is an sdec calibration folder, not a run folder"
+    elif case == "file":
+        target, why = "precious.dat", "'precious.dat' is a file"
+    before = listing(tmp_path)
+    r = sdec([command, deck, "-o", target, "--force"] + (["--quiet"] if command == "run" else []))
+    assert r.exit_code == 2, r.output
+    assert why in r.output, r.output
+    assert case == "file" or "refusing to replace" in r.output
+    assert listing(tmp_path) == before
+
+
+# --------------------------------------------------------------------------------------------
+# 2. corrupt or foreign state is refused
+
+def copy_run(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_corrupt_state_is_refused(tiny_run, tmp_path):
+    out = copy_run(tiny_run, tmp_path / "run")
+    with h5py.File(out / "state.h5", "r+") as f:
+        f["elements/vel"][0, 0] += 1.0
+    before = listing(out)
+    r = sdec(["run", TINY, "-o", out, "--resume", "--set", "run.max_steps=400"] + SHORT[2:])
+    assert r.exit_code == 2 and "state.h5" in r.output and "checksum does not match" in r.output
+    assert listing(out) == before
+
+
+def test_state_of_another_deck_or_an_edited_resolved_deck_is_refused(tiny_run, tmp_path):
+    other = tmp_path / "other"
+    r = sdec(["run", TINY, "-o", other, "--set", "material.cohesion=9e6"] + SHORT)
+    assert r.exit_code == 0, r.output
+    out = copy_run(tiny_run, tmp_path / "run")
+    shutil.copy(other / "state.h5", out / "state.h5")  # a state.h5 from another run
+    before = listing(out)
+    r = sdec(["run", TINY, "-o", out, "--resume", "--set", "run.max_steps=400"] + SHORT[2:])
+    assert r.exit_code == 2 and "written by a run of another deck" in r.output, r.output
+    assert listing(out) == before
+    # the run's own state, but its deck.resolved.toml edited to match another deck
+    out2 = copy_run(tiny_run, tmp_path / "run2")
+    text = (out2 / "deck.resolved.toml").read_text().replace("cohesion = 3500000.0",
+                                                             "cohesion = 9000000.0")
+    assert "9000000.0" in text
+    (out2 / "deck.resolved.toml").write_text(text)
+    before = listing(out2)
+    r = sdec(["run", out2 / "deck.resolved.toml", "-o", out2, "--resume", "--set",
+              "run.max_steps=400"] + SHORT[2:])
+    assert r.exit_code == 2 and "deck.resolved.toml was edited" in r.output, r.output
+    assert listing(out2) == before
+
+
+def test_state_of_another_folder_is_refused(tiny_run, tmp_path):
+    other = tmp_path / "other"
+    assert sdec(["run", TINY, "-o", other] + SHORT).exit_code == 0
+    out = copy_run(tiny_run, tmp_path / "run")
+    shutil.copy(other / "state.h5", out / "state.h5")  # same deck, another run folder
+    r = sdec(["run", TINY, "-o", out, "--resume", "--set", "run.max_steps=400"] + SHORT[2:])
+    assert r.exit_code == 2 and "belongs to another run folder" in r.output, r.output
+
+
+def test_a_corrupt_cache_entry_is_rebuilt_and_an_unwritable_cache_is_no_error(tmp_path,
+                                                                             monkeypatch):
+    monkeypatch.setenv("SDEC_CACHE", str(tmp_path / "cache"))
+    deck = load_deck(TINY)
+    first, origin = assembly.get_packing(deck)
+    assert origin == "built"
+    path = assembly.cache_dir() / f"{assembly.packing_key(deck)}.h5"
+    with h5py.File(path, "r+") as f:
+        f["radius"][3] *= 1.5  # content changed, checksum not
+    again, origin = assembly.get_packing(deck)
+    assert origin == "built"
+    np.testing.assert_array_equal(again.pos, first.pos)
+    assert assembly.get_packing(deck)[1] == "cache"
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    monkeypatch.setenv("SDEC_CACHE", str(blocker))
+    assert assembly.get_packing(deck)[1] == "built"
+    r = sdec(["check", TINY])
+    assert r.exit_code == 0, r.output
+
+
+# --------------------------------------------------------------------------------------------
+# 3. one run per folder
+
+def test_a_second_run_into_a_locked_folder_is_refused(tiny_run, tmp_path):
+    out = copy_run(tiny_run, tmp_path / "run")
+    lock = FolderLock(out)  # as a running sdec holds it
+    try:
+        before = listing(out)
+        for extra in (["--force"], ["--resume", "--set", "run.max_steps=400"]):
+            r = sdec(["run", TINY, "-o", out] + extra + SHORT[2:])
+            assert r.exit_code == 2 and "in use by another sdec process" in r.output, r.output
+            assert listing(out) == before
+    finally:
+        lock.release()
+    r = sdec(["run", TINY, "-o", out, "--resume", "--set", "run.max_steps=400"] + SHORT[2:])
+    assert r.exit_code == 0, r.output
+
+
+# --------------------------------------------------------------------------------------------
+# 4. hostile inputs and environments (decks and packing files: tests/bad_inputs/)
+
+def enospc(*args, **kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def hostile_dev_zero(tmp_path, monkeypatch):
+    return ["run", "/dev/zero", "-o", tmp_path / "out"], ["/dev/zero", "larger than 1 MiB"]
+
+
+def hostile_huge_deck(tmp_path, monkeypatch):
+    deck = tmp_path / "huge.toml"
+    deck.write_text(("# padding\n" * 200_000) + "[run]\nseed = 1\n")
+    return ["run", deck, "-o", tmp_path / "out"], ["huge.toml", "larger than 1 MiB"]
+
+
+def hostile_long_name_run(tmp_path, monkeypatch):
+    return (["run", TINY, "-o", tmp_path / ("x" * 300)],
+            ["--outdir", "is 300 bytes long", "at most 255 bytes"])
+
+
+def hostile_long_name_pack(tmp_path, monkeypatch):
+    return (["pack", TINY, "-o", tmp_path / "a" / ("y" * 300)],
+            ["--outdir", "is 300 bytes long", "at most 255 bytes"])
+
+
+def hostile_long_name_calibrate(tmp_path, monkeypatch):
+    return (["calibrate", TINY, "-o", tmp_path / ("z" * 300)],
+            ["--outdir", "is 300 bytes long"])
+
+
+def hostile_unwritable_pack(tmp_path, monkeypatch):
+    (tmp_path / "file").write_text("x")
+    return (["pack", TINY, "-o", tmp_path / "file" / "out"],
+            ["cannot write the output folder", "file/out", "not a directory"])
+
+
+def hostile_disk_full_at_run_start(tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "fsync", enospc)
+    return (["run", TINY, "-o", tmp_path / "out"],
+            ["cannot write the output folder", "no space left on device"])
+
+
+def hostile_disk_full_in_pack(tmp_path, monkeypatch):
+    from sdec_cli import packing
+
+    def half_written(path, pk):
+        Path(path).write_bytes(b"")  # what a full disk leaves
+        enospc()
+
+    monkeypatch.setattr(packing, "write_packing_vtu", half_written)
+    return (["pack", TINY, "-o", tmp_path / "out"],
+            ["cannot write", "packing.vtu", "No space left on device", "nothing was kept"])
+
+
+def hostile_disk_full_in_plot(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    run = tmp_path / "out"
+    run.mkdir()
+    (run / "history.csv").write_text(
+        "axial_strain,radial_strain,axial_stress_Pa\n0,0,0\n-0.001,0.0002,-3e7\n")
+
+    def full(self, fname, **kw):
+        Path(fname).write_bytes(b"\x89PNG")
+        enospc()
+
+    monkeypatch.setattr(Figure, "savefig", full)
+    return ["plot", run], ["cannot write the figures", "No space left on device"]
+
+
+HOSTILE = [hostile_dev_zero, hostile_huge_deck, hostile_long_name_run, hostile_long_name_pack,
+           hostile_long_name_calibrate, hostile_unwritable_pack, hostile_disk_full_at_run_start,
+           hostile_disk_full_in_pack, hostile_disk_full_in_plot]
+
+
+@pytest.mark.parametrize("make", HOSTILE, ids=[h.__name__[8:] for h in HOSTILE])
+def test_hostile_input(make, tmp_path, monkeypatch):
+    args, frags = make(tmp_path, monkeypatch)
+    before = listing(tmp_path)
+    r = sdec(args)
+    assert r.exit_code == 2, r.output
+    for frag in frags:
+        assert frag in r.output, (frag, r.output)
+    after = listing(tmp_path)
+    if make is hostile_disk_full_in_plot:  # the run folder keeps exactly what it had
+        assert set(after) == set(before)
+    else:
+        assert after == before, "a refused command must not write anything"
+
+
+# --------------------------------------------------------------------------------------------
+# 5. an unwritable output is told before the packing is built
+
+@pytest.mark.parametrize("command", ["run", "pack"])
+def test_unwritable_output_is_told_before_the_build(command, tmp_path, monkeypatch):
+    from sdec_cli import packing
+
+    def no_build(*a, **k):
+        raise AssertionError("the packing was built before the output folder was checked")
+
+    monkeypatch.setattr(packing, "build_packing", no_build)
+    monkeypatch.setenv("SDEC_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "file").write_text("x")
+    r = sdec([command, TINY, "-o", tmp_path / "file" / "out"])
+    assert r.exit_code == 2 and "cannot write the output folder" in r.output, r.output
