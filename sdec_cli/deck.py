@@ -138,6 +138,17 @@ class Loading:
                              "platen velocity by the servo", ge=1)
     control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
                               "two transit times of an elastic wave over the height", "s", ge=0)
+    cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
+                              "magnitude has grown by this much, then reload; 0 monotonic",
+                              ge=0)
+    cycle_unload_to: float = key(0.1, "cyclic loading: unload until the stress is this fraction "
+                                 "of the stress at the reversal", ge=0, lt=1)
+    confining_pressure: float = key(0.0, "triaxial: the confining pressure sigma_3 on the lateral "
+                                    "surface and, in the hydrostatic phase, on the top platen",
+                                    "Pa", ge=0)
+    hydrostatic_time: float = key(1e-4, "triaxial: time over which the pressure rises to "
+                                  "confining_pressure; the axial loading follows after a hold "
+                                  "of half that time", "s", gt=0)
     duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0)
     velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
                              "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
@@ -362,6 +373,10 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
     if ld.control == "lateral" and ld.programme != "compression":
         out.append(Problem("loading.control", f"\"lateral\" is a compression control, got "
                            f"programme {ld.programme!r}; use \"gauge\" in tension", file))
+    if ld.cycle_strain > 0 and (ld.control != "platen" or ld.programme != "compression"):
+        out.append(Problem("loading.cycle_strain", "cycles are for compression under platen "
+                           f"control, got programme {ld.programme!r}, control {ld.control!r}",
+                           file))
     if ld.gauge_length > deck.specimen.height:
         out.append(Problem("loading.gauge_length", f"{ld.gauge_length:g} m is longer than the "
                            f"specimen ({deck.specimen.height:g} m)", file))

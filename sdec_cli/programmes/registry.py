@@ -31,10 +31,17 @@ class Entry:
 
 ENTRIES = (
     Entry("compression", "uniaxial:Uniaxial", "quasistatic uniaxial compression between "
-          "glued platens", _PLATEN + _CONTROL),
+          "glued platens; unloading-reloading cycles with loading.cycle_strain",
+          _PLATEN + _CONTROL + ("cycle_strain", "cycle_unload_to")),
     Entry("tension", "uniaxial:Uniaxial", "quasistatic uniaxial tension between glued platens",
           _PLATEN + _CONTROL,
           template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}}),
+    Entry("triaxial", "triaxial:Triaxial", "triaxial compression: a hydrostatic phase to the "
+          "confining pressure (forces on the lateral surface elements), then axial loading at "
+          "constant confinement", _PLATEN + ("control_every", "control_time",
+                                             "confining_pressure", "hydrostatic_time"),
+          template={"loading": {"confining_pressure": 5e6, "stop_strain": 0.01,
+                                "stop_post_peak": 0.5}}),
     Entry("hopkinson", "hopkinson:Hopkinson", "split Hopkinson pressure bar: prescribed face "
           "velocities or elastic bars",
           ("strain_rate", "damping", "duration", "velocity_file", "pulse_rise_time",

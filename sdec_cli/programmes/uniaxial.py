@@ -43,7 +43,7 @@ class Uniaxial:
     def __init__(self, deck, sim, spec):
         self.deck = deck
         self.sim = sim
-        self.sign = -1.0 if deck.loading.programme == "compression" else 1.0
+        self.sign = 1.0 if deck.loading.programme == "tension" else -1.0
         self.height = spec.height
         self.section = specimen_section(spec)
         self.speed = deck.loading.strain_rate * spec.height
@@ -98,7 +98,12 @@ class Uniaxial:
         ld = deck.loading
         self.control_mode = ld.control
         self.control_every = 0 if ld.control == "platen" else int(ld.control_every)
-        if not self.control_every:
+        # cyclic loading: the platen reverses between two strain levels (set by control())
+        self.cycle = {"phase": "loading", "next": ld.cycle_strain, "reversal_load": 0.0,
+                      "reversal_strain": 0.0}
+        if ld.cycle_strain > 0:
+            self.control_every = int(ld.control_every)
+        if not self.control_every or ld.control == "platen":
             return
         nu = max(float(deck.material.poisson_ratio), 0.05)
         if ld.control == "gauge":
@@ -125,9 +130,37 @@ class Uniaxial:
         """The servo's measure: the gauge opening (m) or the radial strain."""
         return self.gauge_opening() if self.control_mode == "gauge" else self.radial_strain()
 
+    def axial_now(self) -> tuple[float, float]:
+        """(strain, stress) along the load, magnitudes in the programme's sense."""
+        e = self.sim.state.elements
+        n1 = self.sim.n_spec + self.sim.n_bottom
+        top_dz = float(e.pos[n1:, 2].mean()) - self.top_z0
+        bot_dz = float(e.pos[self.sim.n_spec:n1, 2].mean()) - self.bottom_z0
+        fb = float(self.sim.group_force(BOTTOM)[2])
+        ft = float(self.sim.group_force(TOP)[2])
+        return (self.sign * (top_dz - bot_dz) / self.height,
+                self.sign * (fb - ft) / (2.0 * self.section))
+
+    def _cycle_control(self) -> None:
+        """Reverse the platen at each strain level, reload once the stress has dropped to
+        cycle_unload_to of the stress at the reversal."""
+        ld = self.deck.loading
+        c = self.cycle
+        strain, load = self.axial_now()
+        if c["phase"] == "loading" and strain >= c["next"] and self.hold_from is None:
+            c.update(phase="unloading", reversal_load=load, reversal_strain=strain)
+            self.sim.bc.params[TOP, 0] = -self.sign * self.speed
+            self.sim.bc.params[TOP, 1] = 0.0
+        elif c["phase"] == "unloading" and load <= ld.cycle_unload_to * c["reversal_load"]:
+            c.update(phase="loading", next=c["next"] + ld.cycle_strain)
+            self.sim.bc.params[TOP, 0] = self.sign * self.speed
+
     def control(self) -> None:
         """Set the top platen's speed so that the controlled measure follows its ramp:
         feed-forward from the elastic ratio plus the error over the servo time constant."""
+        if self.control_mode == "platen":
+            self._cycle_control()
+            return
         sim = self.sim
         t = sim.time
         tr = self.deck.loading.ramp_time
@@ -206,7 +239,9 @@ class Uniaxial:
             self.peak_strain = self.sign * row["axial_strain"]
             self.peak_row = row
         lp = self.deck.loading
-        if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None
+        on_envelope = (self.cycle["phase"] == "loading"
+                       and self.sign * row["axial_strain"] >= self.cycle["reversal_strain"])
+        if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None and on_envelope
                 and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
             return f"stress fell below {lp.stop_post_peak:g} of the peak"
         if self.control_mode == "gauge":
@@ -225,13 +260,14 @@ class Uniaxial:
     def get_state(self) -> dict:
         """What a checkpoint must hold to continue (JSON-able)."""
         return {"peak": self.peak, "peak_strain": self.peak_strain, "peak_row": self.peak_row,
-                "hold_from": self.hold_from}
+                "hold_from": self.hold_from, "cycle": dict(self.cycle)}
 
     def set_state(self, state: dict) -> None:
         self.peak = float(state["peak"])
         self.peak_strain = float(state["peak_strain"])
         self.peak_row = state["peak_row"]
         self.hold_from = state["hold_from"]
+        self.cycle = dict(state.get("cycle", self.cycle))
 
     def _damage_pattern(self) -> dict:
         """Where the broken links are: a crack across the axis (tension) puts most of them in
@@ -254,6 +290,34 @@ class Uniaxial:
                 "damage_band_width_over_height": float(widths.min() / self.height),
                 "broken_fraction_in_densest_fifth_of_height": counts[k] / int(br.sum()),
                 "densest_slab_centre_m": float(edges[k] + slab / 2)}
+
+    def _cycles(self, rows, load, strain, e_fit) -> dict:
+        """Each unloading branch (platen moving back): the strain and stress at the reversal,
+        the secant modulus of the unloading, the damage 1 - E_unload / E and the permanent
+        strain (the unloading secant extended to zero stress)."""
+        v = np.array([self.sign * r["platen_velocity_m_per_s"] for r in rows])
+        back = v < 0
+        starts = np.flatnonzero(back[1:] & ~back[:-1]) + 1
+        out = {k: [] for k in ("cycle_reversal_strain", "cycle_reversal_stress_Pa",
+                               "cycle_unloading_modulus_Pa", "cycle_damage",
+                               "cycle_permanent_strain")}
+        for a in starts:
+            b = a
+            while b + 1 < len(rows) and back[b + 1]:
+                b += 1
+            r0 = a - 1
+            d_eps = strain[r0] - strain[b]
+            if d_eps <= 0:
+                continue
+            e_un = float((load[r0] - load[b]) / d_eps)
+            out["cycle_reversal_strain"].append(float(strain[r0]))
+            out["cycle_reversal_stress_Pa"].append(float(load[r0]))
+            out["cycle_unloading_modulus_Pa"].append(e_un)
+            out["cycle_damage"].append(float(1.0 - e_un / e_fit) if e_fit > 0 else math.nan)
+            out["cycle_permanent_strain"].append(float(strain[b] - load[b] / e_un)
+                                                 if e_un > 0 else math.nan)
+        out["cycles"] = len(out["cycle_reversal_strain"])
+        return out
 
     def _fracture_measures(self, rows, load, strain, ipk, end, out) -> dict:
         """What separates a crack from bulk damage (energies per specimen section, J/m^2)."""
@@ -321,6 +385,11 @@ class Uniaxial:
         out.update(peak_stress_Pa=peak, strain_at_peak=float(strain[ipk]),
                    peak_time_s=float(rows[ipk]["time_s"]))
         rise = np.arange(ipk + 1)
+        if self.deck.loading.cycle_strain > 0:  # E from the first loading branch only
+            v = np.array([s * r["platen_velocity_m_per_s"] for r in rows])
+            back = np.flatnonzero(v < 0)
+            if len(back):
+                rise = rise[rise < back[0]]
         sel = rise[(load[rise] >= FIT_RANGE[0] * peak) & (load[rise] <= FIT_RANGE[1] * peak)]
         out["fit_range_of_peak"] = list(FIT_RANGE)
         out["fit_points"] = int(len(sel))
@@ -360,6 +429,8 @@ class Uniaxial:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
         out.update(self._fracture_measures(rows, load, strain, ipk, end, out))
+        if self.deck.loading.cycle_strain > 0:
+            out.update(self._cycles(rows, load, strain, out.get("young_modulus_Pa", math.nan)))
         out.update(self._damage_pattern())
         out["stop_reason"] = self.stop_reason
         return out

@@ -6,6 +6,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
+
+from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES
 from click.testing import CliRunner
 
 from sdec_cli import __version__
@@ -28,7 +30,7 @@ def test_version_and_module_entry_point():
     assert p.returncode == 0 and __version__ in p.stdout
 
 
-@pytest.mark.parametrize("programme", ["compression", "tension", "hopkinson"])
+@pytest.mark.parametrize("programme", PROGRAMME_NAMES)
 def test_templates_pass_check(tmp_path, programme):
     r = run(["new", programme])
     assert r.exit_code == 0
