@@ -36,3 +36,19 @@ $(RUNS)/hopkinson-%/summary.toml: $(DECK) $(PACKING)
 
 $(RUNS)/hopkinson-%/forces.png: $(RUNS)/hopkinson-%/summary.toml
 	$(SDEC) plot $(RUNS)/hopkinson-$* > /dev/null
+
+# Triaxial series with the calibrated material: sigma_3 = 0, 2.5, 5, 10 MPa (0-20 % of sigma_c)
+#   make -C decks -j2 triaxial        runs/triaxial-0 ... runs/triaxial-10000000
+PRESSURES ?= 0 2500000 5000000 10000000
+TRIAXIAL := $(foreach p,$(PRESSURES),$(RUNS)/triaxial-$(p)/summary.toml)
+.PHONY: triaxial
+triaxial: $(TRIAXIAL)
+$(RUNS)/triaxial-%/summary.toml: triaxial.toml
+	$(SDEC) run triaxial.toml -o $(RUNS)/triaxial-$* --force --quiet --set loading.confining_pressure=$* $(SET)
+
+# Cyclic compression with the calibrated material: runs/cyclic, then its figures
+.PHONY: cyclic
+cyclic: $(RUNS)/cyclic/summary.toml
+$(RUNS)/cyclic/summary.toml: cyclic.toml
+	$(SDEC) run cyclic.toml -o $(RUNS)/cyclic --force --quiet $(SET)
+	$(SDEC) plot $(RUNS)/cyclic > /dev/null

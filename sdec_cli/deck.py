@@ -47,7 +47,7 @@ def key(default: Any, doc: str, unit: str = "", *, ge=None, gt=None, le=None, lt
 
 @dataclass(frozen=True)
 class Specimen:
-    """Specimen geometry and the packing of its elements (SPEC.md section 2)."""
+    """Specimen geometry and the packing of its elements (docs/model.md)."""
 
     shape: str = key("cylinder", "specimen shape", choices=("cylinder", "box"))
     diameter: float | None = key(0.016, "cylinder diameter (shape = \"cylinder\")", "m", gt=0)
@@ -85,7 +85,7 @@ class Material:
     contact_friction: float = key(40.0, "phi_c: friction angle of contacts (eq. 16)", "deg",
                                   ge=0, lt=90)
     stiffness_law: str = key("paper", "macro-micro relation: eqs. 6-7, or the affine (Voigt) "
-                             "inversion of SPEC.md section 3", choices=("paper", "affine"))
+                             "inversion of docs/model.md", choices=("paper", "affine"))
     stiffness_ratio: float = key(0.0, "xi = K_s / K_n set directly (identification of nu); 0 "
                                  "derives it from poisson_ratio by the stiffness law", ge=0)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
@@ -110,7 +110,7 @@ class Material:
 
 @dataclass(frozen=True)
 class Loading:
-    """The loading programme (SPEC.md section 5)."""
+    """The loading programme (docs/model.md)."""
 
     programme: str = key("compression", "what is done to the specimen", choices=PROGRAMMES)
     strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic) "

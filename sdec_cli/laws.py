@@ -6,7 +6,7 @@ incremental shear force carried with the rotating normal (eq. 5) and the Mohr-Co
 (eqs. 13-18).  :func:`single_link` evaluates one link alone (like LAMMPS' ``single()``) so that
 every branch is testable on two elements.  Imports numba (via ``_jit``) and numpy only.
 
-Sign conventions (SPEC.md section 0): for a pair (a, b), ``n`` points from a to b, ``F`` is the
+Sign conventions (docs/model.md): for a pair (a, b), ``n`` points from a to b, ``F`` is the
 force of a on b, ``F = F_n n + F_s`` and ``F_n > 0`` is compression.
 
 Symbols

@@ -1,4 +1,4 @@
-"""Cohesive links at t = 0 and their stiffness and strength (eqs. 1, 6-10; SPEC.md section 3).
+"""Cohesive links at t = 0 and their stiffness and strength (eqs. 1, 6-10; docs/model.md).
 
 Every pair with ``gamma (R_a + R_b) >= D`` is linked (eq. 1), links to platen elements included
 (platen-platen pairs are not: both move as one).  ``D_eq`` is the initial distance, so the built
@@ -40,7 +40,7 @@ def paper_stiffness(young: float, poisson: float) -> tuple[float, float]:
 
 
 def isotropic_voigt(s_sum: float, xi: float) -> tuple[float, float]:
-    """Voigt moduli for isotropic link normals: ``S = sum K_n D^2 / V`` (SPEC.md section 3)."""
+    """Voigt moduli for isotropic link normals: ``S = sum K_n D^2 / V`` (docs/model.md)."""
     return s_sum * (2 + 3 * xi) / (3 * (4 + xi)), (1 - xi) / (4 + xi)
 
 

@@ -52,6 +52,30 @@ def read_history(path: Path) -> dict[str, list[float]]:
     return cols
 
 
+def _crack_map(plt, run_dir: Path, title: str) -> list[str]:
+    """Where the cracks are: x-z and y-z views, coloured by mode (tension, shear)."""
+    import csv
+
+    with open(run_dir / "cracks.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    fig, axes = plt.subplots(1, 2, figsize=(8, 5), sharey=True)
+    for ax, horiz in zip(axes, ("x_m", "y_m")):
+        for mode, colour in (("tension", "tab:blue"), ("shear", "tab:red")):
+            sel = [r for r in rows if r["mode"] == mode]
+            ax.scatter([float(r[horiz]) * 1e3 for r in sel], [float(r["z_m"]) * 1e3 for r in sel],
+                       s=4, c=colour, label=f"{mode} ({len(sel)})")
+        ax.set_xlabel(f"{horiz[0]} [mm]")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel("z [mm]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"{title}: {len(rows)} cracks (broken links)")
+    fig.tight_layout()
+    path = run_dir / "cracks.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [str(path)]
+
+
 def plot_run(run_dir: Path) -> list[str]:
     hist_path = run_dir / "history.csv"
     if not hist_path.is_file():
@@ -62,7 +86,8 @@ def plot_run(run_dir: Path) -> list[str]:
     if (run_dir / "summary.toml").is_file():
         summary = tomllib.loads((run_dir / "summary.toml").read_text())
     title = summary.get("result", {}).get("programme", run_dir.name)
-    sgn = -1.0 if title == "compression" else 1.0  # plot the loading direction positive
+    sgn = -1.0 if title in ("compression", "triaxial") else 1.0  # loading direction positive
+    title = f"{run_dir.name} ({title})"
     written = []
     if "axial_strain" in h:
         fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -90,6 +115,9 @@ def plot_run(run_dir: Path) -> list[str]:
 
     if "force_input_N" in h:
         written += _hopkinson_figures(plt, h, run_dir, summary)
+
+    if (run_dir / "cracks.csv").is_file():
+        written += _crack_map(plt, run_dir, title)
 
     if "external_work_J" in h:
         fig, ax = plt.subplots(figsize=(6, 4.5))

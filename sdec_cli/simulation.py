@@ -1,6 +1,6 @@
 """Composition root: a deck and a packing become a :class:`Simulation`; ``advance`` steps it.
 
-``build`` makes the element arrays (mass from the macroscopic density, SPEC.md section 1), the
+``build`` makes the element arrays (mass from the macroscopic density, docs/model.md), the
 cohesive links and their law, the critical time step and the first contact list.
 ``Simulation.advance`` calls the step kernel for many steps at a time, rebuilding the Verlet list
 when the kernel asks and raising :class:`~sdec_cli.errors.UnstableError` on non-finite values.

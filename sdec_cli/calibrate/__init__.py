@@ -1,4 +1,4 @@
-"""``sdec calibrate``: identify the local parameters over many packings (SPEC.md sections 6-7).
+"""``sdec calibrate``: identify the local parameters over many packings (docs/model.md).
 
 N samples, the packings of the seeds ``run.seed + k``, are run with the paper's energy
 criterion (eqs. 20-21) and then a few secant rounds per parameter until the sample means reach

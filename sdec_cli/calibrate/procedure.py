@@ -1,5 +1,5 @@
 """The identification procedure (Hentz et al. 2004, "Results: Elasticity", "Energy Criterion",
-"Results: Rupture"; SPEC.md sections 6-7) and the formulas it rests on.
+"Results: Rupture"; docs/model.md) and the formulas it rests on.
 
 1. **Samples.**  N packings that differ only in their seed: ``run.seed + k``, k = 0..N-1.
 2. **Affine estimate** (builds only, no run): on each packing the stiffness ratio xi whose Voigt
@@ -13,11 +13,11 @@
    ``E_sc = E eps^2 V / 2`` at the run's final strain over the stored elastic energy of its last
    history row.  Every A_int of the sample is multiplied by its e (``material.energy_factor``)
    and the runs are repeated ("after").
-4. **Identification** in the order of SPEC.md section 7, each step a few secant iterations on
+4. **Identification** in the order of docs/model.md, each step a few secant iterations on
    the sample means: xi for nu (linear secant; the affine xi is the first guess) together with e
    for E (eq. 21 per sample, with the affine prediction of how E moves with xi); T for sigma_t
    (tension; secant in log-log, first slope 1); c for sigma_c (compression; first slope 0.6,
-   SPEC.md section 8); beta for G_f (tension; secant in log-log on ``beta + 1`` against
+   docs/model.md); beta for G_f (tension; secant in log-log on ``beta + 1`` against
    ``G_f / T^2``, T held on sigma_t in the same rounds: a link dissipates
    ``(beta + 1) F_max^2 / (2 K_n)``).  A change of one parameter moves the other strengths a
    little, so the T, c, beta steps are repeated in up to ``passes`` passes until every target
@@ -109,7 +109,7 @@ def set_statistics(values) -> dict:
 
 def affine_modulus_shape(xi: float) -> float:
     """How the affine (isotropic Voigt) modulus of the paper law varies with xi at fixed E, e:
-    ``kappa(xi) / E * (2 + 3 xi) / (3 (4 + xi))`` (eqs. 6-7 and SPEC.md section 3)."""
+    ``kappa(xi) / E * (2 + 3 xi) / (3 (4 + xi))`` (eqs. 6-7 and docs/model.md)."""
     return paper_kappa(1.0, xi) * (2 + 3 * xi) / (3 * (4 + xi))
 
 

@@ -1,4 +1,4 @@
-"""Split Hopkinson pressure bar (SPEC.md section 5; the paper's eqs. 22-27).
+"""Split Hopkinson pressure bar (docs/model.md; the paper's eqs. 22-27).
 
 The bottom platen is the **input** face (it moves +z, into the specimen), the top platen the
 **output** face.  Two ways of driving them:

@@ -1,11 +1,11 @@
-"""Quasistatic uniaxial compression and tension (SPEC.md sections 5-6, the paper's Monitoring).
+"""Quasistatic uniaxial compression and tension (docs/model.md, the paper's Monitoring).
 
 The bottom platen is fixed; the top platen follows the three-phase law: constant acceleration
 over ``loading.ramp_time`` up to the speed ``strain_rate * height``, constant speed, then rest
 (hold) once the strain limit is reached.  Stops: strain limit (after the hold), the stress falling
 below ``stop_post_peak`` of the peak after the peak, or the step limit.
 
-Measured (SPEC.md section 6): axial stress = mean platen force / nominal section
+Measured (docs/model.md): axial stress = mean platen force / nominal section
 (tension-positive in the history; the summary gives magnitudes); axial strain = platen gap change /
 initial gap; radial strain = mean relative radial displacement of the outer elements (surface
 within 0.3 mean radii of the lateral face, |z - H/2| < H/8); E and nu from a linear fit over
@@ -407,7 +407,7 @@ class Uniaxial:
         below = after[load[after] < END_FRACTION * peak]
         end = int(below[0]) if len(below) else len(rows) - 1
         er = rows[end]
-        diss = er["softening_J"] + er["rupture_J"] + er["slip_J"]  # SPEC.md section 6
+        diss = er["softening_J"] + er["rupture_J"] + er["slip_J"]  # docs/model.md
         out["dissipated_J"] = float(diss)
         out["compaction_dissipated_J"] = float(er["compaction_J"])
         out["damping_dissipated_J"] = float(er["damping_J"])

@@ -1,4 +1,4 @@
-"""Split Hopkinson pressure bar programme (SPEC.md section 5, eqs. 22-27) on small specimens.
+"""Split Hopkinson pressure bar programme (docs/model.md, eqs. 22-27) on small specimens.
 
 Prescribed velocities from a CSV (round trip, interpolation, the platen moves with it), every
 malformed CSV refused with the key named, the bar-coupled formulas step by step, the impedance
