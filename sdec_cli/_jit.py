@@ -38,6 +38,18 @@ def _kernel_cache_dir() -> Path:
     return cache_base() / "numba" / h.hexdigest()[:16]
 
 
+# How long an OpenMP thread spins before it sleeps.  The step opens a few parallel regions per
+# step, so waiting threads matter.  Measured on 2 cores, compression deck, 2 threads against 1
+# (benchmarks/results.md, "Threads"): libgomp's default spin (300 000) gives 1.7x on a quiet
+# machine but 0.04-0.8x with other runs on it; OMP_WAIT_POLICY=PASSIVE 0.5-0.9x quiet;
+# GOMP_SPINCOUNT=1000 1.3x quiet and 0.92-0.95x busy (3000: 1.6-1.9x quiet, 0.55x busy).  We take
+# 1000: threads never cost more than a few percent.  A user's own setting wins.
+if not (os.environ.get("GOMP_SPINCOUNT") or os.environ.get("OMP_WAIT_POLICY")):
+    os.environ["GOMP_SPINCOUNT"] = "1000"
+# TBB is never chosen (slower and hangs at exit on some machines): OpenMP, else workqueue.
+if not os.environ.get("NUMBA_THREADING_LAYER"):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # tbb: never reached
+
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_kernel_cache_dir())
 

@@ -103,6 +103,10 @@ class Material:
                              "dissipates link_fracture_energy per unit surface: extension to "
                              "rupture 2 G_l / T, whatever its length)",
                              choices=("paper", "fracture_energy"))
+    shear_fracture_energy: float = key(0.0, "G_II: a cohesive link also breaks (in shear) once its "
+                                       "sliding has dissipated this much per unit interaction "
+                                       "surface; 0 never (the paper: sliding does not break a "
+                                       "link)", "J/m^2", ge=0)
     link_fracture_energy: float = key(20.0, "G_l: energy to break a link per unit interaction "
                                       "surface (softening_law = \"fracture_energy\")", "J/m^2",
                                       gt=0)

@@ -15,13 +15,23 @@ from __future__ import annotations
 import math
 
 from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
-from sdec_cli.laws import BROKEN, limit_shear, link_update, shear_trial
+from sdec_cli.laws import (BROKEN, cohesive_energy, limit_shear, link_update, pair_geometry,
+                           shear_trial)
 
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-             rupture_mode, kappa, xi, tan_i, tan_c, alpha, step):
-    """Update link l at the current positions; returns 1 if it broke now, else 0."""
+             rupture_mode, law, step):
+    """Update link l at the current positions; returns 1 if it broke now, else 0.
+
+    ``law`` (integrate.Law): with ``per_link`` T, c and beta come from the link's arrays, else
+    from ``law`` (the paper's law: the same values, without the loads); ``g_shear > 0``: the
+    link also breaks once its sliding has dissipated ``g_shear`` per unit surface.  (Calls with
+    more than 30 arguments compile to a ``*args`` call that numba cannot inline: the scalars
+    travel in ``law``.)"""
+    kappa = law.kappa
+    xi = law.xi
+    tan_i = law.tan_i
     a = li[l]
     b = lj[l]
     de = d_eq[l]
@@ -33,15 +43,28 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         rsum = radius[a] + radius[b]
         if rsum < de:
             d0 = rsum
-    fn_old = fn[l]
-    fs_old0 = fs[l, 0]
-    fs_old1 = fs[l, 1]
-    fs_old2 = fs[l, 2]
+    if law.per_link:
+        t_l = tensile[l]
+        c_l = cohesion[l]
+        b_l = beta[l]
+    else:
+        t_l = law.tensile
+        c_l = law.cohesion
+        b_l = law.beta
+    fs0 = fs[l, 0]
+    fs1 = fs[l, 1]
+    fs2 = fs[l, 2]
     f_n, nx, ny, nz, f0, f1, f2, st, dmin, s, slip, rel = link_update(
         pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
         vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, de, kn, xi,
-        tensile[l] * ar, cohesion[l] * ar, tan_i, tan_c, d0, beta[l], alpha, breakable[l], was,
-        fs[l, 0], fs[l, 1], fs[l, 2], d_min[l], soft[l])
+        t_l * ar, c_l * ar, tan_i, law.tan_c, d0, b_l, law.alpha, breakable[l], was,
+        fs0, fs1, fs2, d_min[l], soft[l])
+    if st == BROKEN and was != BROKEN:
+        # shear mode when the link was sliding on its Mohr-Coulomb limit (eq. 13) at the
+        # step before it broke, tension otherwise
+        lim = c_l * ar + fn[l] * tan_i
+        rupture_mode[l] = 2 if lim > 0.0 and (fs0 * fs0 + fs1 * fs1 + fs2 * fs2
+                                               >= 0.98 * lim * lim) else 1
     fs[l, 0] = f0
     fs[l, 1] = f1
     fs[l, 2] = f2
@@ -55,18 +78,38 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         soft[l] = s
     if slip != 0.0:
         slip_work[l] += slip
+        if law.g_shear > 0.0 and st != BROKEN and slip_work[l] >= law.g_shear * ar:
+            shear_rupture(l, pos, li, lj, d_eq, kn, xi, t_l * ar, b_l, law.alpha, state, fs, fn,
+                          fvec, d_min, soft, rupture_work, broken_step, rupture_mode, step)
+            return 1
     if st != was:
         state[l] = st
         if st == BROKEN:
             rupture_work[l] += rel
             broken_step[l] = step
-            # shear mode when the link was sliding on its Mohr-Coulomb limit (eq. 13) at the
-            # step before it broke, tension otherwise
-            lim = cohesion[l] * ar + fn_old * tan_i
-            fs2_old = fs_old0 * fs_old0 + fs_old1 * fs_old1 + fs_old2 * fs_old2
-            rupture_mode[l] = 2 if lim > 0.0 and fs2_old >= 0.98 * lim * lim else 1
             return 1
     return 0
+
+
+@njit_inline
+def shear_rupture(l, pos, li, lj, d_eq, kn, xi, fmax, beta, alpha, state, fs, fn, fvec, d_min,
+                  soft, rupture_work, broken_step, rupture_mode, step):
+    """Break a cohesive link that slid its shear fracture energy: what it holds now (elastic
+    normal and shear energy, plus what its softening and compaction dissipated, as at a
+    normal rupture) leaves the books as rupture energy; no force from this step on."""
+    a = li[l]
+    b = lj[l]
+    d, _, _, _ = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2])
+    stored, diss = cohesive_energy(d, d_eq[l], kn, fmax, beta, alpha, d_min[l], soft[l])
+    shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / (xi * kn)
+    rupture_work[l] += stored + diss + shear
+    for k in range(3):
+        fs[l, k] = 0.0
+        fvec[l, k] = 0.0
+    fn[l] = 0.0
+    state[l] = BROKEN
+    broken_step[l] = step
+    rupture_mode[l] = 2
 
 
 @pjit
@@ -82,7 +125,7 @@ def link_forces(B, L, dt, law, step):
     for l in prange(li.shape[0]):
         nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                            fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                           broken_step, rupture_mode, law.kappa, law.xi, law.tan_i, law.tan_c, law.alpha, step)
+                           broken_step, rupture_mode, law, step)
     return nbroke
 
 
@@ -150,12 +193,12 @@ def scatter_one(p, pi, pj, pfvec, force):
 @njit_inline
 def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
                rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-               rupture_mode, kappa, xi, tan_i, tan_c, alpha, step, force):
+               rupture_mode, law, step, force):
     nb = 0
     for l in range(li.shape[0]):
         nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
                        slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                       broken_step, rupture_mode, kappa, xi, tan_i, tan_c, alpha, step)
+                       broken_step, rupture_mode, law, step)
         scatter_one(l, li, lj, fvec, force)
     return nb
 
@@ -172,9 +215,8 @@ def link_range(l0, l1, B, L, dt, law, step):
                       L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
                       L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
                       L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
-                      L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law.kappa,
-                      law.xi, law.tan_i,
-                      law.tan_c, law.alpha, step, B.force)
+                      L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law, step,
+                      B.force)
 
 
 @njit_inline

@@ -105,6 +105,11 @@ class Law(NamedTuple):
     damping: float  # local damping coefficient lambda
     trigger: float  # m, Verlet rebuild distance
     has_ext: bool   # any non-zero ext_force
+    per_link: bool  # T, c, beta differ between links (read the arrays)
+    tensile: float  # Pa, T of every link when not per_link
+    cohesion: float  # Pa, c of every link when not per_link
+    beta: float     # beta of every link when not per_link
+    g_shear: float  # J/m^2, shear rupture after this sliding dissipation per surface; 0 never
 
 
 class Boundary(NamedTuple):

@@ -296,6 +296,15 @@ class Simulation:
         self.rebuilds = int(attrs["rebuilds"])
 
 
+def uniform_strengths(links) -> dict:
+    """The Law fields that let the kernel skip the per-link arrays when every link has the
+    same T, c and beta (the paper's law)."""
+    same = all(len(a) == 0 or bool(np.all(a == a[0]))
+               for a in (links.tensile, links.cohesion, links.beta))
+    first = [float(a[0]) if len(a) else 0.0 for a in (links.tensile, links.cohesion, links.beta)]
+    return {"per_link": not same, "tensile": first[0], "cohesion": first[1], "beta": first[2]}
+
+
 def element_masses(radius, density: float, phi_g: float) -> np.ndarray:
     """m = rho_p 4/3 pi R^3 with rho_p = rho / phi_g: the specimen weighs rho V exactly."""
     return (density / phi_g) * 4.0 / 3.0 * np.pi * radius ** 3
@@ -346,7 +355,9 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     skin = VERLET_SKIN * r_mean
     kernel_law = integrate.Law(kappa=law.kappa, xi=law.xi, tan_i=law.tan_internal,
                                tan_c=law.tan_contact, alpha=law.alpha, efac=law.energy_factor,
-                               damping=float(deck.damping), trigger=0.45 * skin, has_ext=False)
+                               damping=float(deck.damping), trigger=0.45 * skin, has_ext=False,
+                               **uniform_strengths(links),
+                               g_shear=float(deck.material.shear_fracture_energy))
     sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
                      leaf=leaf, link_groups=link_groups,

@@ -115,3 +115,31 @@ def test_link_dissipates_its_fracture_energy():
     assert lk.state[0] == 2 and lk.broken_step[0] > 0
     assert float(lk.rupture_work[0] + lk.slip_work[0]) == pytest.approx(
         g_l * lk.area[0], rel=2e-2)
+
+
+def test_shear_rupture_after_the_shear_fracture_energy():
+    """b slides along x on a with no normal force: the link slides at F_s = c A and breaks,
+    mode shear, once the slip has dissipated G_II A.  Each sliding step of du dissipates the
+    trial overshoot, F_s_max du + K_s du^2 / 2, so the slip is G_II A / (F_s_max + K_s du / 2),
+    after the elastic shear displacement F_s_max / K_s; what the link held is then released."""
+    r = 1e-3
+    g2, coh = 50.0, 5e6
+    sim = make_sim([[0, 0, 2 * r], [0, 0, 0]], [r, r], [0, 1],
+                   material={"shear_fracture_energy": g2, "cohesion": coh,
+                             "tensile_strength": 5e6, "internal_friction": 0.0,
+                             "platen_links": "breakable"})
+    lk = sim.state.links
+    sim.set_groups([2, 1])
+    v = 0.2
+    sim.prescribe(2, integrate.RAMP, [v, 0.0, math.inf], direction=(1.0, 0.0, 0.0))
+    ks = sim.law.xi * sim.law.kappa * lk.area[0] / lk.d_eq[0]
+    while lk.state[0] != 2 and sim.step < 400_000:
+        sim.advance(20)
+    assert lk.state[0] == 2 and lk.rupture_mode[0] == 2
+    moved = lk.broken_step[0] * sim.dt * v
+    fs_max = coh * lk.area[0]
+    du = v * sim.dt
+    expect = g2 * lk.area[0] / (fs_max + 0.5 * ks * du) + fs_max / ks
+    assert moved == pytest.approx(expect, rel=0.01)
+    assert 0 <= lk.slip_work[0] - g2 * lk.area[0] <= fs_max * du + ks * du * du
+    assert lk.rupture_work[0] == pytest.approx(0.5 * fs_max ** 2 / ks, rel=0.05)
