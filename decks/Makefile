@@ -3,8 +3,14 @@
 #   make -C decks -j3          runs/hopkinson-350, runs/hopkinson-500, runs/hopkinson-700
 #   make -C decks -j3 plot     the same, then `sdec plot` on each (forces.png, stress_strain.png...)
 #
+# Brazilian splitting test against direct tension, same calibrated material (docs/brazilian.md):
+#
+#   make -C decks -j2 brazilian   runs/brazilian-{1,2,3} (brazilian.toml, seeds 1 2 3) and
+#                                 runs/tension-gauge-{1,2,3} (compression-calibrated.toml in
+#                                 gauge-controlled tension), then prints f_ct, f_t, f_ct / f_t
+#
 # Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
-# RATES (350 500 700, in 1/s), SET (more overrides, e.g. SET="--set loading.bars=true").
+# RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true").
 # A run folder is complete when its summary.toml exists (written last, atomically), so an
 # interrupted or failed run is redone by the next `make`.
 
@@ -12,6 +18,7 @@ PYTHON ?= python3
 SDEC ?= $(if $(shell command -v sdec 2>/dev/null),sdec,$(PYTHON) -m sdec_cli)
 RUNS ?= ../runs
 RATES ?= 350 500 700
+SEEDS ?= 1 2 3
 SET ?=
 DECK := hopkinson.toml
 export PYTHONPATH := $(abspath ..)$(if $(PYTHONPATH),:$(PYTHONPATH))
@@ -20,7 +27,7 @@ SUMMARIES := $(foreach r,$(RATES),$(RUNS)/hopkinson-$(r)/summary.toml)
 FIGURES := $(foreach r,$(RATES),$(RUNS)/hopkinson-$(r)/forces.png)
 PACKING := $(RUNS)/.hopkinson-packing
 
-.PHONY: all hopkinson plot
+.PHONY: all hopkinson plot brazilian
 all: hopkinson
 hopkinson: $(SUMMARIES)
 plot: $(FIGURES)
@@ -36,3 +43,22 @@ $(RUNS)/hopkinson-%/summary.toml: $(DECK) $(PACKING)
 
 $(RUNS)/hopkinson-%/forces.png: $(RUNS)/hopkinson-%/summary.toml
 	$(SDEC) plot $(RUNS)/hopkinson-$* > /dev/null
+
+# ---- Brazilian splitting test and direct tension, seeds $(SEEDS) ------------------------------
+SPLIT := $(foreach s,$(SEEDS),$(RUNS)/brazilian-$(s)/summary.toml)
+DIRECT := $(foreach s,$(SEEDS),$(RUNS)/tension-gauge-$(s)/summary.toml)
+TENSION_SET := --set loading.programme=tension --set loading.control='"gauge"' \
+	--set loading.stop_post_peak=0.05 --set loading.stop_strain=0.01
+
+brazilian: $(SPLIT) $(DIRECT)
+	@$(PYTHON) -c 'import sys, tomllib; r = lambda p: tomllib.load(open(p, "rb"))["result"]["peak_stress_Pa"] / 1e6; \
+	[print(f"seed {s}: f_ct {r(f\"$(RUNS)/brazilian-{s}/summary.toml\"):.3f} MPa  f_t {r(f\"$(RUNS)/tension-gauge-{s}/summary.toml\"):.3f} MPa  f_ct/f_t {r(f\"$(RUNS)/brazilian-{s}/summary.toml\") / r(f\"$(RUNS)/tension-gauge-{s}/summary.toml\"):.3f}") for s in sys.argv[1:]]' $(SEEDS)
+
+$(RUNS)/brazilian-%/summary.toml: brazilian.toml
+	@mkdir -p $(RUNS)
+	$(SDEC) run brazilian.toml -o $(RUNS)/brazilian-$* --force --quiet --set run.seed=$* $(SET)
+
+$(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
+	@mkdir -p $(RUNS)
+	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet \
+		--set run.seed=$* $(TENSION_SET) $(SET)

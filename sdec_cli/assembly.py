@@ -138,9 +138,17 @@ def build_simulation(deck: Deck, log=None):
     from sdec_cli import packing as pk
     from sdec_cli.simulation import build
 
+    from sdec_cli.programmes import prepare_packing
+
     packing, origin = get_packing(deck, log)
-    sim = build(deck, packing, pk.specimen_volume(deck.specimen), _interior_mask(deck, packing))
-    return packing, origin, sim
+    interior = _interior_mask(deck, packing)
+    tested = prepare_packing(deck, packing)  # after the cache and its checks: data only
+    if tested is not packing:  # the specimen elements kept first and in order; new platens
+        n_spec = int(np.sum(packing.group == 0))
+        interior = np.concatenate([interior[:n_spec],
+                                   np.zeros(len(tested.radius) - n_spec, bool)])
+    sim = build(deck, tested, pk.specimen_volume(deck.specimen), interior)
+    return tested, origin, sim
 
 
 def describe_build(deck: Deck, packing, origin: str, sim) -> dict:

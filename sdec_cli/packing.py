@@ -301,6 +301,12 @@ def _platen_layer(code, hx, hy, r):
     return np.concatenate(pts) if pts else np.zeros((0, 2))
 
 
+def platen_strip(half_x, half_y, r):
+    """(m, 2) centres of a hexagonal layer of touching spheres of radius r covering the
+    rectangle |x| <= half_x, |y| <= half_y (a loading strip, programmes/brazilian.py)."""
+    return _platen_layer(grow.SHAPE_BOX, half_x, half_y, r)
+
+
 # ----------------------------------------------------------------------------------------
 # Building
 # ----------------------------------------------------------------------------------------

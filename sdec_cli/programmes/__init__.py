@@ -12,7 +12,12 @@ constructor ``Programme(deck, sim, spec)`` and provides
 Programmes are listed in :mod:`sdec_cli.programmes.registry` (one entry each).  A programme
 module may also provide ``validate_inputs(deck)`` (checks of its input files that
 the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dispatches to it and
-is meant to be called before the run folder is created.
+is meant to be called before the run folder is created.  It may also provide
+``prepare_packing(deck, packing) -> packing``: the specimen as the test sees it, made from the
+deck's (cached, checked) packing before the build, data only (positions, radii, groups; e.g. the
+Brazilian disc turned on its side with its own loading strips).  The contract: the specimen
+elements stay first and in their order, then the bottom platen, then the top platen; the
+specimen volume (for the masses) stays the deck's.  :func:`prepare_packing` dispatches to it.
 
 It drives the specimen only through the boundary-condition API of the Simulation
 (``prescribe``, ``set_groups``, ``set_table``, ``state.elements.ext_force``), never through
@@ -65,3 +70,12 @@ def validate_inputs(deck) -> None:
     check = getattr(_module(deck.loading.programme), "validate_inputs", None)
     if check is not None:
         check(deck)
+
+
+def prepare_packing(deck, packing):
+    """The packing the programme runs on: the module's ``prepare_packing(deck, packing)`` if it
+    has one, else ``packing`` itself (the same object)."""
+    if deck.loading.programme not in REGISTRY:
+        return packing
+    prepare = getattr(_module(deck.loading.programme), "prepare_packing", None)
+    return packing if prepare is None else prepare(deck, packing)

@@ -44,6 +44,11 @@ ENTRIES = (
                                  "radius_max": 2.35e-3, "size_law": "fuller",
                                  "elements": 6200},
                     "loading": {"strain_rate": 350.0}, "output": {"snapshot_every": 1000}}),
+    Entry("brazilian", "brazilian:Brazilian", "Brazilian splitting test: a disc (the "
+          "cylinder on its side, height = thickness) pressed along a diameter between flat "
+          "platens", ("strain_rate", "ramp_time", "stop_strain", "stop_post_peak", "damping"),
+          template={"specimen": {"diameter": 0.032, "height": 0.016, "elements": 2000},
+                    "loading": {"stop_strain": 0.004, "stop_post_peak": 0.3}}),
 )
 
 REGISTRY = {e.name: e for e in ENTRIES}
