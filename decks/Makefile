@@ -51,8 +51,10 @@ TENSION_SET := --set loading.programme=tension --set loading.control='"gauge"' \
 	--set loading.stop_post_peak=0.05 --set loading.stop_strain=0.01
 
 brazilian: $(SPLIT) $(DIRECT)
-	@$(PYTHON) -c 'import sys, tomllib; r = lambda p: tomllib.load(open(p, "rb"))["result"]["peak_stress_Pa"] / 1e6; \
-	[print(f"seed {s}: f_ct {r(f\"$(RUNS)/brazilian-{s}/summary.toml\"):.3f} MPa  f_t {r(f\"$(RUNS)/tension-gauge-{s}/summary.toml\"):.3f} MPa  f_ct/f_t {r(f\"$(RUNS)/brazilian-{s}/summary.toml\") / r(f\"$(RUNS)/tension-gauge-{s}/summary.toml\"):.3f}") for s in sys.argv[1:]]' $(SEEDS)
+	@for s in $(SEEDS); do $(PYTHON) -c 'import sys, tomllib; \
+	r = [tomllib.load(open(p, "rb"))["result"]["peak_stress_Pa"] / 1e6 for p in sys.argv[2:]]; \
+	print(f"seed {sys.argv[1]}: f_ct {r[0]:.3f} MPa  f_t {r[1]:.3f} MPa  f_ct/f_t {r[0] / r[1]:.3f}")' \
+	$$s $(RUNS)/brazilian-$$s/summary.toml $(RUNS)/tension-gauge-$$s/summary.toml; done
 
 $(RUNS)/brazilian-%/summary.toml: brazilian.toml
 	@mkdir -p $(RUNS)
