@@ -21,7 +21,7 @@ import numpy as np
 from sdec_cli import integrate
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.programmes.uniaxial import Uniaxial
-from sdec_cli.state import BOTTOM, SPECIMEN, TOP
+from sdec_cli.state import SPECIMEN, TOP
 
 SURFACE_DEPTH = 0.5  # outer elements: within this many mean radii of the lateral face
 

@@ -27,6 +27,8 @@ def test_templates_show_only_their_programmes_keys():
     for name, entry in REGISTRY.items():
         text = template(name)
         loading = text.split("[loading]")[1].split("\n[")[0]
+        keys = {line.lstrip("# ").split(" =")[0] for line in loading.splitlines()[1:]
+                if " =" in line}
         for f in fields(Loading):
-            shown = f"\n{f.name} =" in loading or f"# {f.name} =" in loading
+            shown = f.name in keys
             assert shown == (f.name == "programme" or f.name in entry.keys), (name, f.name)
