@@ -1,7 +1,8 @@
 """The golden regression tier: what each reference deck gives, recorded from a known tree.
 
 ``python tests/regression/golden.py`` rewrites ``golden.json`` (do it only deliberately, when a
-change of results is intended, and say so in the commit).  For each case it stores the
+change of results is intended, and say so in the commit); ``--add`` records only the cases
+that are not in it yet (a new feature's reference run).  For each case it stores the
 history (every column, full precision), a SHA-256 of its bits, and the summary values;
 :mod:`test_golden` compares a fresh in-memory run against it: to the bit on the machine that
 recorded it, within 1e-3 (so a 1 % shift fails) anywhere.
@@ -35,6 +36,14 @@ CASES = [
     ("hopkinson-bars", "decks/hopkinson.toml", ["specimen.elements=1500", "run.max_steps=600",
                                                 "loading.bars=true"]),
     ("tiny-compression-2-threads", "decks/tiny.toml", ["run.threads=2"]),
+    # recorded later, with the features they check (python tests/regression/golden.py --add)
+    ("fracture-tension-gauge", "decks/fracture.toml",
+     ["loading.programme=\"tension\"", "loading.control=\"gauge\"", "run.max_steps=4000"]),
+    ("fracture-compression", "decks/fracture.toml", ["run.max_steps=6000"]),
+    ("tiny-triaxial", "decks/tiny.toml", ["loading.programme=\"triaxial\"",
+                                          "loading.confining_pressure=5e6",
+                                          "run.max_steps=8000"]),
+    ("tiny-cyclic", "decks/tiny.toml", ["loading.cycle_strain=0.0005", "run.max_steps=8000"]),
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
@@ -75,9 +84,16 @@ def digest(hist: dict) -> str:
     return h.hexdigest()
 
 
-def main() -> None:
+def main(add_only: bool = False) -> None:
+    """Record every case, or with ``add_only`` only those not in golden.json yet."""
     out = {"machine": machine(), "cases": {}}
+    if add_only:
+        out = json.loads(GOLDEN.read_text())
+        if out["machine"] != machine():
+            sys.exit(f"golden.json was recorded on {out['machine']}: record new cases there")
     for name, deck, over in CASES:
+        if name in out["cases"]:
+            continue
         hist, res = run_case(deck, over)
         out["cases"][name] = {
             "deck": deck, "overrides": over, "sha256": digest(hist), "history": hist,
@@ -88,4 +104,4 @@ def main() -> None:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
-    main()
+    main(add_only="--add" in sys.argv[1:])
