@@ -96,7 +96,11 @@ def main() -> None:
         for ax in (ax_t, ax_c):
             ax.set_ylabel("stress / peak")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+            if ax.lines:
+                ax.legend(fontsize=7)
+        for ax in (ax_t, ax_c):
+            if not ax.lines:
+                ax.remove()
         fig.suptitle(f"{args.batch.name}: first seed of each group")
         fig.tight_layout()
         fig.savefig(args.figure, dpi=120)
