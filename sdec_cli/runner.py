@@ -173,6 +173,9 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
                         "compile_wall_time_s": built["compile_time"], "stop_reason": reason,
                         "contact_rebuilds": sim.rebuilds, "threads": sim.threads,
                         "link_updates_per_s": sim.step * links / wall if wall > 0 else 0.0,
+                        "steps_per_s": sim.step / wall if wall > 0 else 0.0,
+                        "element_steps_per_s": (sim.step * sim.state.elements.n / wall
+                                                if wall > 0 else 0.0),
                         "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},
                    cracks=crack_summary(sim, getattr(programme, "load_axis", (0.0, 0.0, 1.0))),
                    **built["info"])
@@ -228,8 +231,13 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
         write_crack_csv(out / "cracks.csv", sim, getattr(programme, "load_axis", (0, 0, 1)))
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
-    log(f"done: {reason}; {sim.step} steps in {wall:.1f} s "
-        f"({summary['run']['link_updates_per_s'] / 1e6:.1f} M link-updates/s)")
+    run = summary["run"]
+    log(f"done: {reason}; {sim.step} steps in {wall:.1f} s")
+    log(f"performance: {run['steps_per_s']:.0f} steps/s, "
+        f"{run['element_steps_per_s'] / 1e6:.2f} M element-steps/s, "
+        f"{run['link_updates_per_s'] / 1e6:.1f} M link-updates/s on {sim.threads} thread(s); "
+        f"{100 * run['outside_kernel_fraction']:.0f} % of the loop outside the step kernel "
+        f"(records, snapshots, checkpoints); {sim.rebuilds} contact rebuilds")
     if "peak_stress_Pa" in res:
         line = (f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
                 f"{res['strain_at_peak']:.3e}")
