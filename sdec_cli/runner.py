@@ -247,6 +247,15 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
         if "post_peak" in res:
             line += f"; post-peak: {res['post_peak']}"
         log(line)
+    if "peak_deviator_Pa" in res:
+        log(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, sigma_1 "
+            f"{res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
+            f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
+    if "crack_fracture_energy_J_per_m2" in res:
+        log(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 dissipated before "
+            f"the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after it (crack)"
+            + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
+               if "peak_strain_over_elastic" in res else ""))
     return summary
 
 
