@@ -251,7 +251,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
         log(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, sigma_1 "
             f"{res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
             f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
-    if "crack_fracture_energy_J_per_m2" in res:
+    if "crack_fracture_energy_J_per_m2" in res and res.get("programme") == "tension":
         log(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 dissipated before "
             f"the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after it (crack)"
             + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
