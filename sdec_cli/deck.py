@@ -141,7 +141,8 @@ class Loading:
     control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
                              "platen velocity by the servo", ge=1)
     control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
-                              "two transit times of an elastic wave over the height", "s", ge=0)
+                              "four transit times of an elastic wave over the height (triaxial "
+                              "force control: two)", "s", ge=0)
     cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
                               "magnitude has grown by this much, then reload; 0 monotonic",
                               ge=0)

@@ -117,7 +117,9 @@ class Uniaxial:
             self.control_ratio = nu / spec.height
             self.control_scale = 1.0
         c = math.sqrt(deck.material.young_modulus / deck.material.density)
-        self.control_time = ld.control_time or 2.0 * spec.height / c
+        # four elastic transits: two gave a servo that chattered after the peak (the gauge
+        # closing and reopening by 22 um in all, inflating the crack energy: docs/fracture.md)
+        self.control_time = ld.control_time or 4.0 * spec.height / c
 
     def _ramped(self, t: float) -> float:
         """Time integral of the ramp factor min(t / ramp_time, 1)."""
