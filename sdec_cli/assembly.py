@@ -143,12 +143,28 @@ def build_simulation(deck: Deck, log=None):
     packing, origin = get_packing(deck, log)
     interior = _interior_mask(deck, packing)
     tested = prepare_packing(deck, packing)  # after the cache and its checks: data only
+    _check_platens(deck, tested)
     if tested is not packing:  # the specimen elements kept first and in order; new platens
         n_spec = int(np.sum(packing.group == 0))
         interior = np.concatenate([interior[:n_spec],
                                    np.zeros(len(tested.radius) - n_spec, bool)])
     sim = build(deck, tested, pk.specimen_volume(deck.specimen), interior)
     return tested, origin, sim
+
+
+def _check_platens(deck: Deck, packing) -> None:
+    """Every programme loads the specimen through its bottom and top platens (groups 1, 2)."""
+    from sdec_cli.state import BOTTOM, TOP
+
+    missing = [name for g, name in ((BOTTOM, "bottom"), (TOP, "top"))
+               if not np.any(packing.group == g)]
+    if missing:
+        where = deck.specimen.packing_file or "the packing"
+        raise DeckError(Problem("specimen.packing_file", f"{where}: no platen element in the "
+                                f"{' and '.join(missing)} platen (group 1 bottom, 2 top); the "
+                                f"{deck.loading.programme} programme loads the specimen "
+                                "through both platens: expected a packing written by `sdec "
+                                "pack`"))
 
 
 def describe_build(deck: Deck, packing, origin: str, sim) -> dict:

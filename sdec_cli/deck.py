@@ -34,6 +34,7 @@ from sdec_cli.programmes.registry import NAMES as PROGRAMMES, REGISTRY
 
 MAX_DECK_BYTES = 1 << 20  # a deck is a small text file; anything larger is refused unread
 MAX_SEED = 2**32 - 1  # numpy's seed range
+QUASISTATIC_SPEED = 0.01  # a quasistatic platen moves at most this fraction of sqrt(E/rho)
 MAX_RADIUS_SPREAD = 1000  # radius_max / radius_min at most (element volumes stay representable)
 
 
@@ -54,7 +55,7 @@ class Specimen:
     width: float | None = key(None, "box size along x (shape = \"box\")", "m", gt=0)
     depth: float | None = key(None, "box size along y (shape = \"box\")", "m", gt=0)
     height: float = key(0.032, "specimen height along z, between the platens", "m", gt=0)
-    radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", gt=0)
+    radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", ge=1e-6)
     radius_max: float = key(1.1e-3, "largest element radius of the size law", "m", gt=0)
     size_law: str = key("uniform", "element size law (number-weighted): uniform in radius, or "
                         "Fuller grading (many small, few large)", choices=("uniform", "fuller"))
@@ -70,11 +71,12 @@ class Specimen:
 class Material:
     """Local parameters of the paper's Table 1 and the macroscopic targets."""
 
-    young_modulus: float = key(30e9, "Young's modulus E (eq. 6)", "Pa", gt=0)
+    young_modulus: float = key(30e9, "Young's modulus E (eq. 6)", "Pa", ge=1e6, le=1e13)
     poisson_ratio: float = key(0.2, "Poisson's ratio nu (eq. 7 needs -1 < nu < 0.4)", gt=-1, lt=0.4)
-    density: float = key(2500.0, "macroscopic density rho of the specimen", "kg/m^3", gt=0)
+    density: float = key(2500.0, "macroscopic density rho of the specimen", "kg/m^3", ge=1,
+                          le=1e5)
     interaction_range: float = key(1.4, "interaction range gamma: pairs with "
-                                   "gamma (R_a + R_b) >= D are linked (eq. 1)", ge=1)
+                                   "gamma (R_a + R_b) >= D are linked (eq. 1)", ge=1, le=3)
     unloading_factor: float = key(1.0, "alpha: unloading slope alpha K_n after compression "
                                   "(Fig. 3); 1 is elastic", ge=1)
     softening_factor: float = key(1.0, "beta: softening factor (eqs. 10-11); 0 is brittle", ge=0)
@@ -385,6 +387,16 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         out.append(Problem("loading.gauge_length", f"{ld.gauge_length:g} m is longer than the "
                            f"specimen ({deck.specimen.height:g} m)", file))
     m = deck.material
+    entry = REGISTRY.get(ld.programme)
+    if entry is not None and entry.quasistatic:
+        speed, wave = ld.strain_rate * s.height, math.sqrt(m.young_modulus / m.density)
+        if speed > QUASISTATIC_SPEED * wave:
+            out.append(Problem("loading.strain_rate", f"{ld.strain_rate:g} 1/s moves the platen "
+                               f"at {speed:g} m/s (strain_rate x height), above "
+                               f"{QUASISTATIC_SPEED:.0%} of the elastic wave speed sqrt(E/rho) "
+                               f"= {wave:g} m/s (limit {QUASISTATIC_SPEED * wave:g} m/s): not "
+                               f"quasistatic; expected at most "
+                               f"{QUASISTATIC_SPEED * wave / s.height:g} 1/s", file))
     if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
         out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
                            f"0.25, got {m.poisson_ratio:g}; use stiffness_law = \"paper\" or "
@@ -637,6 +649,8 @@ def reference_markdown() -> str:
             "- `specimen.radius_max / 1000 <= specimen.radius_min <= specimen.radius_max`, and "
             "the largest element must fit in the specimen (which holds at most 20 000 000 "
             "elements).",
+            "- Quasistatic programmes: the platen speed `loading.strain_rate x specimen.height` "
+            "must not exceed 1 % of the elastic wave speed `sqrt(young_modulus / density)`.",
             "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
             "must exist.",
             "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "

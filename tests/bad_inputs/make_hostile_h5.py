@@ -44,3 +44,8 @@ write_packing_h5(HERE / "packing_outside.h5", replace(base, pos=pos))
 
 # a valid file with radii of 1e-300 m
 write_packing_h5(HERE / "packing_tiny_radii.h5", replace(base, radius=base.radius * 1e-300))
+
+# a valid file of the specimen elements only: no platen element (groups 1 and 2)
+spec = base.group == 0
+write_packing_h5(HERE / "packing_no_platens.h5",
+                 replace(base, pos=base.pos[spec], radius=base.radius[spec], group=base.group[spec]))

@@ -56,7 +56,7 @@ CASES = [
 ]
 
 REPLACING = [
-    (GOOD.replace("radius_min = 0.3e-3", "radius_min = 0.0"), ["specimen.radius_min", "> 0"]),
+    (GOOD.replace("radius_min = 0.3e-3", "radius_min = 0.0"), ["specimen.radius_min", ">= 1e-06"]),
     (GOOD.replace("radius_min = 0.3e-3", "radius_min = 0.9e-3"),
      ["specimen.radius_min", "must be <= specimen.radius_max"]),
     (GOOD.replace("compacity = 0.56", "compacity = 0.8"), ["specimen.compacity", "<= 0.74"]),
