@@ -331,14 +331,30 @@ def summarise(rows, height, section, deck, bar=None, stop_reason="") -> dict:
         fracs.append(float(broken[hit[0]]))
     out["stress_levels_Pa"] = levels
     out["broken_fraction_at_stress_levels"] = fracs
-    wave = wave_arrival(t, f_in, f_out, height)
-    if wave:
-        out.update(wave)
+    out.update(wave_measure(t, f_in, f_out, height, deck))
     er = rows[-1]
     out["final_energy_error"] = float(er["energy_error"])
     out["final_broken_fraction"] = float(er["broken_fraction"])
     out["stop_reason"] = stop_reason
     return out
+
+
+WAVE_RESOLUTION = 5  # history rows at least per transit time for the wave speed to be told
+
+
+def wave_measure(t, f_in, f_out, height, deck) -> dict:
+    """:func:`wave_arrival`, or a NaN speed with the reason when the history rows are too far
+    apart to time a transit of height / sqrt(E / rho)."""
+    transit = height / math.sqrt(deck.material.young_modulus / deck.material.density)
+    interval = float(np.median(np.diff(t))) if len(t) > 1 else math.inf
+    if interval > transit / WAVE_RESOLUTION:
+        nan = float("nan")
+        return {"wave_transit_time_s": nan, "wave_speed_m_per_s": nan,
+                "wave_speed_note": f"not measured: the history interval {interval:.3g} s "
+                f"(output.history_every x time step) is longer than 1/{WAVE_RESOLUTION} of the "
+                f"transit time {transit:.3g} s (height / sqrt(E/rho)); lower "
+                "output.history_every to measure it"}
+    return wave_arrival(t, f_in, f_out, height)
 
 
 def wave_arrival(t, f_in, f_out, height, levels=(0.1, 0.3)) -> dict:

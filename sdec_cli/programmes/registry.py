@@ -49,8 +49,9 @@ ENTRIES = (
            "incident_strain_file"), quasistatic=False,
           template={"specimen": {"diameter": 0.036, "height": 0.036, "radius_min": 0.45e-3,
                                  "radius_max": 2.35e-3, "size_law": "fuller",
-                                 "elements": 6200},
-                    "loading": {"strain_rate": 350.0}, "output": {"snapshot_every": 1000}}),
+                                 "elements": 6200, "compacity": 0.64},
+                    "loading": {"strain_rate": 350.0},
+                    "output": {"snapshot_every": 1000, "history_every": 5}}),
     Entry("brazilian", "brazilian:Brazilian", "Brazilian splitting test: a disc (the "
           "cylinder on its side, height = thickness) pressed along a diameter between flat "
           "platens", ("strain_rate", "ramp_time", "stop_strain", "stop_post_peak", "damping"),

@@ -303,3 +303,41 @@ def test_unwritable_output_is_told_before_the_build(command, tmp_path, monkeypat
     (tmp_path / "file").write_text("x")
     r = sdec([command, TINY, "-o", tmp_path / "file" / "out"])
     assert r.exit_code == 2 and "cannot write the output folder" in r.output, r.output
+
+
+# --------------------------------------------------------------------------------------------
+# 6. honest Hopkinson output: no wave speed from rows too far apart to time the transit
+
+def _front_rows(interval, height=0.036, c=3464.1, rise=20e-6, duration=100e-6):
+    t = np.arange(0.0, duration, interval)
+    f_in = 1e5 * np.clip(t / rise, 0, 1)
+    f_out = 2e5 * np.clip((t - height / c) / rise, 0, 1)
+    return t, f_in, f_out
+
+
+@pytest.mark.parametrize("every", [5, 100])
+def test_hopkinson_wave_speed_is_told_only_when_resolved(every):
+    from sdec_cli.programmes.hopkinson import wave_measure
+
+    deck = load_deck(ROOT / "decks" / "hopkinson.toml")
+    dt = 9.9e-8
+    t, f_in, f_out = _front_rows(every * dt)
+    w = wave_measure(t, f_in, f_out, deck.specimen.height, deck)
+    if every == 5:  # 0.5 us rows against a 10.4 us transit
+        assert w["wave_speed_m_per_s"] == pytest.approx(3464.1, rel=0.05)
+        assert "wave_speed_note" not in w
+    else:  # 9.9 us rows: one row per transit
+        assert np.isnan(w["wave_speed_m_per_s"]) and np.isnan(w["wave_transit_time_s"])
+        assert "history interval 9.9e-06 s" in w["wave_speed_note"]
+        assert "output.history_every" in w["wave_speed_note"]
+
+
+def test_hopkinson_template_resolves_the_transit_and_packs_densely(tmp_path):
+    r = sdec(["new", "hopkinson"])
+    assert r.exit_code == 0
+    lines = r.output.splitlines()
+    assert any(line.startswith("history_every = 5 ") for line in lines)
+    assert any(line.startswith("compacity = 0.64 ") for line in lines)
+    deck = tmp_path / "h.toml"
+    deck.write_text(r.output)
+    assert sdec(["check", "--no-build", deck]).exit_code == 0
