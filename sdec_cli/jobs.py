@@ -13,6 +13,7 @@ import tomli_w
 from sdec_cli.assembly import build_simulation, describe_build
 from sdec_cli.deck import load_deck, resolved_dict
 from sdec_cli.errors import UsageError
+from sdec_cli.estimate import check_fits
 from sdec_cli.programmes import check_available, validate_inputs
 
 
@@ -22,6 +23,7 @@ from sdec_cli.programmes import check_available, validate_inputs
 def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
     deck = load_deck(deck_path, overrides)
     validate_inputs(deck)
+    size = check_fits(deck)  # before the build: what cannot fit is refused
     out = ["# resolved deck", tomli_w.dumps(resolved_dict(deck))]
     if not check_available(deck.loading.programme, strict=False):
         out.append(f"# note: the {deck.loading.programme} programme is not implemented yet; "
@@ -34,6 +36,7 @@ def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
         out.append(f"# affine (Voigt) estimate of the built specimen: E_V = {e_v / 1e9:.2f} GPa "
                    f"(deck {deck.material.young_modulus / 1e9:.2f}), nu_V = {nu_v:.3f} "
                    f"(deck {deck.material.poisson_ratio:.3f})")
+    out.append(size.verdict())
     return "\n".join(out)
 
 

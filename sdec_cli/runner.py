@@ -25,6 +25,7 @@ from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.assembly import build_simulation, describe_build
 from sdec_cli.cracks import crack_summary, write_crack_csv
+from sdec_cli.estimate import check_fits
 from sdec_cli.loop import Run
 from sdec_cli.runlog import RunLog, prov_text, provenance
 from sdec_cli.programmes import check_available, make_programme, validate_inputs
@@ -58,6 +59,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     deck = load_deck(deck_path, overrides)
     check_available(deck.loading.programme)
     validate_inputs(deck)
+    size = check_fits(deck)  # before anything is built: what cannot fit is refused
     out = Path(outdir or Path("runs") / Path(deck_path).stem)
     if force and resume:
         raise UsageError("--force and --resume exclude each other")
@@ -93,6 +95,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     log(f"sdec {__version__} {what} {deck_path} -> {out} (programme "
         f"{deck.loading.programme}, seed {deck.run.seed}, numpy {prov['numpy_version']}, numba "
         f"{prov['numba_version']})")
+    log(f"estimate: {size.verdict().removeprefix('deck OK: ')}")
     # everything that can reject the input happens before anything is written
     try:
         built = build(deck, log)

@@ -5,6 +5,7 @@ file or key, the value and what is expected, nothing written, no traceback.  (Ho
 packing files live in tests/bad_inputs/ and run through test_bad_inputs.py.)"""
 
 import errno
+import re
 import os
 import shutil
 from pathlib import Path
@@ -341,3 +342,51 @@ def test_hopkinson_template_resolves_the_transit_and_packs_densely(tmp_path):
     deck = tmp_path / "h.toml"
     deck.write_text(r.output)
     assert sdec(["check", "--no-build", deck]).exit_code == 0
+
+
+# --------------------------------------------------------------------------------------------
+# 7. the size of a run, estimated before anything is built; what cannot fit is refused
+
+def test_check_ends_with_a_one_line_verdict():
+    r = sdec(["check", "--no-build", TINY])
+    assert r.exit_code == 0, r.output
+    last = r.output.strip().splitlines()[-1]
+    assert re.fullmatch(r"deck OK: \d+ elements, ~\d+ links, ~\d+ steps, ~[\d.]+ MiB, ~\d+ s "
+                        r"\(at an assumed 30 M link-updates/s on one thread\)", last), last
+
+
+def test_the_estimate_is_near_the_built_specimen():
+    from sdec_cli.estimate import estimate
+
+    deck = load_deck(TINY)
+    est = estimate(deck)
+    packing, _, sim = assembly.build_simulation(deck)
+    assert 0.7 < est.elements / len(packing.radius) < 1.4
+    assert 0.5 < est.links / sim.report.links < 2.0
+    assert 0.5 < est.timestep_s / sim.dt < 1.5  # from the smallest element
+    steps = (deck.loading.stop_strain / deck.loading.strain_rate + deck.loading.ramp_time) / sim.dt
+    assert 0.5 < est.steps / steps < 2.0
+    wide = estimate(load_deck(TINY, ["material.interaction_range=2.8"]))
+    assert wide.links == pytest.approx(8 * est.links, rel=0.01)  # like gamma^3
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_a_run_that_cannot_fit_is_refused_before_the_build(command, tmp_path, monkeypatch):
+    from sdec_cli import estimate, packing
+
+    def no_build(*a, **k):
+        raise AssertionError("the packing was built before its size was estimated")
+
+    monkeypatch.setattr(packing, "build_packing", no_build)
+    monkeypatch.setattr(estimate, "available_memory", lambda: 1024.0 * 2**20)  # 1 GiB free
+    big = ["--set", "specimen.elements=2000000", "--set", "specimen.diameter=0.2",
+           "--set", "specimen.height=0.2"]
+    before = listing(tmp_path)
+    args = [command, TINY] + big + (["-o", tmp_path / "out", "--quiet"] if command == "run"
+                                    else [])
+    r = sdec(args)
+    assert r.exit_code == 2, r.output
+    for frag in ("specimen.elements = 2000000", "material.interaction_range = 1.4",
+                 "more than the 1024 MiB available on this machine"):
+        assert frag in r.output, (frag, r.output)
+    assert listing(tmp_path) == before
