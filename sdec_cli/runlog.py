@@ -4,8 +4,11 @@ the signals a run honours between kernel calls.  Imports nothing of sdec's physi
 
 from __future__ import annotations
 
+import math
+import re
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numba
@@ -25,8 +28,19 @@ def prov_text(deck) -> str:
     return "written by sdec: " + ", ".join(f"{k} {v}" for k, v in provenance(deck).items())
 
 
+PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of the run
+_ETA = re.compile(r"ETA <= (\S+) s")
+
+
 class RunLog:
-    """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty."""
+    """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty,
+    and without one (a batch job, a redirected stderr) a progress line every 5 % of the run.
+
+    The step loop's bar text ends with the time left, extrapolated from the progress fraction
+    ``f`` and the stepping time ``w`` so far: ``w (1 - f) / f``.  That is an estimate, not a
+    bound, and is shown as ``ETA ~ N s``; the fraction of a line is read back from it as
+    ``e / (e + ETA + 0.5 s)`` with ``e`` the time since the first bar of this process (the
+    ETA is rounded to the second: the fraction told is never ahead of the run)."""
 
     def __init__(self, path: Path | None, quiet: bool):
         self.quiet = quiet
@@ -34,6 +48,8 @@ class RunLog:
         self.tty = sys.stderr.isatty() and not quiet
         self._bar = False
         self._pending: list[str] = []  # lines logged before the run folder exists
+        self._bar_start: float | None = None
+        self._next_line = PROGRESS_EVERY
 
     def attach(self, path: Path) -> None:
         """Start writing to ``path``, with the lines logged so far."""
@@ -58,9 +74,25 @@ class RunLog:
             self._pending.append(text)
 
     def bar(self, text: str) -> None:
+        now = time.monotonic()
+        if self._bar_start is None:
+            self._bar_start = now
+        match = _ETA.search(text)
+        eta = _number(match.group(1)) if match else math.nan
+        if match:
+            shown = f"ETA ~ {eta:.0f} s" if math.isfinite(eta) else "ETA ~ ? s"
+            text = text[:match.start()] + shown + text[match.end():]
         if self.tty:
             print("\r" + text[:110].ljust(110), end="", file=sys.stderr, flush=True)
             self._bar = True
+            return
+        elapsed = now - self._bar_start
+        if not (math.isfinite(eta) and elapsed + eta > 0):
+            return
+        frac = elapsed / (elapsed + eta + 0.5)  # the ETA is told to the second: never more
+        if frac >= self._next_line:
+            self._next_line = (math.floor(frac / PROGRESS_EVERY) + 1) * PROGRESS_EVERY
+            self(f"progress ~{frac:.0%}: {' '.join(text.split())}")
 
     def clear_bar(self) -> None:
         if self._bar:
@@ -71,6 +103,13 @@ class RunLog:
         self.clear_bar()
         if self.file:
             self.file.close()
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
 
 
 class Signals:

@@ -390,3 +390,34 @@ def test_a_run_that_cannot_fit_is_refused_before_the_build(command, tmp_path, mo
                  "more than the 1024 MiB available on this machine"):
         assert frag in r.output, (frag, r.output)
     assert listing(tmp_path) == before
+
+
+# --------------------------------------------------------------------------------------------
+# 8. batch logs: without a tty, a progress line every ~5 %, and an ETA that claims no bound
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_progress_lines_without_a_tty(quiet, tmp_path, monkeypatch, capsys):
+    from sdec_cli import runlog
+
+    clock = [100.0]
+    monkeypatch.setattr(runlog.time, "monotonic", lambda: clock[0])
+    log = runlog.RunLog(tmp_path / "run.log", quiet)
+    assert not log.tty  # pytest captures stderr
+    told = []
+    for k in range(1, 1001):  # a 100 s run, the step loop's bar every 0.1 s
+        clock[0] += 0.1
+        f, wall = k / 1000, k * 0.1
+        eta = wall / f * (1 - f)
+        log.bar(f"step {10 * k}  strain -1e-03  ETA <= {eta:.0f} s")
+        text = (tmp_path / "run.log").read_text()
+        if text.count("\n") > len(told):
+            told.append(f)
+    log.close()
+    lines = (tmp_path / "run.log").read_text().splitlines()
+    assert 15 <= len(lines) <= 21, lines
+    assert all(line.startswith("progress ~") and "ETA ~ " in line and "<=" not in line
+               for line in lines), lines
+    shown = [float(re.search(r"~(\d+)%", line).group(1)) / 100 for line in lines]
+    assert all(s <= f + 0.01 for s, f in zip(shown, told))  # never ahead of the run
+    err = capsys.readouterr().err
+    assert (err == "") == quiet and (quiet or err.count("progress ~") == len(lines))
