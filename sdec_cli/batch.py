@@ -319,6 +319,8 @@ def dask_client(scheduler: str | None, workers: int):
     from distributed import Client, LocalCluster
     from distributed.comm.addressing import parse_address, parse_host_port
 
+    from sdec_cli.scheduler import probe_scheduler
+
     if scheduler is None:
         try:
             with warnings.catch_warnings():  # its HTTP server moves off a busy port 8787
@@ -340,9 +342,10 @@ def dask_client(scheduler: str | None, workers: int):
         raise UsageError(f"--scheduler {scheduler}: not an address like "
                          f"tcp://127.0.0.1:8786 ({exc})") from None
     limit = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
+    timeout = min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT)
+    probe_scheduler(scheduler, address, timeout)  # the whole exchange, bounded
     try:
-        client = Client(address, timeout=min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT),
-                        set_as_default=False)
+        client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                          f"({type(exc).__name__}: {exc})") from None

@@ -13,6 +13,7 @@ import os
 
 from sdec_cli.calibrate.samples import call
 from sdec_cli.errors import SdecError, UsageError
+from sdec_cli.scheduler import probe_scheduler
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 
@@ -124,6 +125,7 @@ def make_executor(workers: int | None, scheduler: str | None, samples: int, log)
         # dask's connect timeout (distributed.comm.timeouts.connect), at most CONNECT_TIMEOUT
         timeout = min(CONNECT_TIMEOUT, parse_timedelta(
             dask.config.get("distributed.comm.timeouts.connect", CONNECT_TIMEOUT), "s"))
+        probe_scheduler(scheduler, scheduler_addr, timeout)  # the whole exchange, bounded
         try:
             client = Client(scheduler_addr, set_as_default=False, timeout=timeout)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:

@@ -421,3 +421,82 @@ def test_progress_lines_without_a_tty(quiet, tmp_path, monkeypatch, capsys):
     assert all(s <= f + 0.01 for s, f in zip(shown, told))  # never ahead of the run
     err = capsys.readouterr().err
     assert (err == "") == quiet and (quiet or err.count("progress ~") == len(lines))
+
+
+# --------------------------------------------------------------------------------------------
+# 9. --scheduler: the timeout bounds the whole connection, whatever answers at the address
+
+@pytest.fixture
+def fake_server(request):
+    """A TCP server on 127.0.0.1 that accepts and answers with garbage, an HTTP reply or
+    nothing; closed after the test (its threads are daemons, bounded by a 30 s deadline)."""
+    import socket
+    import threading
+    import time
+
+    mode = request.param
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+    srv.settimeout(0.2)
+    stop = threading.Event()
+
+    def talk(conn):
+        with conn:
+            try:
+                conn.settimeout(1.0)
+                if mode == "http":
+                    try:
+                        conn.recv(4096)
+                    except OSError:
+                        pass
+                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nok")
+                elif mode == "garbage":
+                    conn.sendall(b"\xff\xfe\x00\x01" * 64 + b"not dask\n")
+                stop.wait(30)
+            except OSError:
+                pass
+
+    def serve():
+        deadline = time.monotonic() + 30
+        while not stop.is_set() and time.monotonic() < deadline:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                continue
+            threading.Thread(target=talk, args=(conn,), daemon=True).start()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    yield mode, f"127.0.0.1:{srv.getsockname()[1]}"
+    stop.set()
+    thread.join(5)
+    srv.close()
+
+
+@pytest.mark.parametrize("command", ["calibrate", "batch"])
+@pytest.mark.parametrize("fake_server", ["garbage", "http", "silent"], indirect=True)
+def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path, monkeypatch):
+    import time
+
+    pytest.importorskip("distributed")
+    from sdec_cli import batch
+    from sdec_cli.calibrate import executors
+
+    mode, address = fake_server
+    limit = 10.0
+    if mode == "silent":  # says nothing: only the timeout ends it (shortened for the test)
+        monkeypatch.setattr(executors, "CONNECT_TIMEOUT", 2.0)
+        monkeypatch.setattr(batch, "CONNECT_TIMEOUT", 2.0)
+        limit = 6.0
+    before = listing(tmp_path)
+    t0 = time.monotonic()
+    what = ["--samples", "2"] if command == "calibrate" else ["--grid", "run.seed=1,2"]
+    r = sdec([command, TINY] + what + ["--scheduler", address, "-o", tmp_path / "out"])
+    elapsed = time.monotonic() - t0
+    assert r.exit_code == 2, r.output
+    assert f"--scheduler {address}" in r.output, r.output
+    assert elapsed < limit, (elapsed, r.output)
+    if mode == "silent":
+        assert "no Dask scheduler answers there within 2 s" in r.output, r.output
+    assert listing(tmp_path) == before
