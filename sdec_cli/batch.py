@@ -150,6 +150,7 @@ def folder_names(jobs: list[list[tuple[str, str]]]) -> list[str]:
 
 def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str]) -> list[Job]:
     """Validate every job's deck (all problems at once, DeckError) and name its folder."""
+    from sdec_cli.estimate import check_fits
     from sdec_cli.programmes import check_available, validate_inputs
 
     if not specs:
@@ -170,8 +171,9 @@ def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str
             deck = load_deck(deck_path, base + job.set_items() + job.extra)
             check_available(deck.loading.programme)
             validate_inputs(deck)
+            check_fits(deck)  # one job at a time: what cannot fit is refused before any runs
         except DeckError as exc:
-            problems += [Problem(p.key, p.message, where if p.file == "--set" else p.file)
+            problems += [Problem(p.key, p.message, where if p.file in ("--set", "") else p.file)
                          for p in exc.problems]
             continue
         job.resolved = resolved_dict(deck)

@@ -500,3 +500,15 @@ def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path
     if mode == "silent":
         assert "no Dask scheduler answers there within 2 s" in r.output, r.output
     assert listing(tmp_path) == before
+
+
+def test_a_batch_job_that_cannot_fit_is_refused_before_any_runs(tmp_path, monkeypatch):
+    from sdec_cli import estimate
+
+    monkeypatch.setattr(estimate, "available_memory", lambda: 1024.0 * 2**20)
+    r = sdec(["batch", TINY, "--grid", "specimen.elements=300,2000000", "--set",
+              "specimen.diameter=0.2", "--set", "specimen.height=0.2", "--workers", "0",
+              "-o", tmp_path / "b", "--quiet"])
+    assert r.exit_code == 2, r.output
+    assert "job 2" in r.output and "more than the 1024 MiB available" in r.output, r.output
+    assert not (tmp_path / "b").exists()
