@@ -40,7 +40,8 @@ class RunLog:
     ``f`` and the stepping time ``w`` so far: ``w (1 - f) / f``.  That is an estimate, not a
     bound, and is shown as ``ETA ~ N s``; the fraction of a line is read back from it as
     ``e / (e + ETA + 0.5 s)`` with ``e`` the time since the first bar of this process (the
-    ETA is rounded to the second: the fraction told is never ahead of the run)."""
+    ETA comes rounded to the second; ``e`` also counts the writing, so the fraction is an
+    estimate too, told as ``~N%``)."""
 
     def __init__(self, path: Path | None, quiet: bool):
         self.quiet = quiet
@@ -89,7 +90,7 @@ class RunLog:
         elapsed = now - self._bar_start
         if not (math.isfinite(eta) and elapsed + eta > 0):
             return
-        frac = elapsed / (elapsed + eta + 0.5)  # the ETA is told to the second: never more
+        frac = elapsed / (elapsed + eta + 0.5)  # the ETA comes rounded to the second
         if frac >= self._next_line:
             self._next_line = (math.floor(frac / PROGRESS_EVERY) + 1) * PROGRESS_EVERY
             self(f"progress ~{frac:.0%}: {' '.join(text.split())}")

@@ -418,7 +418,7 @@ def test_progress_lines_without_a_tty(quiet, tmp_path, monkeypatch, capsys):
     assert all(line.startswith("progress ~") and "ETA ~ " in line and "<=" not in line
                for line in lines), lines
     shown = [float(re.search(r"~(\d+)%", line).group(1)) / 100 for line in lines]
-    assert all(s <= f + 0.01 for s, f in zip(shown, told))  # never ahead of the run
+    assert all(s <= f + 0.01 for s, f in zip(shown, told))  # not ahead when the clock only steps
     err = capsys.readouterr().err
     assert (err == "") == quiet and (quiet or err.count("progress ~") == len(lines))
 
