@@ -150,6 +150,7 @@ def folder_names(jobs: list[list[tuple[str, str]]]) -> list[str]:
 
 def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str]) -> list[Job]:
     """Validate every job's deck (all problems at once, DeckError) and name its folder."""
+    from sdec_cli.estimate import check_fits
     from sdec_cli.programmes import check_available, validate_inputs
 
     if not specs:
@@ -170,8 +171,9 @@ def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str
             deck = load_deck(deck_path, base + job.set_items() + job.extra)
             check_available(deck.loading.programme)
             validate_inputs(deck)
+            check_fits(deck)  # one job at a time: what cannot fit is refused before any runs
         except DeckError as exc:
-            problems += [Problem(p.key, p.message, where if p.file == "--set" else p.file)
+            problems += [Problem(p.key, p.message, where if p.file in ("--set", "") else p.file)
                          for p in exc.problems]
             continue
         job.resolved = resolved_dict(deck)
@@ -319,6 +321,8 @@ def dask_client(scheduler: str | None, workers: int):
     from distributed import Client, LocalCluster
     from distributed.comm.addressing import parse_address, parse_host_port
 
+    from sdec_cli.scheduler import probe_scheduler
+
     if scheduler is None:
         try:
             with warnings.catch_warnings():  # its HTTP server moves off a busy port 8787
@@ -340,9 +344,10 @@ def dask_client(scheduler: str | None, workers: int):
         raise UsageError(f"--scheduler {scheduler}: not an address like "
                          f"tcp://127.0.0.1:8786 ({exc})") from None
     limit = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
+    timeout = min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT)
+    probe_scheduler(scheduler, address, timeout)  # the whole exchange, bounded
     try:
-        client = Client(address, timeout=min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT),
-                        set_as_default=False)
+        client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                          f"({type(exc).__name__}: {exc})") from None

@@ -5,6 +5,7 @@ file or key, the value and what is expected, nothing written, no traceback.  (Ho
 packing files live in tests/bad_inputs/ and run through test_bad_inputs.py.)"""
 
 import errno
+import re
 import os
 import shutil
 from pathlib import Path
@@ -303,3 +304,211 @@ def test_unwritable_output_is_told_before_the_build(command, tmp_path, monkeypat
     (tmp_path / "file").write_text("x")
     r = sdec([command, TINY, "-o", tmp_path / "file" / "out"])
     assert r.exit_code == 2 and "cannot write the output folder" in r.output, r.output
+
+
+# --------------------------------------------------------------------------------------------
+# 6. honest Hopkinson output: no wave speed from rows too far apart to time the transit
+
+def _front_rows(interval, height=0.036, c=3464.1, rise=20e-6, duration=100e-6):
+    t = np.arange(0.0, duration, interval)
+    f_in = 1e5 * np.clip(t / rise, 0, 1)
+    f_out = 2e5 * np.clip((t - height / c) / rise, 0, 1)
+    return t, f_in, f_out
+
+
+@pytest.mark.parametrize("every", [5, 100])
+def test_hopkinson_wave_speed_is_told_only_when_resolved(every):
+    from sdec_cli.programmes.hopkinson import wave_measure
+
+    deck = load_deck(ROOT / "decks" / "hopkinson.toml")
+    dt = 9.9e-8
+    t, f_in, f_out = _front_rows(every * dt)
+    w = wave_measure(t, f_in, f_out, deck.specimen.height, deck)
+    if every == 5:  # 0.5 us rows against a 10.4 us transit
+        assert w["wave_speed_m_per_s"] == pytest.approx(3464.1, rel=0.05)
+        assert "wave_speed_note" not in w
+    else:  # 9.9 us rows: one row per transit
+        assert np.isnan(w["wave_speed_m_per_s"]) and np.isnan(w["wave_transit_time_s"])
+        assert "history interval 9.9e-06 s" in w["wave_speed_note"]
+        assert "output.history_every" in w["wave_speed_note"]
+
+
+def test_hopkinson_template_resolves_the_transit_and_packs_densely(tmp_path):
+    r = sdec(["new", "hopkinson"])
+    assert r.exit_code == 0
+    lines = r.output.splitlines()
+    assert any(line.startswith("history_every = 5 ") for line in lines)
+    assert any(line.startswith("compacity = 0.64 ") for line in lines)
+    deck = tmp_path / "h.toml"
+    deck.write_text(r.output)
+    assert sdec(["check", "--no-build", deck]).exit_code == 0
+
+
+# --------------------------------------------------------------------------------------------
+# 7. the size of a run, estimated before anything is built; what cannot fit is refused
+
+def test_check_ends_with_a_one_line_verdict():
+    r = sdec(["check", "--no-build", TINY])
+    assert r.exit_code == 0, r.output
+    last = r.output.strip().splitlines()[-1]
+    assert re.fullmatch(r"deck OK: \d+ elements, ~\d+ links, ~\d+ steps, ~[\d.]+ MiB, ~\d+ s "
+                        r"\(at an assumed 30 M link-updates/s on one thread\)", last), last
+
+
+def test_the_estimate_is_near_the_built_specimen():
+    from sdec_cli.estimate import estimate
+
+    deck = load_deck(TINY)
+    est = estimate(deck)
+    packing, _, sim = assembly.build_simulation(deck)
+    assert 0.7 < est.elements / len(packing.radius) < 1.4
+    assert 0.5 < est.links / sim.report.links < 2.0
+    assert 0.5 < est.timestep_s / sim.dt < 1.5  # from the smallest element
+    steps = (deck.loading.stop_strain / deck.loading.strain_rate + deck.loading.ramp_time) / sim.dt
+    assert 0.5 < est.steps / steps < 2.0
+    wide = estimate(load_deck(TINY, ["material.interaction_range=2.8"]))
+    assert wide.links == pytest.approx(8 * est.links, rel=0.01)  # like gamma^3
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_a_run_that_cannot_fit_is_refused_before_the_build(command, tmp_path, monkeypatch):
+    from sdec_cli import estimate, packing
+
+    def no_build(*a, **k):
+        raise AssertionError("the packing was built before its size was estimated")
+
+    monkeypatch.setattr(packing, "build_packing", no_build)
+    monkeypatch.setattr(estimate, "available_memory", lambda: 1024.0 * 2**20)  # 1 GiB free
+    big = ["--set", "specimen.elements=2000000", "--set", "specimen.diameter=0.2",
+           "--set", "specimen.height=0.2"]
+    before = listing(tmp_path)
+    args = [command, TINY] + big + (["-o", tmp_path / "out", "--quiet"] if command == "run"
+                                    else [])
+    r = sdec(args)
+    assert r.exit_code == 2, r.output
+    for frag in ("specimen.elements = 2000000", "material.interaction_range = 1.4",
+                 "more than the 1024 MiB available on this machine"):
+        assert frag in r.output, (frag, r.output)
+    assert listing(tmp_path) == before
+
+
+# --------------------------------------------------------------------------------------------
+# 8. batch logs: without a tty, a progress line every ~5 %, and an ETA that claims no bound
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_progress_lines_without_a_tty(quiet, tmp_path, monkeypatch, capsys):
+    from sdec_cli import runlog
+
+    clock = [100.0]
+    monkeypatch.setattr(runlog.time, "monotonic", lambda: clock[0])
+    log = runlog.RunLog(tmp_path / "run.log", quiet)
+    assert not log.tty  # pytest captures stderr
+    told = []
+    for k in range(1, 1001):  # a 100 s run, the step loop's bar every 0.1 s
+        clock[0] += 0.1
+        f, wall = k / 1000, k * 0.1
+        eta = wall / f * (1 - f)
+        log.bar(f"step {10 * k}  strain -1e-03  ETA <= {eta:.0f} s")
+        text = (tmp_path / "run.log").read_text()
+        if text.count("\n") > len(told):
+            told.append(f)
+    log.close()
+    lines = (tmp_path / "run.log").read_text().splitlines()
+    assert 15 <= len(lines) <= 21, lines
+    assert all(line.startswith("progress ~") and "ETA ~ " in line and "<=" not in line
+               for line in lines), lines
+    shown = [float(re.search(r"~(\d+)%", line).group(1)) / 100 for line in lines]
+    assert all(s <= f + 0.01 for s, f in zip(shown, told))  # not ahead when the clock only steps
+    err = capsys.readouterr().err
+    assert (err == "") == quiet and (quiet or err.count("progress ~") == len(lines))
+
+
+# --------------------------------------------------------------------------------------------
+# 9. --scheduler: the timeout bounds the whole connection, whatever answers at the address
+
+@pytest.fixture
+def fake_server(request):
+    """A TCP server on 127.0.0.1 that accepts and answers with garbage, an HTTP reply or
+    nothing; closed after the test (its threads are daemons, bounded by a 30 s deadline)."""
+    import socket
+    import threading
+    import time
+
+    mode = request.param
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+    srv.settimeout(0.2)
+    stop = threading.Event()
+
+    def talk(conn):
+        with conn:
+            try:
+                conn.settimeout(1.0)
+                if mode == "http":
+                    try:
+                        conn.recv(4096)
+                    except OSError:
+                        pass
+                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nok")
+                elif mode == "garbage":
+                    conn.sendall(b"\xff\xfe\x00\x01" * 64 + b"not dask\n")
+                stop.wait(30)
+            except OSError:
+                pass
+
+    def serve():
+        deadline = time.monotonic() + 30
+        while not stop.is_set() and time.monotonic() < deadline:
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                continue
+            threading.Thread(target=talk, args=(conn,), daemon=True).start()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    yield mode, f"127.0.0.1:{srv.getsockname()[1]}"
+    stop.set()
+    thread.join(5)
+    srv.close()
+
+
+@pytest.mark.parametrize("command", ["calibrate", "batch"])
+@pytest.mark.parametrize("fake_server", ["garbage", "http", "silent"], indirect=True)
+def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path, monkeypatch):
+    import time
+
+    pytest.importorskip("distributed")
+    from sdec_cli import batch
+    from sdec_cli.calibrate import executors
+
+    mode, address = fake_server
+    limit = 10.0
+    if mode == "silent":  # says nothing: only the timeout ends it (shortened for the test)
+        monkeypatch.setattr(executors, "CONNECT_TIMEOUT", 2.0)
+        monkeypatch.setattr(batch, "CONNECT_TIMEOUT", 2.0)
+        limit = 6.0
+    before = listing(tmp_path)
+    t0 = time.monotonic()
+    what = ["--samples", "2"] if command == "calibrate" else ["--grid", "run.seed=1,2"]
+    r = sdec([command, TINY] + what + ["--scheduler", address, "-o", tmp_path / "out"])
+    elapsed = time.monotonic() - t0
+    assert r.exit_code == 2, r.output
+    assert f"--scheduler {address}" in r.output, r.output
+    assert elapsed < limit, (elapsed, r.output)
+    if mode == "silent":
+        assert "no Dask scheduler answers there within 2 s" in r.output, r.output
+    assert listing(tmp_path) == before
+
+
+def test_a_batch_job_that_cannot_fit_is_refused_before_any_runs(tmp_path, monkeypatch):
+    from sdec_cli import estimate
+
+    monkeypatch.setattr(estimate, "available_memory", lambda: 1024.0 * 2**20)
+    r = sdec(["batch", TINY, "--grid", "specimen.elements=300,2000000", "--set",
+              "specimen.diameter=0.2", "--set", "specimen.height=0.2", "--workers", "0",
+              "-o", tmp_path / "b", "--quiet"])
+    assert r.exit_code == 2, r.output
+    assert "job 2" in r.output and "more than the 1024 MiB available" in r.output, r.output
+    assert not (tmp_path / "b").exists()
