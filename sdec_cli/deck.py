@@ -139,7 +139,8 @@ class Loading:
                               "axis; 0 is a quarter of the height", "m", ge=0)
     control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
                               "(gauge opening / gauge_length, or radial strain); 0 derives it: "
-                              "strain_rate (gauge), 0.2 strain_rate (lateral)", "1/s", ge=0)
+                              "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",
+                              ge=0)
     control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
                              "platen velocity by the servo", ge=1)
     control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "

@@ -79,8 +79,9 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     if slip != 0.0:
         slip_work[l] += slip
         if law.g_shear > 0.0 and st != BROKEN and slip_work[l] >= law.g_shear * ar:
-            shear_rupture(l, pos, li, lj, d_eq, kn, xi, t_l * ar, b_l, law.alpha, state, fs, fn,
-                          fvec, d_min, soft, rupture_work, broken_step, rupture_mode, step)
+            shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, t_l * ar, b_l, law.alpha, state,
+                          fs, fn, fvec, d_min, soft, rupture_work, broken_step, rupture_mode,
+                          step)
             return 1
     if st != was:
         state[l] = st
@@ -92,21 +93,33 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
 
 
 @njit_inline
-def shear_rupture(l, pos, li, lj, d_eq, kn, xi, fmax, beta, alpha, state, fs, fn, fvec, d_min,
-                  soft, rupture_work, broken_step, rupture_mode, step):
-    """Break a cohesive link that slid its shear fracture energy: what it holds now (elastic
-    normal and shear energy, plus what its softening and compaction dissipated, as at a
-    normal rupture) leaves the books as rupture energy; no force from this step on."""
+def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state, fs, fn, fvec,
+                  d_min, soft, rupture_work, broken_step, rupture_mode, step):
+    """Break a cohesive link that slid its shear fracture energy, at the current positions.
+
+    It becomes the contact of a broken link at once: a compressed pair keeps pushing with the
+    contact force ``K_n (D_0 - D)``, ``D_0 = min(D_eq, R_a + R_b)`` (no force jump), and loses
+    its shear force.  What the link held beyond that contact's elastic energy (its elastic
+    normal and shear energy, plus what its softening and compaction dissipated) leaves the
+    books as rupture energy."""
     a = li[l]
     b = lj[l]
-    d, _, _, _ = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2])
+    d, nx, ny, nz = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1],
+                                  pos[b, 2])
     stored, diss = cohesive_energy(d, d_eq[l], kn, fmax, beta, alpha, d_min[l], soft[l])
     shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / (xi * kn)
-    rupture_work[l] += stored + diss + shear
+    d0 = d_eq[l]
+    rsum = radius[a] + radius[b]
+    if rsum < d0:
+        d0 = rsum
+    fc = kn * (d0 - d) if d < d0 else 0.0
+    rupture_work[l] += stored + diss + shear - 0.5 * fc * fc / kn
     for k in range(3):
         fs[l, k] = 0.0
-        fvec[l, k] = 0.0
-    fn[l] = 0.0
+    fvec[l, 0] = fc * nx
+    fvec[l, 1] = fc * ny
+    fvec[l, 2] = fc * nz
+    fn[l] = fc
     state[l] = BROKEN
     broken_step[l] = step
     rupture_mode[l] = 2

@@ -39,6 +39,7 @@ from sdec_cli.runlog import RunLog, Signals, prov_text
 # longest stretch of stepping between two returns to Python, in wall seconds: SIGINT/SIGTERM
 # are honoured between kernel calls
 MAX_CALL_SECONDS = 1.0
+FIRST_CALL_STEPS = 100  # before the speed is known
 
 
 @dataclass(frozen=True)
@@ -191,8 +192,9 @@ class Run:
         nxt = min(self.history.steps_to_next(step), self.snapshots.steps_to_next(step),
                   self.checkpoints.steps_to_next(step), self.servo.steps_to_next(step),
                   self.max_steps - step)
-        if per_step > 0:
-            nxt = min(nxt, max(1, int(MAX_CALL_SECONDS / per_step)))
+        # the first call probes the speed; later ones last about MAX_CALL_SECONDS
+        nxt = min(nxt, max(1, int(MAX_CALL_SECONDS / per_step)) if per_step > 0
+                  else FIRST_CALL_STEPS)
         return max(1, int(nxt))
 
     def run(self) -> tuple[list[dict], float, str]:

@@ -15,7 +15,7 @@ import numpy as np
 from sdec_cli._jit import njit
 from sdec_cli.forces import contact_stiffness
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
-from sdec_cli.state import SPECIMEN, State
+from sdec_cli.state import State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 
@@ -93,17 +93,19 @@ def kinetic_energy(state: State, dt: float) -> float:
     energy at x_n) for a linear system, so the energy balance shows no spurious oscillation.
     """
     e = state.elements
-    return _kinetic(e.vel, e.force, e.mass, e.group, dt)
+    return _kinetic(e.vel, e.force, e.ext_force, e.mass, e.bc_id, dt)
 
 
 @njit
-def _kinetic(vel, force, mass, group, dt):
+def _kinetic(vel, force, ext_force, mass, bc_id, dt):
+    """Over the free elements (prescribed ones are the platens' business: their work is
+    counted as external work), with the applied forces."""
     total = 0.0
     for e in range(mass.shape[0]):
-        if group[e] == SPECIMEN:
+        if bc_id[e] == 0:
             w = 0.0
             for k in range(3):
-                w += vel[e, k] * (vel[e, k] + dt * force[e, k] / mass[e])
+                w += vel[e, k] * (vel[e, k] + dt * (force[e, k] + ext_force[e, k]) / mass[e])
             total += mass[e] * w
     return 0.5 * total
 

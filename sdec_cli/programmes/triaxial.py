@@ -9,7 +9,8 @@ over ``loading.hydrostatic_time`` and the top platen is force-controlled (a serv
 calls) to carry ``p S`` too; after a hold of half that time the top platen moves at
 ``strain_rate * H`` with the lateral pressure held.  Stresses are compression-positive in the
 summary: ``sigma_1`` (axial, platen force over the nominal section), the deviator
-``sigma_1 - sigma_3``; strains are counted from the start of the axial phase.
+``sigma_1 - sigma_3``; ``axial_strain_at_peak_from_hydrostatic`` counts from the start of the
+axial phase, the uniaxial measures (``strain_at_peak``...) from t = 0.
 """
 
 from __future__ import annotations

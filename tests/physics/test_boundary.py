@@ -143,3 +143,39 @@ def test_shear_rupture_after_the_shear_fracture_energy():
     assert moved == pytest.approx(expect, rel=0.01)
     assert 0 <= lk.slip_work[0] - g2 * lk.area[0] <= fs_max * du + ks * du * du
     assert lk.rupture_work[0] == pytest.approx(0.5 * fs_max ** 2 / ks, rel=0.05)
+
+
+def test_shear_rupture_of_a_compressed_link_keeps_its_contact_force_and_the_books():
+    """A link compressed, then sheared until it breaks in shear: the pair keeps pushing as a
+    contact (no force jump at the rupture) and the energy balance stays closed."""
+    from sdec_cli.observables import balance_row
+
+    r = 1e-3
+    sim = make_sim([[0, 0, 2 * r], [0, 0, 0]], [r, r], [0, 1],
+                   material={"shear_fracture_energy": 5.0, "cohesion": 5e6,
+                             "tensile_strength": 5e6, "internal_friction": 0.0,
+                             "contact_friction": 0.0, "platen_links": "breakable"})
+    lk = sim.state.links
+    sim.set_groups([2, 1])
+    n_comp = 200
+    sim.prescribe(2, integrate.RAMP, [-0.2e-6 / (n_comp * sim.dt), 0.0, n_comp * sim.dt])
+    sim.advance(n_comp + 2)
+    fn_before = float(lk.fn[0])
+    assert fn_before > 0  # compressed
+    # slowly: the step's work on the vanishing shear force is counted by the trapezoid rule, an
+    # O(du) term (F_s du / 2) at the rupture step
+    sim.prescribe(2, integrate.RAMP, [0.02, 0.0, math.inf], direction=(1.0, 0.0, 0.0))
+    sim.bc.params[2, 2] = math.inf
+    err_before = None
+    while lk.state[0] != 2 and sim.step < 400_000:
+        # (sliding itself books F du + K_s du^2 / 2 a step against F du of work: a drift of
+        # the balance proportional to the step, the same before and after the rupture)
+        err_before = balance_row(sim)["energy_error"]
+        sim.advance(1)
+    assert lk.rupture_mode[0] == 2
+    # the contact force right after the rupture: the same compression, no jump
+    assert float(lk.fn[0]) == pytest.approx(fn_before, rel=2e-2)
+    assert balance_row(sim)["energy_error"] == pytest.approx(err_before, abs=3e-3)
+    sim.advance(1)
+    assert float(lk.fn[0]) == pytest.approx(fn_before, rel=2e-2)
+    assert balance_row(sim)["energy_error"] == pytest.approx(err_before, abs=3e-3)

@@ -25,6 +25,7 @@ def fake_run(history=100, snapshots=0, checkpoints=0, servo=0, max_steps=10**9):
 def test_a_call_runs_to_the_next_trigger():
     r = fake_run(history=100, servo=7, max_steps=1000)
     assert r._chunk(0, 0.0) == 7
+    assert fake_run(history=10**6)._chunk(0, 0.0) == loop.FIRST_CALL_STEPS  # a speed probe
     assert r._chunk(95, 0.0) == 3  # the servo at 98 comes before the history row at 100
     assert fake_run(history=100, max_steps=1000)._chunk(990, 0.0) == 10
 
