@@ -65,9 +65,9 @@ def check_energy(row: dict, sim) -> None:
         worst = int(spec[np.argmax(np.einsum("ij,ij->i", e.vel[spec], e.vel[spec]))])
         raise UnstableError(
             f"energy blow-up at step {sim.step}, time {sim.time:.6g} s: kinetic + elastic "
-            f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}. "
-            f"Likely cause: the time step {sim.dt:.3g} s (critical {sim.dt_crit:.3g} s) or a "
-            "stiffness too high for it; the last good state.h5 is kept")
+            f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}; "
+            f"{sim.likely_cause() if hasattr(sim, 'likely_cause') else 'the time step'}; "
+            "the last good state.h5 is kept")
 
 
 class _NoHistory:

@@ -95,6 +95,10 @@ def plot_run(run_dir: Path) -> list[str]:
                 [sgn * s / 1e6 for s in h["axial_stress_Pa"]], label="axial")
         ax.plot([sgn * x * 1e3 for x in h["radial_strain"]],
                 [sgn * s / 1e6 for s in h["axial_stress_Pa"]], label="radial", ls="--")
+        load = [sgn * v / 1e6 for v in h["axial_stress_Pa"]]
+        ipk = max(range(len(load)), key=load.__getitem__)
+        ax.plot([sgn * h["axial_strain"][ipk] * 1e3], [load[ipk]], "k^",
+                label=f"peak {load[ipk]:.2f} MPa")
         ax.set_xlabel("strain (loading direction > 0) [1e-3]")
         ax.set_ylabel("axial stress (loading direction > 0) [MPa]")
         ax.set_title(f"{title}: stress-strain")

@@ -66,6 +66,14 @@ class RunLog:
             self.clear_bar()
             print(text, file=sys.stderr)
 
+    def result(self, text: str) -> None:
+        """A result line: to run.log, and to stdout (so that `sdec run ... > out.txt` keeps the
+        results while the progress stays on stderr) unless quiet."""
+        self.file_only(text)
+        if not self.quiet:
+            self.clear_bar()
+            print(text, file=sys.stdout, flush=True)
+
     def file_only(self, text: str) -> None:
         """A line for run.log only (the CLI shows errors itself)."""
         if self.file:

@@ -235,7 +235,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
     run = summary["run"]
-    log(f"done: {reason}; {sim.step} steps in {wall:.1f} s")
+    log.result(f"{out}: done: {reason}; {sim.step} steps in {wall:.1f} s")
     log(f"performance: {run['steps_per_s']:.0f} steps/s, "
         f"{run['element_steps_per_s'] / 1e6:.2f} M element-steps/s, "
         f"{run['link_updates_per_s'] / 1e6:.1f} M link-updates/s on {sim.threads} thread(s); "
@@ -249,16 +249,16 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                      f"{res.get('poisson_ratio', float('nan')):.3f}")
         if "post_peak" in res:
             line += f"; post-peak: {res['post_peak']}"
-        log(line)
+        log.result(line)
     if "peak_deviator_Pa" in res:
-        log(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, sigma_1 "
-            f"{res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
-            f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
+        log.result(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, "
+                   f"sigma_1 {res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
+                   f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
     if "crack_fracture_energy_J_per_m2" in res and res.get("programme") == "tension":
-        log(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 dissipated before "
-            f"the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after it (crack)"
-            + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
-               if "peak_strain_over_elastic" in res else ""))
+        log.result(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 dissipated "
+                   f"before the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after "
+                   "it (crack)" + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
+                                   if "peak_strain_over_elastic" in res else ""))
     return summary
 
 

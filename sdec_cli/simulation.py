@@ -178,11 +178,30 @@ class Simulation:
                 el = int(info)
                 raise UnstableError(
                     f"non-finite velocity at step {st.clock.step}, time {st.clock.time:.6g} s, "
-                    f"element {el} (radius {e.radius[el]:.3g} m): the time step "
-                    f"{self.dt:.3g} s is probably too large for the stiffness "
-                    f"(critical step {self.dt_crit:.3g} s)")
+                    f"element {el} (radius {e.radius[el]:.3g} m); {self.likely_cause()}")
             if status == integrate.REBUILD:
                 self.rebuild_contacts()
+
+    def likely_cause(self) -> str:
+        """What most probably made a run blow up: the time step, or the load."""
+        if self.dt > self.dt_crit:
+            return (f"likely cause: the time step {self.dt:.3g} s is above the critical step "
+                    f"{self.dt_crit:.3g} s")
+        e = self.state.elements
+        spec = e.group == SPECIMEN
+        volume = float(np.sum(4.0 / 3.0 * np.pi * e.radius[spec] ** 3)) / self.phi_g
+        rho = float(e.mass[spec].sum()) / volume if volume > 0 else math.nan
+        wave = math.sqrt(self.report.voigt_young_modulus / rho) if rho > 0 else math.nan
+        speed = float(np.max(np.abs(self.bc.speed))) if len(self.bc.speed) else 0.0
+        if math.isfinite(wave) and speed > 0.01 * wave:
+            return (f"likely cause: the load: a platen moves at {speed:.3g} m/s, "
+                    f"{speed / wave:.1%} of the wave speed {wave:.4g} m/s (quasistatic loading "
+                    "needs well under 1 %)")
+        if self.law.has_ext:
+            return ("likely cause: the applied forces (a pressure too large for the specimen, "
+                    f"or the time step {self.dt:.3g} s, critical {self.dt_crit:.3g} s)")
+        return (f"likely cause: the time step {self.dt:.3g} s (critical {self.dt_crit:.3g} s) "
+                "or a stiffness too high for it")
 
     def rebuild_contacts(self) -> None:
         """New Verlet list of never-linked pairs within R_a + R_b + skin; shear history kept."""

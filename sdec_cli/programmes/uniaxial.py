@@ -426,7 +426,8 @@ class Uniaxial:
             out["post_peak"] = "snap-back (sudden drop)" if ratio < 0.25 else "softening"
         elif len(after) > 1 and load[after].min() < 0.95 * peak:
             out["post_peak"] = (f"followed down to {load[after].min() / peak:.2f} of the peak "
-                                "(not classified: that needs a drop to half the peak)")
+                                "when the run stopped (softening or snap-back is told below "
+                                "half the peak: lower loading.stop_post_peak to see it)")
         else:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])

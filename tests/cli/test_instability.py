@@ -88,3 +88,30 @@ def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):
     assert r.exit_code == 1, r.output
     assert "No space left on device" in r.output and "history.csv" in r.output
     assert "Traceback" not in r.output
+
+
+def test_the_likely_cause_of_a_blow_up_is_named():
+    """The time step when it is above the critical one; the load when a platen moves at more
+    than 1 % of the wave speed; the time step or the stiffness otherwise."""
+    from sdec_cli.assembly import build_simulation
+    from sdec_cli.deck import load_deck
+
+    _, _, sim = build_simulation(load_deck(TINY))
+    assert "the time step" in sim.likely_cause()
+    sim.bc.speed[2] = 500.0  # m/s: far above 1 % of the wave speed (about 3500 m/s)
+    assert "the load" in sim.likely_cause() and "500 m/s" in sim.likely_cause()
+    sim.dt = 2.0 * sim.dt_crit
+    assert "above the critical step" in sim.likely_cause()
+
+
+def test_results_go_to_stdout_and_progress_to_stderr(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "sdec_cli", "run", TINY, "-o", str(out), "--set",
+                        "loading.stop_strain=0.0015"], capture_output=True, text=True,
+                       cwd=str(ROOT))
+    assert p.returncode == 0, p.stderr
+    assert "peak stress" in p.stdout and "done:" in p.stdout
+    assert "specimen:" in p.stderr and "specimen:" not in p.stdout
