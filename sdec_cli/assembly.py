@@ -58,6 +58,9 @@ def get_packing(deck: Deck, log=None):
         except SdecError:
             pass  # unreadable, corrupt or foreign cache entry: rebuild it
     t0 = time.perf_counter()
+    if log:
+        log(f"packing {deck.specimen.elements or 'the'} elements (seed {deck.run.seed}; "
+            "cached afterwards)...")
     packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=gamma)
     if log:
         log(f"packing built in {time.perf_counter() - t0:.2f} s")

@@ -27,7 +27,7 @@ from sdec_cli.assembly import build_simulation, describe_build
 from sdec_cli.cracks import crack_summary, write_crack_csv
 from sdec_cli.estimate import check_fits
 from sdec_cli.loop import Run
-from sdec_cli.runlog import RunLog, prov_text, provenance
+from sdec_cli.runlog import RunLog, StopWhileBuilding, prov_text, provenance
 from sdec_cli.programmes import check_available, make_programme, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
@@ -98,7 +98,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     log(f"estimate: {size.verdict().removeprefix('deck OK: ')}")
     # everything that can reject the input happens before anything is written
     try:
-        built = build(deck, log)
+        with StopWhileBuilding():
+            built = build(deck, log)
         if resume:
             restore(deck, out, built, log)
     except BaseException:

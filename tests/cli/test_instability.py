@@ -115,3 +115,40 @@ def test_results_go_to_stdout_and_progress_to_stderr(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "peak stress" in p.stdout and "done:" in p.stdout
     assert "specimen:" in p.stderr and "specimen:" not in p.stdout
+
+
+def test_sigterm_while_packing_stops_with_a_message_and_writes_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    env = dict(os.environ, SDEC_CACHE=str(tmp_path / "cache"))  # no cached packing
+    env.pop("NUMBA_CACHE_DIR", None)
+    p = subprocess.Popen([sys.executable, "-m", "sdec_cli", "run", TINY, "-o", str(out),
+                          "--set", "specimen.elements=40000", "--set", "specimen.diameter=0.05",
+                          "--set", "specimen.height=0.08"],
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                         cwd=str(ROOT), env=env)
+    try:
+        seen = ""
+        t0 = time.monotonic()
+        while "packing" not in seen and time.monotonic() - t0 < 120:
+            line = p.stderr.readline()
+            if not line:
+                break
+            seen += line
+        assert "packing" in seen, seen
+        time.sleep(1.0)
+        p.send_signal(signal.SIGTERM)
+        rest = p.stderr.read()
+        code = p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert code == 1, rest
+    assert "stopped by SIGTERM while building the specimen" in rest
+    assert "Traceback" not in rest
+    assert not out.exists()
