@@ -125,6 +125,8 @@ class CrackWriter:
                 step = int(Path(name).stem.split("_")[-1])
                 if step <= resume_step:
                     self.entries.append((float(ds.get("timestep")), name))
+                else:  # written after the checkpoint by the interrupted run
+                    (self.out / name).unlink(missing_ok=True)
 
     def write(self, sim, programme=None) -> None:
         from sdec_cli.writers import write_text_atomic

@@ -79,7 +79,7 @@ class Uniaxial:
         self.n_layers = int(self.layer.max()) + 1
         self.layer_count = np.bincount(self.layer, minlength=self.n_layers)
         want = self.deck.loading.gauge_length or 0.25 * spec.height
-        self.n_gauge = int(min(max(1, round(want / self.layer_h)), self.n_layers - 1))
+        self.n_gauge = int(max(1, min(round(want / self.layer_h), self.n_layers - 1)))
         self.gauge_length = self.n_gauge * self.layer_h
 
     def gauge_opening(self) -> float:
@@ -366,6 +366,9 @@ class Uniaxial:
         if self.control_mode == "gauge":
             return min(1.0, row["gauge_opening_m"] / self.gauge_length
                        / self.deck.loading.stop_strain)
+        if self.control_mode == "lateral":  # the stop's measure: radial strain / nu
+            nu = max(float(self.deck.material.poisson_ratio), 0.05)
+            return min(1.0, max(0.0, row["radial_strain"] / nu) / self.deck.loading.stop_strain)
         return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)
 
     def status(self, row: dict) -> str:
