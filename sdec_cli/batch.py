@@ -29,20 +29,18 @@ import re
 import sys
 import time
 import tomllib
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdec_cli.deck import load_deck, parse_override, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
+from sdec_cli.scheduler import dask_client
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 WORKERS_TIMEOUT = 60.0  # s, for a reached scheduler to show one worker
 MAX_NAME = 80  # characters of a job folder name before it is shortened with a hash
 RUN_COLUMNS = ("steps", "stepping_wall_time_s")  # of the summary's [run], in results.csv
 IGNORED_FOR_MATCH = {("sdec_version",), ("run", "threads")}  # do not change the results
-THREAD_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "OPENBLAS_NUM_THREADS": "1"}
 
 
 @dataclass
@@ -309,59 +307,6 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def dask_client(scheduler: str | None, workers: int):
-    """``(client, cluster, description)``: connected to ``scheduler`` (at most
-    CONNECT_TIMEOUT s; dask's own connect timeout if shorter) or on a new LocalCluster of
-    ``workers`` single-threaded processes (``cluster`` None for a scheduler).  An unreachable
-    or malformed address is a UsageError; Dask must be importable."""
-    import logging
-
-    import dask
-    from dask.utils import parse_timedelta
-    from distributed import Client, LocalCluster
-    from distributed.comm.addressing import parse_address, parse_host_port
-
-    from sdec_cli.scheduler import probe_scheduler
-
-    if scheduler is None:
-        try:
-            with warnings.catch_warnings():  # its HTTP server moves off a busy port 8787
-                warnings.filterwarnings("ignore", message="Port .* is already in use")
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None,
-                                       silence_logs=logging.CRITICAL, env=dict(THREAD_ENV))
-            return (Client(cluster, set_as_default=False), cluster,
-                    f"Dask LocalCluster ({workers} processes, 1 thread each)")
-        except Exception as exc:  # noqa: BLE001 - no ports, no processes...
-            raise SdecError(f"cannot start a Dask LocalCluster of {workers} workers "
-                            f"({type(exc).__name__}: {exc}); --workers 0 runs serially") from None
-    address = scheduler if "://" in scheduler else f"tcp://{scheduler}"
-    try:
-        scheme, where = parse_address(address)
-        if scheme == "tcp" and not all(parse_host_port(where)):
-            raise ValueError("no host or port")
-    except (ValueError, TypeError) as exc:
-        raise UsageError(f"--scheduler {scheduler}: not an address like "
-                         f"tcp://127.0.0.1:8786 ({exc})") from None
-    limit = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
-    timeout = min(CONNECT_TIMEOUT, limit or CONNECT_TIMEOUT)
-    probe_scheduler(scheduler, address, timeout)  # the whole exchange, bounded
-    try:
-        client = Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answers there "
-                         f"({type(exc).__name__}: {exc})") from None
-    try:
-        client.wait_for_workers(1, timeout=WORKERS_TIMEOUT)
-    except (OSError, TimeoutError):
-        client.close()
-        raise UsageError(f"--scheduler {scheduler}: no worker joined within "
-                         f"{WORKERS_TIMEOUT:.0f} s (start them with `dask worker {address} "
-                         "--nthreads 1`)") from None
-    n = len(client.scheduler_info().get("workers", {}))
-    return client, None, f"Dask scheduler {address} ({n} workers)"
-
-
 def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
     """Serial for ``--workers 0``, without Dask, or for a single job with no workers asked."""
     if pending == 0 or (scheduler is None and (workers == 0 or
@@ -375,7 +320,8 @@ def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
         say("Dask is not installed (pip install 'sdec[cluster]'): the jobs run serially")
         return Serial()
     n = max(1, min(workers or _cores(), pending))
-    return DaskPool(*dask_client(scheduler, n))
+    return DaskPool(*dask_client(scheduler, n, CONNECT_TIMEOUT, "--workers 0 runs serially",
+                                 WORKERS_TIMEOUT))
 
 
 # --------------------------------------------------------------------------------------------

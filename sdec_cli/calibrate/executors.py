@@ -12,8 +12,8 @@ from __future__ import annotations
 import os
 
 from sdec_cli.calibrate.samples import call
-from sdec_cli.errors import SdecError, UsageError
-from sdec_cli.scheduler import probe_scheduler
+from sdec_cli.errors import UsageError
+from sdec_cli.scheduler import dask_client
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 
@@ -95,65 +95,8 @@ def make_executor(workers: int | None, scheduler: str | None, samples: int, log)
         log("Dask is not installed (pip install 'sdec[cluster]'): running the samples "
             "serially in this process")
         return _Serial()
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "OPENBLAS_NUM_THREADS": "1"}
-    if os.environ.get("SDEC_CACHE"):
-        env["SDEC_CACHE"] = os.environ["SDEC_CACHE"]
-    if scheduler is not None:
-        if "://" not in scheduler:
-            scheduler_addr = f"tcp://{scheduler}"
-        else:
-            scheduler_addr = scheduler
-        import dask
-        from dask.utils import parse_timedelta
-        from distributed.comm.addressing import parse_address, parse_host_port
-
-        try:  # a malformed address fails here, before a Client exists
-            scheme, loc = parse_address(scheduler_addr)
-            if scheme in ("tcp", "tls", "ws", "wss", "ucx"):
-                host, port = parse_host_port(loc)
-                if not host or not port:
-                    raise ValueError("expected HOST:PORT")
-        except (ValueError, TypeError) as exc:
-            raise UsageError(f"--scheduler {scheduler}: not a scheduler address like "
-                             f"tcp://127.0.0.1:8786 ({exc})") from None
-
-        # dask's connect timeout (distributed.comm.timeouts.connect), at most CONNECT_TIMEOUT
-        timeout = min(CONNECT_TIMEOUT, parse_timedelta(
-            dask.config.get("distributed.comm.timeouts.connect", CONNECT_TIMEOUT), "s"))
-        probe_scheduler(scheduler, scheduler_addr, timeout)  # the whole exchange, bounded
-        try:
-            client = Client(scheduler_addr, set_as_default=False, timeout=timeout)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise UsageError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
-                             f"({type(exc).__name__}: {exc})") from None
-        try:
-            client.wait_for_workers(1, timeout=60)
-        except (TimeoutError, OSError) as exc:
-            client.close()
-            raise UsageError(f"--scheduler {scheduler}: the scheduler has no workers after "
-                             f"60 s ({exc}); start some with `dask worker {scheduler_addr} "
-                             "--nthreads 1`") from None
-        info = client.scheduler_info()
-        nw = len(info.get("workers", {}))
-        threads = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
-        return _Dask(client, None, f"Dask scheduler {scheduler_addr} ({nw} workers, "
-                     f"{threads} threads)")
-    n = max(1, min(workers or _cores(), samples))
-    try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL, env=env)
-        client = Client(cluster, set_as_default=False)
-    except Exception as exc:  # noqa: BLE001 - e.g. no ports, no processes
-        raise SdecError(f"cannot start a local Dask cluster of {n} workers: "
-                        f"{type(exc).__name__}: {exc} (from a Python script, call "
-                        "calibrate_job under `if __name__ == \"__main__\":`; or use "
-                        "--workers 1)") from None
-    return _Dask(client, cluster, f"Dask LocalCluster ({n} worker processes, 1 thread each)")
+    n = max(1, min(workers or _cores(), samples)) if scheduler is None else 0
+    return _Dask(*dask_client(scheduler, n, CONNECT_TIMEOUT, "--workers 1 runs serially"))
 
 
 def _cores() -> int:
