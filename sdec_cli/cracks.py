@@ -23,11 +23,20 @@ import numpy as np
 TENSION, SHEAR = 1, 2
 MODE_NAMES = {TENSION: "tension", SHEAR: "shear"}
 ANGLE_BINS = (0, 15, 30, 45, 60, 75, 90)  # degrees between the crack normal and the load axis
+Z_AXIS = (0.0, 0.0, 1.0)
+
+
+def load_axis(programme) -> tuple:
+    """The axis crack normals are measured against: the programme's ``load_axis`` (the
+    Brazilian test's is x), z otherwise."""
+    return getattr(programme, "load_axis", Z_AXIS)
+
+
 CSV_COLUMNS = ("step", "time_s", "x_m", "y_m", "z_m", "normal_x", "normal_y", "normal_z",
                "disc_radius_m", "mode", "element_a", "element_b", "angle_to_axis_deg")
 
 
-def crack_table(sim, axis=(0.0, 0.0, 1.0)) -> dict:
+def crack_table(sim, axis=Z_AXIS) -> dict:
     """Arrays of every broken (breakable) link, in rupture order."""
     st = sim.state
     lk, e = st.links, st.elements
@@ -46,7 +55,7 @@ def crack_table(sim, axis=(0.0, 0.0, 1.0)) -> dict:
             "angle_to_axis_deg": np.degrees(np.arccos(cosang))}
 
 
-def crack_summary(sim, axis=(0.0, 0.0, 1.0)) -> dict:
+def crack_summary(sim, axis=Z_AXIS) -> dict:
     """Counts by mode and the histogram of crack normals against the load axis: a crack
     across the axis (tension) has normals near 0 degrees; axial splitting near 90."""
     t = crack_table(sim, axis)
@@ -58,7 +67,7 @@ def crack_summary(sim, axis=(0.0, 0.0, 1.0)) -> dict:
             "normal_angle_counts": [int(k) for k in hist]}
 
 
-def write_crack_csv(path: Path, sim, axis=(0.0, 0.0, 1.0)) -> None:
+def write_crack_csv(path: Path, sim, axis=Z_AXIS) -> None:
     from sdec_cli.writers import write_text_atomic
 
     t = crack_table(sim, axis)
@@ -131,7 +140,7 @@ class CrackWriter:
     def write(self, sim, programme=None) -> None:
         from sdec_cli.writers import write_text_atomic
 
-        axis = getattr(programme, "load_axis", (0.0, 0.0, 1.0))
+        axis = load_axis(programme)
         step = sim.step
         name = f"snapshots/cracks_{step:08d}.vtp"
         write_text_atomic(self.out / name, vtp_text(crack_table(sim, axis)))

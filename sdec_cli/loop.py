@@ -66,7 +66,7 @@ def check_energy(row: dict, sim) -> None:
         raise UnstableError(
             f"energy blow-up at step {sim.step}, time {sim.time:.6g} s: kinetic + elastic "
             f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}; "
-            f"{sim.likely_cause() if hasattr(sim, 'likely_cause') else 'the time step'}; "
+            f"{sim.likely_cause()}; "
             "the last good state.h5 is kept")
 
 

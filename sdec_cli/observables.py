@@ -111,7 +111,8 @@ def _kinetic(vel, force, ext_force, mass, bc_id, dt):
 
 
 def balance_row(sim) -> dict:
-    """The energy and link-count columns every programme's history shares (J, counts)."""
+    """The energy and link-count columns every programme's history shares (J, counts), and
+    the kinetic over the elastic energy."""
     from sdec_cli.integrate import TOUCHING
 
     st = sim.state
@@ -127,7 +128,13 @@ def balance_row(sim) -> dict:
                 compaction_J=en["compaction"],
                 energy_error=(work - accounted) / max(abs(work), 1e-300),
                 links_intact=counts["intact"], links_softening=counts["softening"],
-                links_broken=counts["broken"], contacts_touching=int(sim.acc[TOUCHING]))
+                links_broken=counts["broken"], contacts_touching=int(sim.acc[TOUCHING]),
+                kinetic_to_elastic=kin / max(en["elastic"], 1e-300))
+
+
+def force_imbalance(f_bottom: float, f_top: float) -> float:
+    """|F_bottom + F_top| / max |F|: 0 when the two platens carry the same load."""
+    return abs(f_bottom + f_top) / max(abs(f_bottom), abs(f_top), 1e-300)
 
 
 def link_counts(state: State) -> dict:

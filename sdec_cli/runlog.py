@@ -32,31 +32,6 @@ PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of t
 _ETA = re.compile(r"ETA <= (\S+) s")
 
 
-class StopWhileBuilding:
-    """SIGINT / SIGTERM while the specimen is packed and built (nothing written yet) stop the
-    command at once with a message and exit 1, instead of dying silently."""
-
-    def __enter__(self):
-        self._old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._raise)
-            except ValueError:  # not the main thread: no handlers
-                pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        from sdec_cli.errors import SdecError
-
-        raise SdecError(f"stopped by {signal.Signals(signum).name} while building the "
-                        "specimen; nothing was written")
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 class RunLog:
     """Lines to run.log (always) and to the terminal (unless quiet); a progress bar on a tty,
     and without one (a batch job, a redirected stderr) a progress line every 5 % of the run.
@@ -167,3 +142,14 @@ class Signals:
     def __exit__(self, *exc):
         for sig, old in self._old.items():
             signal.signal(sig, old)
+
+
+class StopWhileBuilding(Signals):
+    """SIGINT / SIGTERM while the specimen is packed and built (nothing written yet) stop the
+    command at once with a message and exit 1, instead of dying silently."""
+
+    def _handle(self, signum, frame):
+        from sdec_cli.errors import SdecError
+
+        raise SdecError(f"stopped by {signal.Signals(signum).name} while building the "
+                        "specimen; nothing was written")

@@ -24,7 +24,7 @@ from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.assembly import build_simulation, describe_build
-from sdec_cli.cracks import crack_summary, write_crack_csv
+from sdec_cli.cracks import crack_summary, load_axis, write_crack_csv
 from sdec_cli.estimate import check_fits
 from sdec_cli.loop import Run
 from sdec_cli.runlog import RunLog, StopWhileBuilding, prov_text, provenance
@@ -181,7 +181,7 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
                         "element_steps_per_s": (sim.step * sim.state.elements.n / wall
                                                 if wall > 0 else 0.0),
                         "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},
-                   cracks=crack_summary(sim, getattr(programme, "load_axis", (0.0, 0.0, 1.0))),
+                   cracks=crack_summary(sim, load_axis(programme)),
                    **built["info"])
     summary["result"]["stop_reason"] = reason
     return summary
@@ -232,7 +232,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                              checkpoint=checkpoint).run()
     summary = _summary(deck, built, rows, wall, reason, counters)
     if deck.output.cracks:
-        write_crack_csv(out / "cracks.csv", sim, getattr(programme, "load_axis", (0, 0, 1)))
+        write_crack_csv(out / "cracks.csv", sim, load_axis(programme))
     write_toml_atomic(out / "summary.toml", summary)
     res = summary["result"]
     run = summary["run"]

@@ -90,16 +90,13 @@ class Simulation:
     def step(self) -> int:
         return self.state.clock.step
 
-    @property
-    def damping(self) -> float:
-        return self.law.damping
-
     # ---- boundary conditions ----------------------------------------------------------------
-    def set_groups(self, bc_id: np.ndarray, n_groups: int | None = None) -> None:
-        """Assign every element to a group (0 free); groups keep their prescriptions."""
+    def set_groups(self, bc_id: np.ndarray) -> None:
+        """Assign every element to a group (0 free); groups keep their prescriptions, and new
+        group numbers start at rest."""
         e = self.state.elements
         e.bc_id[...] = np.asarray(bc_id, np.int8)
-        ng = max(int(e.bc_id.max()) + 1, n_groups or 0, self.bc.kind.shape[0])
+        ng = max(int(e.bc_id.max()) + 1, self.bc.kind.shape[0])
         if ng != self.bc.kind.shape[0]:
             old = self.bc
             bc = free_boundary(ng, old.table)

@@ -31,7 +31,7 @@ import numpy as np
 from sdec_cli import integrate
 from sdec_cli.cracks import crack_table
 from sdec_cli.errors import DeckError, Problem
-from sdec_cli.observables import balance_row, element_stress
+from sdec_cli.observables import balance_row, force_imbalance, element_stress
 from sdec_cli.packing import platen_strip
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
@@ -145,9 +145,8 @@ class Brazilian:
                    centre_stress_x_Pa=sx, centre_stress_z_Pa=sz,
                    platen_velocity_m_per_s=sim.group_speed(TOP), force_bottom_N=fb,
                    force_top_N=ft,
-                   force_imbalance=abs(fb + ft) / max(abs(fb), abs(ft), 1e-300))
+                   force_imbalance=force_imbalance(fb, ft))
         row.update(balance_row(sim))
-        row["kinetic_to_elastic"] = row["kinetic_J"] / max(row["elastic_J"], 1e-300)
         return row
 
     def update(self, row: dict) -> str:

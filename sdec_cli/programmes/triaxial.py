@@ -80,7 +80,8 @@ class Triaxial(Uniaxial):
             f = -p * self.surface_area / rr
             e.ext_force[self.surface, 0] = f * q[:, 0]
             e.ext_force[self.surface, 1] = f * q[:, 1]
-            sim.applied_forces_changed()
+            if not sim.law.has_ext:  # the first non-zero pressure
+                sim.applied_forces_changed()
         if t < self.axial_from:
             # compressive load the specimen puts on the top platen, N
             load = float(sim.group_force(TOP)[2])

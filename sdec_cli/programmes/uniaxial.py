@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from sdec_cli import integrate
-from sdec_cli.observables import balance_row
+from sdec_cli.observables import balance_row, force_imbalance
 from sdec_cli.packing import specimen_section
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
@@ -132,14 +132,18 @@ class Uniaxial:
         """The servo's measure: the gauge opening (m) or the radial strain."""
         return self.gauge_opening() if self.control_mode == "gauge" else self.radial_strain()
 
+    def _platens(self) -> tuple[float, float, float, float]:
+        """(top and bottom platen displacements along z, m; their pair forces along z, N)."""
+        sim = self.sim
+        e = sim.state.elements
+        n1 = sim.n_spec + sim.n_bottom
+        top_dz = float(e.pos[n1:, 2].mean()) - self.top_z0
+        bot_dz = float(e.pos[sim.n_spec:n1, 2].mean()) - self.bottom_z0
+        return top_dz, bot_dz, float(sim.group_force(BOTTOM)[2]), float(sim.group_force(TOP)[2])
+
     def axial_now(self) -> tuple[float, float]:
         """(strain, stress) along the load, magnitudes in the programme's sense."""
-        e = self.sim.state.elements
-        n1 = self.sim.n_spec + self.sim.n_bottom
-        top_dz = float(e.pos[n1:, 2].mean()) - self.top_z0
-        bot_dz = float(e.pos[self.sim.n_spec:n1, 2].mean()) - self.bottom_z0
-        fb = float(self.sim.group_force(BOTTOM)[2])
-        ft = float(self.sim.group_force(TOP)[2])
+        top_dz, bot_dz, fb, ft = self._platens()
         return (self.sign * (top_dz - bot_dz) / self.height,
                 self.sign * (fb - ft) / (2.0 * self.section))
 
@@ -214,23 +218,14 @@ class Uniaxial:
 
     def observe(self) -> dict:
         sim = self.sim
-        st = sim.state
-        e = st.elements
-        top_dz = float(e.pos[sim.n_spec + sim.n_bottom:, 2].mean()) - self.top_z0
-        bot_dz = float(e.pos[sim.n_spec:sim.n_spec + sim.n_bottom, 2].mean()) - self.bottom_z0
-        gap = self.height + top_dz - bot_dz
-        strain = (top_dz - bot_dz) / self.height
-        radial = self.radial_strain()
-        fb = float(sim.group_force(BOTTOM)[2])
-        ft = float(sim.group_force(TOP)[2])
-        stress = (fb - ft) / (2.0 * self.section)
-        imbalance = abs(fb + ft) / max(abs(fb), abs(ft), 1e-300)
-        row = dict(time_s=st.clock.time, step=st.clock.step, gap_m=gap, axial_strain=strain,
-                   radial_strain=radial, gauge_opening_m=self.gauge_opening(),
-                   platen_velocity_m_per_s=sim.group_speed(TOP), axial_stress_Pa=stress, force_bottom_N=fb,
-                   force_top_N=ft, force_imbalance=imbalance)
+        top_dz, bot_dz, fb, ft = self._platens()
+        row = dict(time_s=sim.time, step=sim.step, gap_m=self.height + top_dz - bot_dz,
+                   axial_strain=(top_dz - bot_dz) / self.height,
+                   radial_strain=self.radial_strain(), gauge_opening_m=self.gauge_opening(),
+                   platen_velocity_m_per_s=sim.group_speed(TOP),
+                   axial_stress_Pa=(fb - ft) / (2.0 * self.section), force_bottom_N=fb,
+                   force_top_N=ft, force_imbalance=force_imbalance(fb, ft))
         row.update(balance_row(sim))
-        row["kinetic_to_elastic"] = row["kinetic_J"] / max(row["elastic_J"], 1e-300)
         return row
 
     def update(self, row: dict) -> str:

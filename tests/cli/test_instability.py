@@ -54,7 +54,7 @@ def test_energy_blow_up_is_detected():
     e = SimpleNamespace(group=np.zeros(3, np.int8), vel=np.array([[0, 0, 1.0], [0, 0, 9.0],
                                                                    [0, 0, 0]]))
     sim = SimpleNamespace(state=SimpleNamespace(elements=e), step=7, time=1e-6, dt=1e-7,
-                          dt_crit=2e-7)
+                          dt_crit=2e-7, likely_cause=lambda: "likely cause: the time step")
     _check_energy({"external_work_J": 1.0, "kinetic_J": 0.5, "elastic_J": 0.4}, sim)
     with pytest.raises(UnstableError, match="energy blow-up at step 7.*element 1"):
         _check_energy({"external_work_J": 1e-3, "kinetic_J": 5.0, "elastic_J": 1.0}, sim)
