@@ -355,15 +355,10 @@ def plot_calibration(folder: Path) -> list[str]:
         rec = tomllib.loads((folder / "calibration.toml").read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise UsageError(f"cannot read {folder / 'calibration.toml'}: {exc}") from None
-    try:
-        import matplotlib
+    from sdec_cli.plot import _pyplot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        from matplotlib.ticker import MaxNLocator
-    except ImportError:
-        raise UsageError("sdec plot needs matplotlib: pip install 'sdec[plot]' "
-                         "(or pip install matplotlib)") from None
+    plt = _pyplot()  # a UsageError without matplotlib
+    from matplotlib.ticker import MaxNLocator
     el = rec.get("elastic", {})
     if "before" not in el:
         raise UsageError(f"{folder / 'calibration.toml'} holds no elastic results (the "
