@@ -125,8 +125,9 @@ def strength_factors(m: int, distribution: str, spread: float, rng) -> np.ndarra
     return rng.weibull(k, m) / math.gamma(1 + 1 / k)
 
 
-def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int):
-    """Per-link (T, c, beta) and the number of links whose softening was clamped to brittle.
+def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakable=None):
+    """Per-link (T, c, beta) and the number of links whose softening was clamped to brittle
+    (among the ``breakable`` ones if given: a glued platen link never breaks).
 
     ``paper``: every link has the deck's T, c and beta.  ``strength_distribution``: T and c
     drawn independently, mean the deck's value, coefficient of variation ``strength_spread``.
@@ -141,7 +142,8 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int):
     cohesion = material.cohesion * strength_factors(m, dist, spread, rng)
     if material.softening_law == "fracture_energy":
         beta = 2.0 * material.link_fracture_energy * kappa / (tensile * tensile * d_eq) - 1.0
-        clamped = int(np.sum(beta < 0.0))
+        short = beta < 0.0
+        clamped = int(np.sum(short if breakable is None else short & breakable))
         beta = np.maximum(beta, 0.0)
     else:
         beta = np.full(m, material.softening_factor)
@@ -184,7 +186,10 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
     e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * d_eq ** 2)) / volume, xi)
 
     m = len(i)
-    tensile, cohesion, beta, clamped = link_strengths(material, d_eq, kappa, seed)
+    breakable = np.ones(m, bool)
+    if material.platen_links == "glued":
+        breakable[platen] = False
+    tensile, cohesion, beta, clamped = link_strengths(material, d_eq, kappa, seed, breakable)
     spec = group == SPECIMEN
     per = np.bincount(i, minlength=len(radius)) + np.bincount(j, minlength=len(radius))
     inner = spec if interior_mask is None else (spec & interior_mask)
@@ -195,9 +200,6 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         xi=float(xi), kappa=float(kappa), voigt_young_modulus=e_v, voigt_poisson_ratio=nu_v,
         voigt_isotropic_young_modulus=float(e_iso), voigt_isotropic_poisson_ratio=float(nu_iso),
         interaction_surface_sum=float(area[~platen].sum()), brittle_links=clamped)
-    breakable = np.ones(m, bool)
-    if material.platen_links == "glued":
-        breakable[platen] = False
     links = Links(
         i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),

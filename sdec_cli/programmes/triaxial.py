@@ -122,6 +122,9 @@ class Triaxial(Uniaxial):
 
     def summary(self, rows: list[dict]) -> dict:
         axial = [r for r in rows if r["axial_phase"]]
+        # E and nu from 10-40 % of the deviator added by the axial phase, so that a pressure
+        # above 40 % of the peak still leaves points to fit
+        self.fit_offset = self.pressure
         out = super().summary(axial)
         out["programme"] = "triaxial"
         out["confining_pressure_Pa"] = self.pressure

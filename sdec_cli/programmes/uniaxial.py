@@ -40,6 +40,9 @@ SERVO_SPEED_LIMIT = 40.0  # |platen speed| <= this times the nominal speed under
 class Uniaxial:
     columns = COLUMNS
 
+    # stress at which the fit window of the moduli starts counting (Triaxial: the pressure)
+    fit_offset = 0.0
+
     def __init__(self, deck, sim, spec):
         self.deck = deck
         self.sim = sim
@@ -390,7 +393,11 @@ class Uniaxial:
             back = np.flatnonzero(v < 0)
             if len(back):
                 rise = rise[rise < back[0]]
-        sel = rise[(load[rise] >= FIT_RANGE[0] * peak) & (load[rise] <= FIT_RANGE[1] * peak)]
+        # the fit window is a share of the stress added by the loading (a triaxial test starts
+        # its axial phase at the confining pressure: fit_offset)
+        lo = self.fit_offset + FIT_RANGE[0] * (peak - self.fit_offset)
+        hi = self.fit_offset + FIT_RANGE[1] * (peak - self.fit_offset)
+        sel = rise[(load[rise] >= lo) & (load[rise] <= hi)]
         out["fit_range_of_peak"] = list(FIT_RANGE)
         out["fit_points"] = int(len(sel))
         if len(sel) >= 3 and peak > 0:

@@ -90,6 +90,10 @@ def test_fracture_energy_softening_by_hand():
     assert beta[0] == pytest.approx(2 * 20.0 / 5e6 / (5e6 * 1e-3 / 60e9) - 1)
     assert beta[0] == pytest.approx(95.0)
     assert beta[1] == 0.0 and clamped == 1
+    # a glued (unbreakable) platen link is not counted, even when too long for its G_l
+    *_, clamped = link_strengths(mat, np.array([1e-3, 0.1]), 60e9, seed=1,
+                                 breakable=np.array([True, False]))
+    assert clamped == 0
     # the paper's law: every link the deck's beta, whatever its length
     mat.softening_law = "paper"
     _, _, beta, clamped = link_strengths(mat, np.array([1e-3, 0.1]), 60e9, seed=1)

@@ -66,6 +66,15 @@ def test_confinement_raises_the_strength(runs):
     assert abs(runs[5e6]["result"]["final_energy_error"]) < 0.02  # applied forces counted
 
 
+def test_confined_modulus_is_fitted_on_the_added_deviator(runs):
+    """E and nu of a triaxial test come from 10-40 % of the deviator added by the axial phase
+    (not of sigma_1, which starts at the pressure): the window lies above p and the confined E
+    is that of the unconfined test within 30 %."""
+    free, conf = runs[0.0]["result"], runs[5e6]["result"]
+    assert conf["fit_points"] >= 3
+    assert conf["young_modulus_Pa"] == pytest.approx(free["young_modulus_Pa"], rel=0.3)
+
+
 def test_cyclic_compression_loses_stiffness_and_keeps_permanent_strain():
     deck = load_deck(TINY, ["loading.cycle_strain=0.0006", "loading.stop_strain=0.003",
                             "loading.stop_post_peak=0.2", "output.history_every=10"])
