@@ -15,6 +15,8 @@ Imports numpy only (and the atomic writers).
 
 from __future__ import annotations
 
+import base64
+
 import math
 from pathlib import Path
 
@@ -83,20 +85,28 @@ def write_crack_csv(path: Path, sim, axis=Z_AXIS) -> None:
     write_text_atomic(path, "\n".join(lines) + "\n")
 
 
+def _binary(values: np.ndarray) -> str:
+    """VTK XML inline binary: base64 of a UInt32 byte count followed by the little-endian
+    values (the header_type of the file is UInt32, its default)."""
+    raw = np.ascontiguousarray(values).astype(values.dtype.newbyteorder("<")).tobytes()
+    return base64.b64encode(np.uint32(len(raw)).astype("<u4").tobytes() + raw).decode("ascii")
+
+
 def _array(name: str, values: np.ndarray, comps: int = 1) -> str:
-    kind = "Int32" if np.issubdtype(values.dtype, np.integer) else "Float64"
-    flat = " ".join(repr(float(v)) if kind == "Float64" else str(int(v))
-                    for v in np.ravel(values))
+    if np.issubdtype(values.dtype, np.integer):
+        kind, values = "Int32", np.asarray(values, np.int32)
+    else:
+        kind, values = "Float64", np.asarray(values, np.float64)
     return (f'<DataArray type="{kind}" Name="{name}" NumberOfComponents="{comps}" '
-            f'format="ascii">{flat}</DataArray>')
+            f'format="binary">{_binary(np.ravel(values))}</DataArray>')
 
 
 def vtp_text(t: dict) -> str:
     """VTK XML polydata: one vertex per crack with its attributes as point data."""
     n = len(t["step"])
     pts = _array("Points", t["position"].astype(float), 3)
-    verts = " ".join(str(k) for k in range(n))
-    offsets = " ".join(str(k + 1) for k in range(n))
+    verts = _array("connectivity", np.arange(n, dtype=np.int32))
+    offsets = _array("offsets", np.arange(1, n + 1, dtype=np.int32))
     data = "".join([_array("normal", t["normal"].astype(float), 3),
                     _array("disc_radius", t["disc_radius_m"].astype(float)),
                     _array("time", t["time_s"].astype(float)),
@@ -110,9 +120,7 @@ def vtp_text(t: dict) -> str:
             'NumberOfStrips="0" NumberOfPolys="0">\n'
             f'<PointData Normals="normal" Scalars="mode">{data}</PointData>\n'
             f'<Points>{pts}</Points>\n'
-            f'<Verts><DataArray type="Int32" Name="connectivity" format="ascii">{verts}'
-            f'</DataArray><DataArray type="Int32" Name="offsets" format="ascii">{offsets}'
-            '</DataArray></Verts>\n</Piece>\n</PolyData>\n</VTKFile>\n')
+            f'<Verts>{verts}{offsets}</Verts>\n</Piece>\n</PolyData>\n</VTKFile>\n')
 
 
 class CrackWriter:
