@@ -10,7 +10,8 @@
 #                                 gauge-controlled tension), then prints f_ct, f_t, f_ct / f_t
 #
 # Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
-# RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true").
+# RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true"),
+# THREADS (1: numba threads per run, since make -j runs several side by side; 0 every core).
 # A run folder is complete when its summary.toml exists (written last, atomically), so an
 # interrupted or failed run is redone by the next `make`.
 
@@ -20,6 +21,7 @@ RUNS ?= ../runs
 RATES ?= 350 500 700
 SEEDS ?= 1 2 3
 SET ?=
+THREADS ?= 1
 DECK := hopkinson.toml
 export PYTHONPATH := $(abspath ..)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
@@ -39,7 +41,7 @@ $(PACKING): $(DECK)
 	@touch $@
 
 $(RUNS)/hopkinson-%/summary.toml: $(DECK) $(PACKING)
-	$(SDEC) run $(DECK) -o $(RUNS)/hopkinson-$* --force --quiet --set loading.strain_rate=$* $(SET)
+	$(SDEC) run $(DECK) -o $(RUNS)/hopkinson-$* --force --quiet --set run.threads=$(THREADS) --set loading.strain_rate=$* $(SET)
 
 $(RUNS)/hopkinson-%/forces.png: $(RUNS)/hopkinson-%/summary.toml
 	$(SDEC) plot $(RUNS)/hopkinson-$* > /dev/null
@@ -51,13 +53,13 @@ TRIAXIAL := $(foreach p,$(PRESSURES),$(RUNS)/triaxial-$(p)/summary.toml)
 .PHONY: triaxial
 triaxial: $(TRIAXIAL)
 $(RUNS)/triaxial-%/summary.toml: triaxial.toml
-	$(SDEC) run triaxial.toml -o $(RUNS)/triaxial-$* --force --quiet --set loading.confining_pressure=$* $(SET)
+	$(SDEC) run triaxial.toml -o $(RUNS)/triaxial-$* --force --quiet --set run.threads=$(THREADS) --set loading.confining_pressure=$* $(SET)
 
 # Cyclic compression with the calibrated material: runs/cyclic, then its figures
 .PHONY: cyclic
 cyclic: $(RUNS)/cyclic/summary.toml
 $(RUNS)/cyclic/summary.toml: cyclic.toml
-	$(SDEC) run cyclic.toml -o $(RUNS)/cyclic --force --quiet $(SET)
+	$(SDEC) run cyclic.toml -o $(RUNS)/cyclic --force --quiet --set run.threads=$(THREADS) $(SET)
 	$(SDEC) plot $(RUNS)/cyclic > /dev/null
 
 # ---- Brazilian splitting test and direct tension, seeds $(SEEDS) ------------------------------
@@ -74,9 +76,9 @@ brazilian: $(SPLIT) $(DIRECT)
 
 $(RUNS)/brazilian-%/summary.toml: brazilian.toml
 	@mkdir -p $(RUNS)
-	$(SDEC) run brazilian.toml -o $(RUNS)/brazilian-$* --force --quiet --set run.seed=$* $(SET)
+	$(SDEC) run brazilian.toml -o $(RUNS)/brazilian-$* --force --quiet --set run.threads=$(THREADS) --set run.seed=$* $(SET)
 
 $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 	@mkdir -p $(RUNS)
-	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet \
+	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet --set run.threads=$(THREADS) \
 		--set run.seed=$* $(TENSION_SET) $(SET)

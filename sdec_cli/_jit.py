@@ -63,20 +63,16 @@ njit_loop = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 # each array's whole descriptor and costs more than the physics it computes
 njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
-# run.threads = 0 uses one thread below this many links and all cores above.  Two threads are
-# faster on a quiet machine (2000 elements, 11 800 links: 37-41 M link-updates/s against 25 M on
-# one), but numba's OpenMP threads spin while they wait: on a machine busy with other runs
-# (make -j, Dask workers, a second user) the same run fell to 0.6 M/s.  So parallel stepping is
-# opt-in (run.threads = 2) below this size, where a run takes minutes anyway.
-AUTO_PARALLEL_LINKS = 200_000
+# run.threads = 0 uses every core numba sees (NUMBA_NUM_THREADS, by default the CPU count).  The
+# former rule (one thread below 200 000 links) protected runs on a busy machine from threads
+# that spin while they wait; with GOMP_SPINCOUNT = 1000 above, two threads cost at most about
+# 8 % there and gain 1.3x or more on a quiet machine (benchmarks/results.md, "Threads").
+# Several runs side by side (calibrate, batch, make -j) set run.threads = 1 themselves.
 
 
-def use_threads(requested: int, links: int) -> int:
-    """Set the numba thread count for the kernels; 0 chooses by problem size. Returns it."""
+def use_threads(requested: int) -> int:
+    """Set the numba thread count for the kernels (0: every core); returns the count used."""
     available = numba.config.NUMBA_NUM_THREADS
-    if requested <= 0:
-        requested = available if links >= AUTO_PARALLEL_LINKS else 1
-    k = max(1, min(int(requested), available))
+    k = available if requested <= 0 else max(1, min(int(requested), available))
     numba.set_num_threads(k)
     return k
-

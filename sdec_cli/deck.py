@@ -192,9 +192,9 @@ class Run:
                                 ge=0)
     checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
                                     "passed since the last one; 0 never", "min", ge=0)
-    threads: int = key(0, "numba threads for the step; 0 chooses: one thread below 200 000 links, "
-                       "all cores above; more threads help only on an otherwise idle machine",
-                       ge=0)
+    threads: int = key(0, "numba threads for the step; 0 uses every core (NUMBA_NUM_THREADS); the "
+                       "results are the same bits for any count; for several runs side by side "
+                       "set 1", ge=0)
 
 
 @dataclass(frozen=True)

@@ -113,7 +113,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         write_text_atomic(out / "deck.resolved.toml",
                           f"# {prov_text(deck)}, from {deck_path}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
-                          "run\n" + tomli_w.dumps(resolved))
+                          f"run\n# {threads_used(deck, built['sim'])}\n"
+                          + tomli_w.dumps(resolved))
         run_in_folder(deck, out, log, built, resume, str(deck_path))
     except OSError as exc:
         msg = f"I/O error: {exc.strerror or exc} ({exc.filename or out})"
@@ -127,6 +128,16 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         if lock:
             lock.release()
     return out
+
+
+def threads_used(deck: Deck, sim) -> str:
+    """The thread count of the step, in words (the resolved deck keeps the deck's value)."""
+    asked = deck.run.threads
+    if asked == 0:
+        return f"run.threads = 0: every core, {sim.threads} thread(s)"
+    if asked > sim.threads:
+        return f"run.threads = {asked}: {sim.threads} thread(s), all that numba sees"
+    return f"run.threads = {asked}: {sim.threads} thread(s)"
 
 
 def build(deck: Deck, log: RunLog) -> dict:
@@ -143,7 +154,7 @@ def build(deck: Deck, log: RunLog) -> dict:
         f"GPa, {deck.material.poisson_ratio:.3f}); xi = {rep.xi:.4f}")
     log(f"time step {sim.dt:.4g} s = {sim.dt / sim.dt_crit:.3f} of the critical "
         f"{sim.dt_crit:.4g} s (rigorous lower bound {sim.dt_crit_bound:.4g} s); "
-        f"{sim.threads} thread(s)")
+        f"{threads_used(deck, sim)}")
     programme = make_programme(deck, sim, deck.specimen)
     t1 = time.perf_counter()
     sim.compile()  # so that the stepping wall time is stepping only

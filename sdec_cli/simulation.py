@@ -380,7 +380,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
                      n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=skin,
                      report=report)
     sim.set_groups(group)
-    sim.threads = use_threads(deck.run.threads, links.m)
+    sim.threads = use_threads(deck.run.threads)
     sim.rebuild_contacts()
     sim.rebuilds = 0
     return sim

@@ -6,6 +6,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numba
 import pytest
 from click.testing import CliRunner
 
@@ -35,6 +36,11 @@ def test_run_folder_contract(tiny_run):
     resolved = tomllib.loads((tiny_run / "deck.resolved.toml").read_text())
     assert resolved["sdec_version"] and resolved["run"]["seed"] == 1
     assert resolved["loading"]["damping"] == 0.4  # the default actually used is written out
+    # run.threads = 0 (the default) ran on every core, and the resolved deck says how many
+    cores = numba.config.NUMBA_NUM_THREADS
+    assert resolved["run"]["threads"] == 0
+    assert (f"# run.threads = 0: every core, {cores} thread(s)\n"
+            in (tiny_run / "deck.resolved.toml").read_text())
     with open(tiny_run / "history.csv") as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == COLUMNS
@@ -44,6 +50,7 @@ def test_run_folder_contract(tiny_run):
     assert res["peak_stress_Pa"] > 1e6 and res["young_modulus_Pa"] > 1e9
     assert summary["run"]["steps"] > 0 and summary["run"]["stepping_wall_time_s"] > 0
     assert summary["packing"]["elements"] == 300
+    assert summary["run"]["threads"] == cores
     assert "Traceback" not in (tiny_run / "run.log").read_text()
 
 
