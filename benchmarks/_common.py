@@ -1,7 +1,8 @@
 """Shared pieces of the benchmark scripts: specimens, timing, the results log.
 
-Each script prints a table and appends it to benchmarks/results.md with the machine, the date
-and the commit.  Times are wall-clock, after a warm-up (numba compilation excluded): medians,
+Each script prints a table and appends it, with the machine, the date, the commit and the load,
+to its own log ``benchmarks/log/<script>.md`` (oldest first); ``benchmarks/results.md`` is the
+curated page, edited by hand from those logs.  Times are wall-clock, after a warm-up (numba compilation excluded): medians,
 or the best of the repeats where a script says so; the CPU time of the process is given too,
 since a loaded machine stretches the wall time.
 """
@@ -13,6 +14,7 @@ import os
 import platform
 import resource
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -80,19 +82,37 @@ def commit() -> str:
         return "?"
 
 
-def record(title: str, header: list[str], rows: list[list], note: str = "") -> str:
-    """Print the table and append it to results.md."""
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+LOG = HERE / "log"
+
+
+def append_log(script: str, text: str) -> Path:
+    """Append ``text`` to ``benchmarks/log/<script>.md`` (created with a title); returns it."""
+    LOG.mkdir(exist_ok=True)
+    path = LOG / f"{Path(script).stem}.md"
+    if not path.exists():
+        path.write_text(f"# Log of {Path(script).stem}.py (appended by the script, oldest "
+                        "first)\n\n", encoding="utf-8")
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(text + "\n")
+    return path
+
+
+def load_average() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def record(title: str, header: list[str], rows: list[list], note: str = "",
+           script: str | None = None) -> str:
+    """Print the table and append it to the log of the calling script (``sys.argv[0]``)."""
     lines = [f"## {title}", "",
              f"{_dt.datetime.now().isoformat(timespec='seconds')}, commit {commit()}, "
              f"{platform.machine()} {os.cpu_count()} cores, {platform.python_version()}, "
-             f"load average {load:.2f}" + (f"; {note}" if note else ""), "",
+             f"load average {load_average():.2f}" + (f"; {note}" if note else ""), "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v)
                                        for v in r) + " |")
     text = "\n".join(lines) + "\n"
     print(text)
-    with open(HERE / "results.md", "a") as f:
-        f.write(text + "\n")
+    append_log(script or sys.argv[0], text)
     return text

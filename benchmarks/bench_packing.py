@@ -5,7 +5,7 @@
 
 Each case runs in its own process (after a warm-up that loads the compiled kernels), so its
 time excludes compilation and its peak memory (getrusage ru_maxrss) is its own.  Prints a
-table and appends it to benchmarks/results.md with the machine, the date and the git commit.
+table and appends it to benchmarks/log/bench_packing.md with the machine, the date and the git commit.
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--large", action="store_true", help="also pack 1 000 000 elements")
     ap.add_argument("--case", help=argparse.SUPPRESS)
-    ap.add_argument("--no-record", action="store_true", help="do not append to benchmarks/results.md")
+    ap.add_argument("--no-record", action="store_true", help="do not append to benchmarks/log/bench_packing.md")
     args = ap.parse_args()
     if args.case:
         print(json.dumps(run_case(args.case)))
@@ -119,10 +119,11 @@ def main() -> int:
         stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
         block = (f"\n## bench_packing {stamp}, commit {_commit()}\n\n"
                  f"Machine: {_machine()}; numba threads: {threads}; seed 1.\n\n{table}\n")
-        results = HERE / "results.md"
-        if not results.exists():
-            results.write_text("# Benchmark results\n\nAppended by the scripts in this folder.\n")
-        with open(results, "a", encoding="utf-8") as f:
+        log = HERE / "log" / "bench_packing.md"
+        log.parent.mkdir(exist_ok=True)
+        if not log.exists():
+            log.write_text("# Log of bench_packing.py (appended by the script, oldest first)\n")
+        with open(log, "a", encoding="utf-8") as f:
             f.write(block)
     return 0
 
