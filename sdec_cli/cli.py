@@ -8,6 +8,7 @@ stderr and its exit code: 0 ok, 1 run failure, 2 bad deck or usage.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import click
@@ -199,7 +200,13 @@ def plot(run_dir, x, y):
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
-    cli.main(args=argv, prog_name="sdec")
+    try:
+        cli.main(args=argv, prog_name="sdec")
+    finally:
+        # Exit at once: every output is closed by now, and the interpreter's final garbage
+        # collections would walk each object left (0.3 s on a quiet machine, 1.3-2.8 s after
+        # SIGTERM on a busy one: benchmarks/results.md, "Signals"); frozen, they are skipped.
+        gc.freeze()
 
 
 if __name__ == "__main__":

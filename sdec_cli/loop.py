@@ -6,7 +6,7 @@ writers)::
     if the run is new: record the first history row, write the first snapshot
     while there is no stop reason:
         n = steps until the next trigger fires (history, snapshot, checkpoint, servo, step
-            limit), at most about one second of stepping (so that signals act soon)
+            limit), at most about half a second of stepping (so that signals act soon)
         sim.advance(n)                          # the kernel: n steps, no Python in between
         for each action whose trigger fires at this step, in this order:
             servo       programme.control()     # boundary conditions for the next steps
@@ -37,9 +37,13 @@ from sdec_cli.errors import SdecError, UnstableError
 from sdec_cli.runlog import RunLog, Signals, prov_text
 
 # longest stretch of stepping between two returns to Python, in wall seconds: SIGINT/SIGTERM
-# are honoured between kernel calls
-MAX_CALL_SECONDS = 1.0
-FIRST_CALL_STEPS = 100  # before the speed is known
+# are honoured between kernel calls.  A call is planned from the speed of the one before, and on
+# a busy machine the speed halves from one call to the next (a 1 s plan ran 1.9 s), so 0.5 s
+# keeps the signal's whole delay, checkpoint and exit included, under 2 s
+# (benchmarks/bench_signals.py); a return to Python costs microseconds.
+MAX_CALL_SECONDS = 0.5
+# the first call, before the speed is known: one step (100 steps of a million elements take 20 s)
+FIRST_CALL_STEPS = 1
 
 
 @dataclass(frozen=True)
