@@ -153,3 +153,14 @@ def test_must_not_import(modules, packages, internal):
     bad = {m: sorted((external[m] & packages) | (edges[m] & internal)) for m in modules}
     bad = {m: v for m, v in bad.items() if v}
     assert not bad, f"forbidden imports: {bad}"
+
+
+def test_lammps_is_for_the_benchmark_only():
+    """The optional extra `lammps` serves benchmarks/bench_lammps.py; no sdec module and no
+    test may import it (the tests run without it)."""
+    tests = Path(__file__).resolve().parents[1]
+    users = [str(p) for root in (PACKAGE, tests) for p in sorted(root.rglob("*.py"))
+             if any(n.split(".")[0] == "lammps" for n in imported_names(p, "x"))]
+    assert users == []
+    bench = PACKAGE.parent / "benchmarks" / "bench_lammps.py"
+    assert any(n.split(".")[0] == "lammps" for n in imported_names(bench, "x"))  # it can fail
