@@ -3,6 +3,7 @@
     pip install lammps[mpi]            # or: pip install sdec[lammps]; never needed by the tests
     python benchmarks/bench_lammps.py [--specimens 2000,6200] [--steps 1000] [--rounds 3]
                                       [--pair zero|granular] [--break yes|no]
+                                      [--bond spring|rotational]
 
 For each benchmark specimen (`_common.SPECIMENS`, as `bench_step.py` builds them: compression at
 1/s after 200 steps), the elements and links are written as a LAMMPS data file: the same
@@ -94,11 +95,17 @@ newton {newton}
 atom_modify map array
 comm_modify vel yes
 read_data {spec['data']}
-bond_style bpm/spring break {brk}
+bond_style bpm/{spec['bond']} break {brk}{' smooth no' if brk == 'no' else ''}
 """)
     kn = np.load(spec["kn"])
     # the bond's critical strain far out of reach: no bond breaks in the benchmark
-    lmp.commands_list([f"bond_coeff {q + 1} {kn[q]:.17g} 1e9 0.0" for q in range(len(kn))])
+    if spec["bond"] == "spring":  # k, critical strain, damping
+        coeffs = [f"bond_coeff {q + 1} {kn[q]:.17g} 1e9 0.0" for q in range(len(kn))]
+    else:  # rotational: Kr Ks Kt Kb, critical forces and torques, four dampings
+        xi = spec["xi"]
+        coeffs = [f"bond_coeff {q + 1} {kn[q]:.17g} {xi * kn[q]:.17g} 0.0 0.0 1e9 1e9 1e9 1e9 "
+                  "0.0 0.0 0.0 0.0" for q in range(len(kn))]
+    lmp.commands_list(coeffs)
     cut = spec["cutoff"]
     # granular: a Hookean contact where two unbonded spheres overlap (sdec's contacts, without
     # friction history); zero: no contact force, only the neighbour list at rebuilds
@@ -110,7 +117,7 @@ special_bonds lj 0 1 1 coul 1 1 1
 {pair}
 neighbor {spec['skin']:.17g} bin
 neigh_modify every 1 delay 0 check yes
-fix 1 all nve
+fix 1 all {'nve' if spec['bond'] == 'spring' else 'nve/bpm/sphere'}
 timestep {spec['dt']:.17g}
 thermo 0
 run 100
@@ -230,6 +237,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="alternations sdec / LAMMPS")
     ap.add_argument("--pair", default="zero", choices=["zero", "granular"],
                     help="contacts of unbonded elements in LAMMPS: none (zero) or Hookean")
+    ap.add_argument("--bond", default="spring", choices=["spring", "rotational"],
+                    help="bpm/spring (central, the simplest peer) or bpm/rotational (normal, "
+                         "shear, twist and bending, with fix nve/bpm/sphere)")
     ap.add_argument("--break", dest="brk", default="yes", choices=["yes", "no"],
                     help="bpm/spring checks each bond for rupture (yes: as sdec does)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
@@ -267,7 +277,8 @@ def main() -> None:
             np.save(d / "kn.npy", kn)
             spec = {"dir": str(d), "data": str(d / "specimen.data"), "kn": str(d / "kn.npy"),
                     "dt": sim.dt, "steps": args.steps, "repeat": 5, "pair": args.pair,
-                    "break": args.brk, "cutoff": 2.0 * float(e.radius.max()),
+                    "break": args.brk, "bond": args.bond, "xi": float(sim.law.xi),
+                    "cutoff": 2.0 * float(e.radius.max()),
                     "skin": float(sim.skin), "contact_k": float(np.median(kn))}
             for r in range(args.rounds):
                 load = load_average()
@@ -293,9 +304,11 @@ def main() -> None:
                           100 * integ / step, 100 * (step - law - scat - integ) / step,
                           step / lk.m * 1e9, lmp_ns, lad["central spring"],
                           lad["+ shear (eq. 5)"], lad["sdec link law"], yard])
-    note = (f"LAMMPS {version} bpm/spring (break {args.brk}), pair_style {args.pair}, fix nve, "
+    fix = "nve" if args.bond == "spring" else "nve/bpm/sphere"
+    note = (f"LAMMPS {version} bpm/{args.bond} (break {args.brk}), pair_style {args.pair}, "
+            f"fix {fix}, "
             f"1 rank x 1 OpenMP thread; sdec 1 thread; {args.steps} steps, best of 5 each")
-    record("sdec against LAMMPS bpm/spring (bench_lammps.py)",
+    record(f"sdec against LAMMPS bpm/{args.bond} (bench_lammps.py)",
            ["specimen", "round", "elements", "links", "load average", "sdec M bond-upd/s",
             "LAMMPS M bond-upd/s", "sdec / LAMMPS", "sdec per CPU s", "LAMMPS per CPU s",
             "sdec / LAMMPS (CPU)", "LAMMPS neighbour builds",
