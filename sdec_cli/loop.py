@@ -230,7 +230,9 @@ class Run:
                 sim.advance(n)
                 dt_wall = time.perf_counter() - t0
                 self.wall += dt_wall
-                per_step = dt_wall / n
+                # the speed to plan the next call with: a slower call counts at once, a
+                # faster one (a lucky slice of a busy machine) only halfway per call
+                per_step = max(dt_wall / n, 0.5 * per_step)
                 step = sim.step
                 if self.servo.fires(step):
                     self.programme.control()
