@@ -51,7 +51,8 @@ def main() -> None:
             one = rate(1, args.steps)
             many = rate(args.threads, args.steps)
             print(f"1 thread {one:.2f} M/s, {args.threads} threads {many:.2f} M/s: "
-                  f"{many / one:.2f}x ({'busy' if args.busy else 'quiet'})", flush=True)
+                  f"{many / one:.2f}x ({len(burners)} burners, load average "
+                  f"{os.getloadavg()[0]:.2f})", flush=True)
     finally:
         for p in burners:
             p.kill()
