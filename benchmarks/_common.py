@@ -39,7 +39,9 @@ def build(name: str, extra=()):
     from sdec_cli.deck import load_deck
     from sdec_cli.assembly import build_simulation
 
-    deck = load_deck(ROOT / "decks" / "compression.toml", SPECIMENS[name] + list(extra))
+    # one thread unless told (run.threads = 0 would be every core); scripts set their counts
+    deck = load_deck(ROOT / "decks" / "compression.toml",
+                     ["run.threads=1"] + SPECIMENS[name] + list(extra))
     _, _, sim = build_simulation(deck)
     return deck, sim
 

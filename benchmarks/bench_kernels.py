@@ -49,8 +49,8 @@ def main():
 
     rows = []
     for name in args.specimens.split(","):
-        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
         deck, sim = build_loading(name, 100)
+        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
         kb, kl, _, _ = sim.kernel_args()
         lw, _ = timed(lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0), repeat=50,
