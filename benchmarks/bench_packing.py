@@ -119,12 +119,10 @@ def main() -> int:
         stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
         block = (f"\n## bench_packing {stamp}, commit {_commit()}\n\n"
                  f"Machine: {_machine()}; numba threads: {threads}; seed 1.\n\n{table}\n")
-        log = HERE / "log" / "bench_packing.md"
-        log.parent.mkdir(exist_ok=True)
-        if not log.exists():
-            log.write_text("# Log of bench_packing.py (appended by the script, oldest first)\n")
-        with open(log, "a", encoding="utf-8") as f:
-            f.write(block)
+        sys.path.insert(0, str(HERE))
+        from _common import append_log
+
+        append_log(__file__, block)
     return 0
 
 
