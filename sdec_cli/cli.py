@@ -128,7 +128,7 @@ def pack(deck, outdir, overrides, force):
 @click.option("--elastic-only", is_flag=True,
               help="Only the elastic phase: E, nu and the energy factor per sample.")
 @click.option("--target-young-modulus", type=float, default=None, metavar="PA",
-              help="Target E (default: the deck's material.young_modulus).")
+              help="Target E of the elastic runs (default: the deck's material.young_modulus).")
 @click.option("--target-poisson-ratio", type=float, default=None,
               help="Target nu (default: the deck's material.poisson_ratio).")
 @click.option("--target-compressive-strength", type=float, default=50e6, show_default=True,
@@ -136,16 +136,20 @@ def pack(deck, outdir, overrides, force):
 @click.option("--target-tensile-strength", type=float, default=5e6, show_default=True,
               metavar="PA")
 @click.option("--target-fracture-energy", type=float, default=60.0, show_default=True,
-              metavar="J/M2")
-@click.option("--iterations", type=click.IntRange(1), default=4, show_default=True,
-              help="Secant steps per parameter and pass.")
-@click.option("--passes", type=click.IntRange(1), default=3, show_default=True,
-              help="Passes over the identification sequence.")
+              metavar="J/M2", help="The crack fracture energy with softening_law = "
+              '"fracture_energy", else the total G_f.')
+@click.option("--iterations", type=click.IntRange(1), default=8, show_default=True,
+              help="Strength rounds on the first --subset samples, at most.")
+@click.option("--passes", type=click.IntRange(1), default=2, show_default=True,
+              help="Strength rounds on all the samples, at most.")
+@click.option("--subset", type=click.IntRange(1), default=2, show_default=True,
+              help="Samples of the first strength rounds (the first seeds).")
 def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet, elastic_only,
               target_young_modulus, target_poisson_ratio, target_compressive_strength,
-              target_tensile_strength, target_fracture_energy, iterations, passes):
+              target_tensile_strength, target_fracture_energy, iterations, passes, subset):
     """Identify the local parameters of DECK over many packings (energy criterion, eqs. 20-21,
-    then T, c and beta for the strengths and the fracture energy)."""
+    then T, c and the softening - G_l or beta - jointly for sigma_t, sigma_c and the fracture
+    energy: the crack's with softening_law = "fracture_energy", the total with the paper's)."""
     from sdec_cli import calibrate as cal
 
     targets = dict(young_modulus=target_young_modulus, poisson_ratio=target_poisson_ratio,
@@ -155,7 +159,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
     cal.calibrate_job(deck, samples=samples, workers=workers, scheduler=scheduler,
                       outdir=outdir, overrides=list(overrides), force=force, quiet=quiet,
                       targets=targets, iterations=iterations, passes=passes,
-                      elastic_only=elastic_only)
+                      elastic_only=elastic_only, subset=subset)
 
 
 @cli.command()

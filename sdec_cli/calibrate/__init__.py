@@ -2,7 +2,8 @@
 
 N samples, the packings of the seeds ``run.seed + k``, are run with the paper's energy
 criterion (eqs. 20-21) and then a few secant rounds per parameter until the sample means reach
-the macroscopic targets: xi and e for E and nu, T for sigma_t, c for sigma_c, beta for G_f.
+the macroscopic targets: xi and e for E and nu, then T, c and the softening (the link fracture
+energy G_l, or the paper's beta) jointly for sigma_t, sigma_c and the fracture energy.
 Each sample run is the pure function :func:`run_sample` of (resolved deck dict, seed) - the
 dict carries that sample's energy factor - so a Dask cluster (a LocalCluster of single-threaded
 processes, or ``--scheduler``) gives exactly the serial results.  A failing sample is retried
@@ -38,15 +39,17 @@ helpers of :mod:`~sdec_cli.packing` and :mod:`~sdec_cli.links`, never :mod:`sdec
 
 from sdec_cli.calibrate.job import calibrate_job
 from sdec_cli.calibrate.procedure import (ELASTIC_STRAIN, Calibration, Params, Targets,
-                                          affine_modulus_shape, energy_factor, energy_ratio,
-                                          secant_linear, secant_log, set_statistics)
+                                          affine_modulus_shape, broyden_update, energy_factor,
+                                          energy_ratio, newton_step, secant_linear, secant_log,
+                                          set_statistics)
 from sdec_cli.calibrate.report import (SAMPLE_COLUMNS, calibrated_deck, calibration_record,
                                        plot_calibration, report_text, sample_rows)
 from sdec_cli.calibrate.samples import ELASTIC_STRENGTH, affine_sample, run_sample
 
 __all__ = [
     "ELASTIC_STRAIN", "ELASTIC_STRENGTH", "SAMPLE_COLUMNS", "Calibration", "Params", "Targets",
-    "affine_modulus_shape", "affine_sample", "calibrate_job", "calibrated_deck",
+    "affine_modulus_shape", "affine_sample", "broyden_update", "calibrate_job",
+    "calibrated_deck", "newton_step",
     "calibration_record", "energy_factor", "energy_ratio", "plot_calibration", "report_text",
     "run_sample", "sample_rows", "secant_linear", "secant_log", "set_statistics",
 ]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from sdec_cli import __version__
 from sdec_cli.calibrate.executors import make_executor
-from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, Calibration, Targets
+from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, SUBSET, Calibration, Targets
 from sdec_cli.calibrate.report import report_text, write_outputs
 from sdec_cli.deck import Deck, load_deck
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
@@ -31,7 +31,7 @@ def _targets(targets, deck: Deck) -> Targets:
     t = t.resolved(deck)
     for name in ("young_modulus", "compressive_strength", "tensile_strength",
                  "fracture_energy", "elastic_tolerance", "strength_tolerance",
-                 "fracture_energy_tolerance"):
+                 "fracture_energy_tolerance", "peak_strain_over_elastic"):
         v = getattr(t, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise UsageError(f"calibration target {name} must be a positive number, got {v!r}")
@@ -60,22 +60,24 @@ def _check_deck(deck: Deck, deck_path: str) -> None:
 def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
                   scheduler: str | None = None, outdir: str | None = None,
                   overrides: list[str] | tuple = (), force: bool = False, quiet: bool = False,
-                  *, targets: Targets | dict | None = None, iterations: int = 4,
-                  passes: int = 3, elastic_only: bool = False,
-                  elastic_strain: float = ELASTIC_STRAIN) -> Path:
+                  *, targets: Targets | dict | None = None, iterations: int = 8,
+                  passes: int = 2, elastic_only: bool = False,
+                  elastic_strain: float = ELASTIC_STRAIN, subset: int = SUBSET) -> Path:
     """``sdec calibrate``: validate, prepare the folder, run the calibration, write it.
 
     ``targets``: :class:`Targets` or a dict of its fields (defaults: the deck's E and nu within
-    3 %, sigma_c 50 MPa and sigma_t 5 MPa within 5 %, G_f 60 J/m2 within 20 % with every tension
-    sample softening).  ``iterations``: runs per identification step and pass; ``passes``: how
-    often the T, c, beta steps are repeated until all hold at once.  ``elastic_only``: stop
-    after the energy criterion and xi/e (tests, quick looks).  Returns the output folder.
+    3 %, sigma_c 50 MPa and sigma_t 5 MPa within 5 %, 60 J/m2 of crack fracture energy within
+    30 % with ``softening_law = "fracture_energy"`` or of total G_f within 20 % with the paper's
+    law, every tension sample followed to 5 % of its peak; the peak strain at most 1.3 sigma_t/E,
+    checked).  ``iterations``: strength rounds on the first ``subset`` samples at most;
+    ``passes``: strength rounds on all samples at most.  ``elastic_only``: stop after the energy
+    criterion and xi/e (tests, quick looks).  Returns the output folder.
     """
     from sdec_cli.runlog import RunLog
     from sdec_cli.folders import fresh_folder
 
-    if samples < 1 or iterations < 1 or passes < 1:
-        raise UsageError("samples, iterations and passes must be >= 1")
+    if samples < 1 or iterations < 1 or passes < 1 or subset < 1:
+        raise UsageError("samples, iterations, passes and subset must be >= 1")
     if workers is not None and workers < 1:
         raise UsageError("--workers must be >= 1")
     if not (0 < elastic_strain < 0.01):
@@ -97,14 +99,18 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
         log.attach(out / "calibration.log")
         log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
             f"{seeds[0]}..{seeds[-1]}), {executor.description}")
+        crack = deck.material.softening_law == "fracture_energy"
         log(f"targets: E {t.young_modulus / 1e9:g} GPa and nu {t.poisson_ratio:g} within "
             f"{100 * t.elastic_tolerance:g} %" + ("" if elastic_only else
             f"; sigma_c {t.compressive_strength / 1e6:g} MPa and sigma_t "
-            f"{t.tensile_strength / 1e6:g} MPa within {100 * t.strength_tolerance:g} %; G_f "
-            f"{t.fracture_energy:g} J/m2 within {100 * t.fracture_energy_tolerance:g} %"
-            + (" with every tension sample softening" if t.require_softening else "")))
+            f"{t.tensile_strength / 1e6:g} MPa within {100 * t.strength_tolerance:g} %; "
+            + ("crack fracture energy" if crack else "G_f")
+            + f" {t.fracture_energy:g} J/m2 within {100 * t.fracture_energy_tolerance:g} %"
+            + (" with every tension sample followed to 5 % of its peak"
+               if t.require_post_peak else "")
+            + f"; peak strain at most {t.peak_strain_over_elastic:g} sigma_t/E (checked)"))
         cal = Calibration(deck, deck_path, seeds, t, executor, log, iterations, passes,
-                          elastic_only, elastic_strain)
+                          elastic_only, elastic_strain, subset)
         try:
             cal.run()
         except SdecError as exc:
@@ -115,14 +121,16 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
         missed = [k for k, v in res.items() if not v["reached"]]
         notes = list(cal.stage_notes)
         if missed:
-            notes.insert(0, "not reached within the iteration budget (iterations "
-                         f"{iterations} per step, {passes} passes): {', '.join(missed)}")
+            notes.insert(0, f"not reached ({iterations} rounds on {cal.subset} samples and "
+                         f"{passes} on all at most): {', '.join(missed)}")
         status = "all targets reached" if not missed else "targets NOT all reached"
+        if missed == ["peak_strain_over_elastic"]:
+            status = ("identified targets reached; the checked peak strain NOT reached")
         if elastic_only:
             status = ("elastic targets reached" if not missed else
                       "elastic targets NOT reached") + " (elastic phase only)"
             notes = [n for n in notes if not n.startswith("elastic phase only")] + [
-                "T, c, beta are the deck's, not identified"]
+                "T, c and the softening are the deck's, not identified"]
         rec, rows = write_outputs(cal, out, status, "; ".join(notes), executor.description)
         text = report_text(rec, rows)
         log.file.write(text + "\n")

@@ -13,15 +13,19 @@
    ``E_sc = E eps^2 V / 2`` at the run's final strain over the stored elastic energy of its last
    history row.  Every A_int of the sample is multiplied by its e (``material.energy_factor``)
    and the runs are repeated ("after").
-4. **Identification** in the order of docs/model.md, each step a few secant iterations on
-   the sample means: xi for nu (linear secant; the affine xi is the first guess) together with e
-   for E (eq. 21 per sample, with the affine prediction of how E moves with xi); T for sigma_t
-   (tension; secant in log-log, first slope 1); c for sigma_c (compression; first slope 0.6,
-   docs/model.md); beta for G_f (tension; secant in log-log on ``beta + 1`` against
-   ``G_f / T^2``, T held on sigma_t in the same rounds: a link dissipates
-   ``(beta + 1) F_max^2 / (2 K_n)``).  A change of one parameter moves the other strengths a
-   little, so the T, c, beta steps are repeated in up to ``passes`` passes until every target
-   holds at once; the final parameters are always ones that were run, never an untested guess.
+4. **Identification** in the order of docs/model.md: xi for nu (linear secant; the affine xi is
+   the first guess) together with e for E (eq. 21 per sample, with the affine prediction of how
+   E moves with xi); then the strengths and the energy **jointly**: Newton steps on
+   ``(ln T, ln c, ln P) -> (ln sigma_t, ln sigma_c, ln G)`` from the same tension and compression
+   rounds, ``P`` the link fracture energy G_l and ``G`` the crack fracture energy (gauge-controlled
+   tension followed to 5 % of the peak) when ``softening_law = "fracture_energy"``, ``P = beta + 1``
+   and ``G`` the total G_f with the paper's law.  The Jacobian starts from the scaling of the
+   link law (:data:`PRIOR_JACOBIAN`) and is refined by Broyden updates from the rounds already
+   run.  The rounds first run on the first ``subset`` samples until the next Newton step would
+   change no parameter by more than :data:`SOLVE_STEP`, then on all samples (reusing the
+   subset's runs at the same parameters), with a Newton correction if a target is still missed.  The peak strain
+   in units of sigma_t/E is checked, not identified: no parameter of the deck moves it apart
+   from the others.  The final parameters are always ones that were run, never an untested guess.
 
 :class:`Calibration` holds the state of one calibration (rounds, parameters, the elastic and
 strength rounds that the reports are made of) and hands each round of samples to an executor
@@ -49,7 +53,30 @@ COMPRESSION_STOP_POST_PEAK = 0.8
 # tension runs stop below 5 % of the peak: G_f counts dissipation down to there (uniaxial.py)
 TENSION_STOP_POST_PEAK = 0.05
 MAX_STEP_FACTOR = 4.0  # a secant step changes a parameter by at most this factor
-FIRST_SLOPES = {"tensile_strength": 1.0, "cohesion": 0.6, "softening": 0.8}
+NEWTON_STEP_FACTOR = 2.0  # a Newton step of the strengths: at most a factor 2 per parameter
+# the gauge-controlled tension runs stop below 5 % of the peak or at this gauge strain
+TENSION_GAUGE_STRAIN = 0.01
+# the strength rounds on the subset stop once the next Newton step would change no parameter
+# by more than this (and every target holds): two calibrations from different first guesses
+# then end within about this of each other
+SOLVE_STEP = 0.01
+SUBSET = 2  # samples of the first strength rounds (the first seeds)
+# First Jacobians d ln(sigma_t, sigma_c, G) / d ln(T, c, P), refined by Broyden updates.
+# fracture_energy (P = G_l, G the crack energy): T, c x s with G_l x s^2 scales stresses by s and
+# energies by s^2 (every link keeps its beta), so each row r satisfies r . (1, 1, 2) = (1, 1, 2);
+# a higher G_l raises sigma_t (docs/fracture.md: G_l 3.4 -> 10, sigma_t x 1.6) and moves the
+# crack energy about in proportion.  paper (P = beta + 1, G the total G_f): T, c x s at fixed
+# beta scales stresses by s and energies by s^2, r . (1, 1, 0) = (1, 1, 2); sigma_t grows as
+# (beta + 1)^0.3-0.4 at fixed T (beta 1 -> 40: 2.7 -> 10.3 MPa), the link energy as (beta + 1).
+PRIOR_JACOBIAN = {
+    "fracture_energy": ((0.3, 0.0, 0.35), (0.1, 0.6, 0.15), (0.1, 0.0, 0.95)),
+    "paper": ((1.0, 0.0, 0.3), (0.4, 0.6, 0.1), (2.0, 0.0, 1.0)),
+}
+# the parameter P and the energy measure of each softening law
+ENERGY_PARAMETER = {"fracture_energy": "link_fracture_energy", "paper": "softening_factor"}
+ENERGY_MEASURE = {"fracture_energy": "crack_fracture_energy_J_per_m2",
+                  "paper": "fracture_energy_J_per_m2"}
+ENERGY_TOLERANCE = {"fracture_energy": 0.30, "paper": 0.20}  # issue 13: crack G_f within 30 %
 
 
 # --------------------------------------------------------------------------------------------
@@ -57,7 +84,10 @@ FIRST_SLOPES = {"tensile_strength": 1.0, "cohesion": 0.6, "softening": 0.8}
 
 @dataclass(frozen=True)
 class Targets:
-    """What the sample means must reach.  ``None``: the deck's young_modulus / poisson_ratio."""
+    """What the sample means must reach.  ``None``: the deck's young_modulus / poisson_ratio,
+    and the energy tolerance of the deck's softening law (30 % for the crack energy, 20 % for
+    the paper's total G_f).  ``peak_strain_over_elastic`` is an upper bound on the tensile
+    strain at the peak in units of sigma_t / E (checked and reported, not identified)."""
 
     young_modulus: float | None = None
     poisson_ratio: float | None = None
@@ -66,14 +96,21 @@ class Targets:
     fracture_energy: float = 60.0
     elastic_tolerance: float = 0.03
     strength_tolerance: float = 0.05
-    fracture_energy_tolerance: float = 0.20
-    require_softening: bool = True  # every tension sample must soften (no snap-back)
+    fracture_energy_tolerance: float | None = None
+    peak_strain_over_elastic: float = 1.3
+    # every tension sample followed past its peak down to 5 % of it (gauge control), so that
+    # its energy is complete
+    require_post_peak: bool = True
 
     def resolved(self, deck: Deck) -> "Targets":
+        law = deck.material.softening_law
         return replace(self,
                        young_modulus=self.young_modulus or deck.material.young_modulus,
                        poisson_ratio=(deck.material.poisson_ratio if self.poisson_ratio is None
-                                      else self.poisson_ratio))
+                                      else self.poisson_ratio),
+                       fracture_energy_tolerance=(ENERGY_TOLERANCE.get(law, 0.2)
+                                                  if self.fracture_energy_tolerance is None
+                                                  else self.fracture_energy_tolerance))
 
 
 def energy_factor(e_target_modulus: float, e_app: float, section: float = 1.0,
@@ -148,6 +185,32 @@ def secant_linear(history: list[tuple[float, float]], target: float, slope: floa
     return min(max(p1 + (target - y1) / s, lo), hi), s
 
 
+def broyden_update(jac: np.ndarray, dx: np.ndarray, df: np.ndarray) -> np.ndarray:
+    """Broyden's rank-one update: the Jacobian that maps the last step ``dx`` onto the change
+    ``df`` it caused, unchanged across ``dx``.  Kept only if its diagonal stays positive
+    (each parameter raises its own measure) and it stays well conditioned; else ``jac``."""
+    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(df))) or dx @ dx < 1e-12:
+        return jac
+    new = jac + np.outer(df - jac @ dx, dx) / (dx @ dx)
+    if np.min(np.diag(new)) < 0.05 or np.linalg.cond(new) > 1e3:
+        return jac
+    return new
+
+
+def newton_step(jac: np.ndarray, f: np.ndarray, goal: np.ndarray,
+                max_factor: float = NEWTON_STEP_FACTOR) -> np.ndarray:
+    """The Newton step ``dx = J^-1 (goal - f)`` in log space, shortened (keeping its direction)
+    so that no parameter changes by more than ``max_factor``."""
+    try:
+        dx = np.linalg.solve(jac, goal - f)
+    except np.linalg.LinAlgError:  # singular: each parameter for its own measure
+        dx = (goal - f) / np.diag(jac)
+    lim = math.log(max_factor)
+    if np.max(np.abs(dx)) > lim:
+        dx = dx * (lim / np.max(np.abs(dx)))
+    return dx
+
+
 # --------------------------------------------------------------------------------------------
 # the calibration
 
@@ -160,6 +223,7 @@ class Params:
     cohesion: float
     internal_friction: float
     softening_factor: float
+    link_fracture_energy: float
     energy_factor: tuple  # ((seed, e), ...)
 
     def e(self, seed: int) -> float:
@@ -169,6 +233,7 @@ class Params:
         return {"stiffness_ratio": self.xi, "tensile_strength_Pa": self.tensile_strength,
                 "cohesion_Pa": self.cohesion, "internal_friction_deg": self.internal_friction,
                 "softening_factor": self.softening_factor,
+                "link_fracture_energy_J_per_m2": self.link_fracture_energy,
                 "energy_factor": [e for _, e in self.energy_factor]}
 
 
@@ -177,26 +242,33 @@ class _Stopped(SdecError):
 
 
 class Calibration:
-    """The procedure of the module docstring on one deck and a list of seeds."""
+    """The procedure of the module docstring on one deck and a list of seeds.
+
+    ``iterations``: strength rounds on the subset at most; ``passes``: strength rounds on all
+    samples at most (the first at the subset's result, then Newton corrections)."""
 
     def __init__(self, deck: Deck, deck_path: str, seeds: list[int], targets: Targets,
                  executor, log, iterations: int, passes: int, elastic_only: bool,
-                 elastic_strain: float):
+                 elastic_strain: float, subset: int = SUBSET):
         self.deck, self.deck_path, self.seeds, self.t = deck, deck_path, seeds, targets
         self.ex, self.log = executor, log
         self.iterations, self.passes = iterations, passes
         self.elastic_only, self.elastic_strain = elastic_only, elastic_strain
+        self.subset = max(1, min(int(subset), len(seeds)))
         self.rounds: list[dict] = []
-        self._cache: dict = {}
-        self.slopes = dict(FIRST_SLOPES)
+        self._cache: dict = {}  # one run per (kind, parameters, seed): rounds share runs
         self.affine: list[dict] = []
-        self.jacobian = None
-        self.stage_notes: list[str] = []
         m = deck.material
+        self.law = "fracture_energy" if m.softening_law == "fracture_energy" else "paper"
+        self.energy_key = ENERGY_MEASURE[self.law]
+        self.jacobian = np.array(PRIOR_JACOBIAN[self.law], dtype=float)
+        self.stage_notes: list[str] = []
         self.params = Params(xi=m.stiffness_ratio, tensile_strength=m.tensile_strength,
                              cohesion=m.cohesion, internal_friction=m.internal_friction,
                              softening_factor=m.softening_factor,
+                             link_fracture_energy=m.link_fracture_energy,
                              energy_factor=tuple((s, m.energy_factor) for s in seeds))
+        self.first_guess = self.params
         self.base = self._quasistatic_base()
         self.before = self.after = self.elastic_final = None
         self.tension_final = self.compression_final = None
@@ -216,22 +288,25 @@ class Calibration:
         t = self.t
         mat.update(stiffness_ratio=p.xi, energy_factor=p.e(seed),
                    tensile_strength=p.tensile_strength, cohesion=p.cohesion,
-                   internal_friction=p.internal_friction, softening_factor=p.softening_factor)
+                   internal_friction=p.internal_friction, softening_factor=p.softening_factor,
+                   link_fracture_energy=p.link_fracture_energy)
         ld["hold_time"] = 0.0
         if kind == "elastic":
             mat.update(tensile_strength=ELASTIC_STRENGTH, cohesion=ELASTIC_STRENGTH)
-            ld.update(programme="compression", stop_strain=self.elastic_strain,
+            ld.update(programme="compression", control="platen", stop_strain=self.elastic_strain,
                       stop_post_peak=0.0)
         elif kind == "tension":
-            # until the stress is below 5 % of the peak: at least 15 elastic peak strains, and
-            # 2.5 times the strain at which a link breaks, (beta + 1) T / kappa (eqs. 6, 10)
+            # crack-opening control (a snap-back is followed, not avoided), down to 5 % of the
+            # peak; the limit on the gauge strain is a safety net: at least 0.01, 15 elastic
+            # peak strains and 2.5 times the strain at which a paper link breaks (eqs. 6, 10)
             kappa = paper_kappa(self.deck.material.young_modulus, p.xi)
-            ld.update(programme="tension", stop_post_peak=TENSION_STOP_POST_PEAK,
-                      stop_strain=min(0.05, max(15.0 * t.tensile_strength / t.young_modulus,
-                                                2.5 * (p.softening_factor + 1.0)
-                                                * p.tensile_strength / kappa)))
-        else:
-            ld.update(programme="compression",
+            limit = max(TENSION_GAUGE_STRAIN, 15.0 * t.tensile_strength / t.young_modulus)
+            if self.law == "paper":
+                limit = max(limit, 2.5 * (p.softening_factor + 1.0) * p.tensile_strength / kappa)
+            ld.update(programme="tension", control="gauge",
+                      stop_post_peak=TENSION_STOP_POST_PEAK, stop_strain=min(0.05, limit))
+        else:  # compression: the peak only, so the run stops soon after it
+            ld.update(programme="compression", control="platen",
                       stop_post_peak=max(COMPRESSION_STOP_POST_PEAK, ld["stop_post_peak"]),
                       stop_strain=max(ld["stop_strain"],
                                       4.0 * t.compressive_strength / t.young_modulus))
@@ -240,11 +315,11 @@ class Calibration:
         return d
 
     # -- rounds ------------------------------------------------------------------------------
-    def _key(self, kind: str, p: Params) -> tuple:
+    def _key(self, kind: str, p: Params, seed: int) -> tuple:
         if kind == "elastic":  # strengths do not enter an elastic run
-            return (kind, p.xi, p.energy_factor)
-        return (kind, p.xi, p.energy_factor, p.tensile_strength, p.cohesion,
-                p.internal_friction, p.softening_factor)
+            return (kind, seed, p.xi, p.e(seed))
+        return (kind, seed, p.xi, p.e(seed), p.tensile_strength, p.cohesion,
+                p.internal_friction, p.softening_factor, p.link_fracture_energy)
 
     def run_tasks(self, fn: str, label: str, tasks: list[tuple[int, dict]]) -> list[dict]:
         results: list = [None] * len(tasks)
@@ -254,7 +329,7 @@ class Calibration:
         def done(index, seed, res):
             count[0] += 1
             results[index] = res
-            self.log(f"  [{label}] sample {count[0]}/{n} (seed {seed}) done in "
+            self.log(f"  [{label}] run {count[0]}/{n} (seed {seed}) done in "
                      f"{res.get('wall_s', 0):.1f} s{_brief(res)}")
 
         def failed(index, seed, attempt, exc):
@@ -268,21 +343,40 @@ class Calibration:
         self.ex.run(fn, tasks, done, failed)
         return results
 
-    def measure(self, kind: str, p: Params, label: str) -> dict:
-        key = self._key(kind, p)
-        if key in self._cache:
-            return self._cache[key]
-        self.log(f"{label}: {kind} runs of {len(self.seeds)} samples ({_params_text(p)})")
+    def measure_many(self, wanted: list[tuple[str, Params]], label: str,
+                     seeds: list[int] | None = None) -> list[dict]:
+        """One round per (kind, parameters) over ``seeds`` (default: all), the runs not made
+        yet submitted together (the workers stay busy), the longest kinds first."""
+        seeds = list(self.seeds if seeds is None else seeds)
+        order = {"compression": 0, "tension": 1, "elastic": 2}
+        todo = []
+        for kind, p in sorted(wanted, key=lambda w: order[w[0]]):
+            for s in seeds:
+                key = self._key(kind, p, s)
+                if key not in self._cache and key not in [k for k, _ in todo]:
+                    todo.append((key, (s, self.sample_dict(kind, p, s))))
+        kinds = ", ".join(f"{k}" for k, _ in wanted)
+        self.log(f"{label}: {kinds} on {len(seeds)} sample(s), {len(todo)} new run(s) "
+                 f"({_params_text(wanted[0][1], self.law)})")
         t0 = time.perf_counter()
-        tasks = [(s, self.sample_dict(kind, p, s)) for s in self.seeds]
-        samples = self.run_tasks("run_sample", label, tasks)
-        rnd = {"label": label, "kind": kind, "params": p, "samples": samples,
-               "wall_s": time.perf_counter() - t0}
-        rnd["stats"] = _round_stats(kind, samples)
-        self.rounds.append(rnd)
-        self._cache[key] = rnd
-        self.log(f"{label}: {_stats_text(kind, rnd['stats'])} ({rnd['wall_s']:.1f} s)")
-        return rnd
+        if todo:
+            runs = self.run_tasks("run_sample", label, [task for _, task in todo])
+            for (key, _), res in zip(todo, runs):
+                self._cache[key] = res
+        wall = time.perf_counter() - t0
+        out = []
+        for kind, p in wanted:
+            samples = [self._cache[self._key(kind, p, s)] for s in seeds]
+            rnd = {"label": label, "kind": kind, "params": p, "samples": samples,
+                   "seeds": seeds, "wall_s": wall, "new_runs": len(todo),
+                   "stats": _round_stats(kind, samples, self.energy_key)}
+            self.rounds.append(rnd)
+            self.log(f"{label}: {_stats_text(kind, rnd['stats'])} ({wall:.1f} s)")
+            out.append(rnd)
+        return out
+
+    def measure(self, kind: str, p: Params, label: str) -> dict:
+        return self.measure_many([(kind, p)], label)[0]
 
     # -- checks ------------------------------------------------------------------------------
     def _rel(self, value: float, target: float) -> float:
@@ -294,21 +388,29 @@ class Calibration:
                 and abs(self._rel(s["nu"]["mean"], self.t.poisson_ratio))
                 <= self.t.elastic_tolerance)
 
-    def tension_ok(self, rnd: dict) -> bool:
-        return abs(self._rel(rnd["stats"]["peak"]["mean"], self.t.tensile_strength)) \
-            <= self.t.strength_tolerance
+    def strength_errors(self, tens: dict, comp: dict) -> np.ndarray:
+        """Relative errors of (sigma_t, sigma_c, G) against their targets."""
+        t = self.t
+        return np.array([self._rel(tens["stats"]["peak"]["mean"], t.tensile_strength),
+                         self._rel(comp["stats"]["peak"]["mean"], t.compressive_strength),
+                         self._rel(tens["stats"]["G"]["mean"], t.fracture_energy)])
 
-    def softening_ok(self, rnd: dict) -> bool:
-        s = rnd["stats"]
-        ok = abs(self._rel(s["G_f"]["mean"], self.t.fracture_energy)) \
-            <= self.t.fracture_energy_tolerance
-        if self.t.require_softening:
-            ok = ok and s["softening"] == len(self.seeds)
+    def _within(self, tens: dict, comp: dict, tol: np.ndarray, post_peak: bool = True) -> bool:
+        err = self.strength_errors(tens, comp)
+        ok = bool(np.all(np.isfinite(err)) and np.all(np.abs(err) <= tol))
+        if post_peak and self.t.require_post_peak:
+            ok = ok and tens["stats"]["followed"] == len(tens["samples"])
         return ok
 
-    def compression_ok(self, rnd: dict) -> bool:
-        return abs(self._rel(rnd["stats"]["peak"]["mean"], self.t.compressive_strength)) \
-            <= self.t.strength_tolerance
+    def _tolerances(self) -> np.ndarray:
+        t = self.t
+        return np.array([t.strength_tolerance, t.strength_tolerance,
+                         t.fracture_energy_tolerance])
+
+    def _badness(self, tens: dict, comp: dict) -> float:
+        err = self.strength_errors(tens, comp)
+        return float(np.max(np.abs(err) / self._tolerances())) if np.all(
+            np.isfinite(err)) else math.inf
 
     def _check_moduli(self, rnd: dict) -> None:
         bad = [r["seed"] for r in rnd["samples"]
@@ -323,23 +425,10 @@ class Calibration:
         self.stage_affine()
         self.stage_elastic()
         if self.elastic_only:
-            self.stage_notes.append("elastic phase only (elastic_only = true): T, c, beta "
-                                    "are the deck's, not identified")
+            self.stage_notes.append("elastic phase only (elastic_only = true): T, c and the "
+                                    "softening are the deck's, not identified")
             return
-        p_last = None
-        for pass_no in range(1, self.passes + 1):
-            self.stage_tensile_strength(pass_no)
-            self.stage_cohesion(pass_no)
-            self.stage_softening(pass_no)
-            comp = self.measure("compression", self.params, f"compression: check (pass "
-                                f"{pass_no})")
-            tens = self.measure("tension", self.params, f"tension: check (pass {pass_no})")
-            self.compression_final, self.tension_final = comp, tens
-            if self.compression_ok(comp) and self.tension_ok(tens) and self.softening_ok(tens):
-                break
-            if self.params == p_last:  # nothing moved in a whole pass: stuck
-                break
-            p_last = self.params
+        self.stage_strengths()
 
     def stage_affine(self) -> None:
         self.log("affine estimate (builds only, no run): xi for nu, e for E on each packing")
@@ -395,77 +484,94 @@ class Calibration:
         self.elastic_final = rnd
         self.params = p
 
-    def _secant_stage(self, kind: str, name: str, attr: str, target: float, ok, label: str,
-                      pass_no: int) -> None:
-        hist = []
-        for it in range(1, self.iterations + 1):
-            rnd = self.measure(kind, self.params, f"{label}, step {it} (pass {pass_no})")
-            if ok(rnd) or it == self.iterations:
-                return
-            hist.append((getattr(self.params, attr), rnd["stats"]["peak"]["mean"]))
-            nxt, self.slopes[name] = secant_log(hist, target, self.slopes[name])
-            self.params = replace(self.params, **{attr: nxt})
+    # the strengths and the energy, jointly
+    def _x(self, p: Params) -> np.ndarray:
+        energy = (p.link_fracture_energy if self.law == "fracture_energy"
+                  else p.softening_factor + 1.0)
+        return np.log([p.tensile_strength, p.cohesion, energy])
 
-    def stage_tensile_strength(self, pass_no: int) -> None:
-        self._secant_stage("tension", "tensile_strength", "tensile_strength",
-                           self.t.tensile_strength, self.tension_ok, "tension: T for sigma_t",
-                           pass_no)
+    def _with_x(self, p: Params, x: np.ndarray) -> Params:
+        t, c, energy = (float(v) for v in np.exp(x))
+        if self.law == "fracture_energy":
+            return replace(p, tensile_strength=t, cohesion=c, link_fracture_energy=energy)
+        return replace(p, tensile_strength=t, cohesion=c,
+                       softening_factor=max(0.0, energy - 1.0))
 
-    def stage_cohesion(self, pass_no: int) -> None:
-        self._secant_stage("compression", "cohesion", "cohesion", self.t.compressive_strength,
-                           self.compression_ok, "compression: c for sigma_c", pass_no)
-
-    def stage_softening(self, pass_no: int) -> None:
-        """beta for G_f, with T held on sigma_t in the same rounds: in this model beta raises
-        the tensile peak as much as T does (long softening branches carry load), so the two
-        move together.  Newton steps on (ln T, ln(beta + 1)) -> (ln sigma_t, ln G_f) with a
-        Jacobian that starts from the T slope of the previous step and the link law's
-        dissipation ``(beta + 1) F_max^2 / (2 K_n)`` (G_f ~ T^2 (beta + 1)), refined by Broyden
-        updates from the rounds."""
+    def _goal(self) -> np.ndarray:
         t = self.t
-        if self.jacobian is None:
-            k = self.slopes["tensile_strength"]
-            self.jacobian = np.array([[k, 0.3], [2.0 * k, self.slopes["softening"]]])
-        x_prev = f_prev = None
-        for it in range(1, self.iterations + 1):
-            p = self.params
-            rnd = self.measure("tension", p, f"tension: beta for G_f (T held on sigma_t), step "
-                               f"{it} (pass {pass_no})")
-            ok_g, ok_t = self.softening_ok(rnd), self.tension_ok(rnd)
-            if (ok_g and ok_t) or it == self.iterations:
-                return
-            st = rnd["stats"]
-            x = np.array([math.log(p.tensile_strength), math.log(p.softening_factor + 1.0)])
-            f = np.array([_safe_log(st["peak"]["mean"]), _safe_log(st["G_f"]["mean"])])
-            if x_prev is not None and np.all(np.isfinite(f)) and np.all(np.isfinite(f_prev)):
-                dx, df = x - x_prev, f - f_prev
-                if dx @ dx > 1e-12:  # Broyden's rank-one update
-                    self.jacobian = (self.jacobian
-                                     + np.outer(df - self.jacobian @ dx, dx) / (dx @ dx))
-            x_prev, f_prev = x, f
-            goal = np.array([math.log(t.tensile_strength), math.log(t.fracture_energy)])
-            g_in = abs(self._rel(st["G_f"]["mean"], t.fracture_energy)) \
-                <= t.fracture_energy_tolerance
-            jac = self.jacobian
-            if not np.all(np.isfinite(f)) or abs(np.linalg.det(jac)) < 1e-3:
-                jac = np.diag(np.diag(self.jacobian))  # fall back to decoupled steps
-                if not np.all(np.isfinite(f)):
-                    f = np.where(np.isfinite(f), f, goal - math.log(2.0))
-            if g_in:  # G_f in range but a sample snaps back: more ductile links, T keeps sigma_t
-                d_beta = math.log(1.3)
-                d_t = (goal[0] - f[0] - jac[0, 1] * d_beta) / jac[0, 0]
-                dx = np.array([d_t, d_beta])
-            else:
-                dx = np.linalg.solve(jac, goal - f)
-            lim = math.log(MAX_STEP_FACTOR)  # a long step is shortened, keeping its direction
-            if np.max(np.abs(dx)) > lim:
-                dx = dx * (lim / np.max(np.abs(dx)))
-            self.params = replace(p, tensile_strength=float(math.exp(x[0] + dx[0])),
-                                  softening_factor=float(max(0.0, math.exp(x[1] + dx[1]) - 1.0)))
+        return np.log([t.tensile_strength, t.compressive_strength, t.fracture_energy])
+
+    @staticmethod
+    def _f(tens: dict, comp: dict) -> np.ndarray:
+        return np.array([_safe_log(tens["stats"]["peak"]["mean"]),
+                         _safe_log(comp["stats"]["peak"]["mean"]),
+                         _safe_log(tens["stats"]["G"]["mean"])])
+
+    def _strength_round(self, p: Params, label: str, seeds: list[int]) -> tuple[dict, dict]:
+        tens, comp = self.measure_many([("tension", p), ("compression", p)], label, seeds)
+        return tens, comp
+
+    def _newton(self, p: Params, tens: dict, comp: dict, prev) -> tuple[Params, tuple, float]:
+        """Broyden-update the Jacobian from the previous point of the same sample set, then
+        the Newton step from this one.  Returns the next parameters, this point and the largest
+        relative change the step makes to a parameter."""
+        x, f = self._x(p), self._f(tens, comp)
+        if not np.all(np.isfinite(f)):  # no peak or no energy: a cautious step up
+            return self._with_x(p, x + math.log(1.5) * ~np.isfinite(f)), (x, f), 0.5
+        if prev is not None:
+            self.jacobian = broyden_update(self.jacobian, x - prev[0], f - prev[1])
+        dx = newton_step(self.jacobian, f, self._goal())
+        return self._with_x(p, x + dx), (x, f), float(math.expm1(np.max(np.abs(dx))))
+
+    def stage_strengths(self) -> None:
+        """Newton rounds on the first ``subset`` seeds until the next step would change no
+        parameter by more than :data:`SOLVE_STEP` (the targets are ill-conditioned in T: a small
+        error in sigma_t is a large one in T, so convergence is judged on the parameters), then
+        rounds on every seed - the first at the subset's result, reusing its runs - with
+        Newton corrections until the targets hold."""
+        n_all = len(self.seeds)
+        sub = self.seeds[:self.subset]
+        tol = self._tolerances()
+        p, prev, best = self.params, None, None
+        if self.subset < n_all:
+            for it in range(1, self.iterations + 1):
+                tens, comp = self._strength_round(
+                    p, f"strengths on {len(sub)} samples, round {it}", sub)
+                bad = self._badness(tens, comp)
+                if best is None or bad < best[0]:
+                    best = (bad, p)
+                p_next, prev, step = self._newton(p, tens, comp, prev)
+                self.log(f"  next step: at most {100 * step:.2f} % on a parameter")
+                if step <= SOLVE_STEP and self._within(tens, comp, tol, post_peak=False):
+                    best = (bad, p)  # converged: this point, whatever the others' errors
+                    break
+                if it < self.iterations:
+                    p = p_next
+            p, prev = best[1], None  # the subset's mean and the whole set's differ: no update
+            rounds_all = self.passes
+        else:  # the subset is the whole set: every round counts
+            rounds_all = self.iterations + self.passes - 1
+        best = None
+        for it in range(1, rounds_all + 1):
+            tens, comp = self._strength_round(
+                p, f"strengths on all {n_all} samples, round {it}", self.seeds)
+            bad = self._badness(tens, comp)
+            if best is None or bad < best[0]:
+                best = (bad, p, tens, comp)
+            p_next, prev, step = self._newton(p, tens, comp, prev)
+            done = self._within(tens, comp, tol)
+            if self.subset >= n_all:
+                done = done and step <= SOLVE_STEP
+            if done:
+                best = (bad, p, tens, comp)
+                break
+            p = p_next
+        _, self.params, self.tension_final, self.compression_final = best
 
     # -- results -----------------------------------------------------------------------------
     def results(self) -> dict:
-        """Per target: value, target, tolerance, relative error, reached."""
+        """Per target: value, target, tolerance, relative error, reached (the peak strain is an
+        upper bound: reached when at most its target)."""
         t = self.t
         out = {}
 
@@ -475,7 +581,7 @@ class Calibration:
                  "reached": bool(abs(rel) <= tol)}
             if extra:
                 d.update(extra)
-                d["reached"] = d["reached"] and extra.get("softening_ok", True)
+                d["reached"] = d["reached"] and extra.get("post_peak_ok", True)
             out[name] = d
 
         es = self.elastic_final["stats"]
@@ -485,11 +591,21 @@ class Calibration:
             ts = self.tension_final["stats"]
             put("tensile_strength_Pa", ts["peak"]["mean"], t.tensile_strength,
                 t.strength_tolerance)
-            n, soft = len(self.seeds), ts["softening"]
-            put("fracture_energy_J_per_m2", ts["G_f"]["mean"], t.fracture_energy,
+            n = len(self.tension_final["samples"])
+            put(self.energy_key, ts["G"]["mean"], t.fracture_energy,
                 t.fracture_energy_tolerance,
-                {"samples_softening": soft, "samples": n,
-                 "softening_ok": (soft == n) or not t.require_softening})
+                {"samples_followed_to_5_percent": ts["followed"], "samples": n,
+                 "post_peak_ok": ts["followed"] == n or not t.require_post_peak,
+                 "samples_without_dynamic_drop": ts["no_dynamic_drop"]})
+            v = ts["peak_strain_over_elastic"]["mean"]
+            out["peak_strain_over_elastic"] = {
+                "value": v, "target": t.peak_strain_over_elastic, "bound": "at most",
+                "relative_error": v / t.peak_strain_over_elastic - 1.0,
+                "reached": bool(v <= t.peak_strain_over_elastic),
+                "identified": False,
+                "note": "checked, not identified: no parameter of the deck moves it apart "
+                        "from sigma_t and the energy (docs/fracture.md, section 2: the peak "
+                        "strain and the crack energy rise together)"}
         if self.compression_final is not None:
             put("compressive_strength_Pa", self.compression_final["stats"]["peak"]["mean"],
                 t.compressive_strength, t.strength_tolerance)
@@ -507,30 +623,40 @@ def _brief(res: dict) -> str:
                 f"({res['packing']} packing)")
     if res.get("elastic"):
         return f": E {res['young_modulus_Pa'] / 1e9:.3f} GPa, nu {res['poisson_ratio']:.4f}"
-    text = f": peak {res['peak_stress_Pa'] / 1e6:.3f} MPa"
+    text = f" ({res.get('programme')}): peak {res['peak_stress_Pa'] / 1e6:.3f} MPa"
     if res.get("programme") == "tension":
-        text += f", G_f {res['fracture_energy_J_per_m2']:.1f} J/m2, {res['post_peak']}"
+        text += (f", G_f {res['fracture_energy_J_per_m2']:.1f} J/m2, crack "
+                 f"{res['crack_fracture_energy_J_per_m2']:.1f} J/m2, peak strain "
+                 f"{res['peak_strain_over_elastic']:.2f} sigma/E")
     return text
 
 
-def _params_text(p: Params) -> str:
+def _params_text(p: Params, law: str = "paper") -> str:
     es = [e for _, e in p.energy_factor]
+    soft = (f"G_l {p.link_fracture_energy:.3f} J/m2" if law == "fracture_energy"
+            else f"beta {p.softening_factor:.3f}")
     return (f"xi {p.xi:.4f}, e {min(es):.4f}..{max(es):.4f}, T {p.tensile_strength / 1e6:.3f} "
-            f"MPa, c {p.cohesion / 1e6:.3f} MPa, phi_i {p.internal_friction:g} deg, beta "
-            f"{p.softening_factor:.3f}")
+            f"MPa, c {p.cohesion / 1e6:.3f} MPa, phi_i {p.internal_friction:g} deg, {soft}")
 
 
-def _round_stats(kind: str, samples: list[dict]) -> dict:
+def _round_stats(kind: str, samples: list[dict], energy_key: str) -> dict:
     if kind == "elastic":
         return {"E": set_statistics(r["young_modulus_Pa"] for r in samples),
                 "nu": set_statistics(r["poisson_ratio"] for r in samples),
                 "surface_sum": set_statistics(r["interaction_surface_sum_m2"] for r in samples)}
     out = {"peak": set_statistics(r["peak_stress_Pa"] for r in samples),
            "strain_at_peak": set_statistics(r["strain_at_peak"] for r in samples),
-           "peak_passed": sum(bool(r["peak_passed"]) for r in samples)}
+           "peak_passed": sum(bool(r["peak_passed"]) for r in samples),
+           "E": set_statistics(r["young_modulus_Pa"] for r in samples),
+           "nu": set_statistics(r["poisson_ratio"] for r in samples)}
     if kind == "tension":
+        out["G"] = set_statistics(r[energy_key] for r in samples)
         out["G_f"] = set_statistics(r["fracture_energy_J_per_m2"] for r in samples)
-        out["softening"] = sum(r["post_peak"] == "softening" for r in samples)
+        out["G_crack"] = set_statistics(r["crack_fracture_energy_J_per_m2"] for r in samples)
+        out["peak_strain_over_elastic"] = set_statistics(r["peak_strain_over_elastic"]
+                                                         for r in samples)
+        out["followed"] = sum(bool(r["followed_to_5_percent"]) for r in samples)
+        out["no_dynamic_drop"] = sum(bool(r["no_dynamic_drop"]) for r in samples)
     return out
 
 
@@ -539,10 +665,11 @@ def _stats_text(kind: str, s: dict) -> str:
         return (f"E_m {s['E']['mean'] / 1e9:.3f} GPa (dispersion {100 * s['E']['dispersion']:.1f}"
                 f" %), nu_m {s['nu']['mean']:.4f} (dispersion {100 * s['nu']['dispersion']:.1f} "
                 "%)")
-    text = (f"peak_m {s['peak']['mean'] / 1e6:.3f} MPa (dispersion "
-            f"{100 * s['peak']['dispersion']:.1f} %)")
+    text = (f"{kind} peak_m {s['peak']['mean'] / 1e6:.3f} MPa (std/mean "
+            f"{100 * s['peak']['std_of_ratio_to_mean']:.1f} %)")
     if kind == "tension":
-        text += (f", G_f_m {s['G_f']['mean']:.2f} J/m2, softening in {s['softening']} "
+        text += (f", G_f_m {s['G_f']['mean']:.2f} J/m2, crack {s['G_crack']['mean']:.2f} J/m2, "
+                 f"peak strain {s['peak_strain_over_elastic']['mean']:.2f} sigma_t/E, followed "
+                 f"to 5 % in {s['followed']}, no dynamic drop in {s['no_dynamic_drop']} "
                  "sample(s)")
     return text
-

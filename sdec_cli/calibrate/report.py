@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sdec_cli import __version__
-from sdec_cli.calibrate.procedure import Calibration, set_statistics
+from sdec_cli.calibrate.procedure import ENERGY_PARAMETER, Calibration, set_statistics
 from sdec_cli.deck import resolved_dict
 from sdec_cli.errors import UsageError
 
@@ -49,20 +49,28 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
             "deck": str(cal.deck_path), "sdec_version": __version__, "samples": len(seeds),
             "seeds": seeds, "base_seed": seeds[0], "executor": executor,
             "wall_time_s": time.perf_counter() - cal.t0, "status": status, "note": note,
-            "elastic_only": cal.elastic_only, "iterations_per_step": cal.iterations,
-            "passes": cal.passes, "elastic_strain": cal.elastic_strain,
-            "runs": sum(len(r["samples"]) for r in cal.rounds),
+            "elastic_only": cal.elastic_only, "subset_rounds_at_most": cal.iterations,
+            "all_sample_rounds_at_most": cal.passes, "subset": cal.seeds[:cal.subset],
+            "elastic_strain": cal.elastic_strain, "softening_law": cal.law,
+            "runs": len(cal._cache),
+            "steps": int(sum(r.get("steps", 0) for r in cal._cache.values())),
+            "kernel_ready_s_max": max((r.get("kernel_ready_s", 0.0)
+                                       for r in cal._cache.values()), default=0.0),
+            "kernel_ready_note": "the longest wait for the step kernel in any run (a first "
+                                 "compile takes tens of seconds; loading numba's cache, "
+                                 "shared by the workers, well under one)",
             "eq21_note": "e = (E/E_app)(S/S_app)(l_app/l); sdec's stress uses the nominal "
                          "section and its strain the nominal height, so S_app = S and "
                          "l_app = l: e = E/E_app (times the sample's previous factor)"},
         "targets": {"young_modulus_Pa": t.young_modulus, "poisson_ratio": t.poisson_ratio,
                     "compressive_strength_Pa": t.compressive_strength,
                     "tensile_strength_Pa": t.tensile_strength,
-                    "fracture_energy_J_per_m2": t.fracture_energy,
+                    cal.energy_key: t.fracture_energy,
                     "elastic_tolerance": t.elastic_tolerance,
                     "strength_tolerance": t.strength_tolerance,
                     "fracture_energy_tolerance": t.fracture_energy_tolerance,
-                    "require_softening": t.require_softening},
+                    "peak_strain_over_elastic_at_most": t.peak_strain_over_elastic,
+                    "require_post_peak": t.require_post_peak},
     }
     if cal.affine:
         rec["affine_estimate"] = {
@@ -96,39 +104,66 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
             "label": ts["label"], "tensile_strength_Pa": _per_seed(ts, "peak_stress_Pa"),
             "strain_at_peak": _per_seed(ts, "strain_at_peak"),
             "fracture_energy_J_per_m2": _per_seed(ts, "fracture_energy_J_per_m2"),
+            "crack_fracture_energy_J_per_m2": _per_seed(ts, "crack_fracture_energy_J_per_m2"),
+            "peak_strain_over_elastic": _per_seed(ts, "peak_strain_over_elastic"),
+            "young_modulus_Pa": _per_seed(ts, "young_modulus_Pa"),
+            "poisson_ratio": _per_seed(ts, "poisson_ratio"),
+            "kinetic_after_peak_over_elastic_at_peak": _per_seed(
+                ts, "kinetic_after_peak_over_elastic_at_peak"),
             "post_peak": _per_seed(ts, "post_peak"), "strength": ts["stats"]["peak"],
-            "fracture_energy": ts["stats"]["G_f"], "samples_softening": ts["stats"]["softening"]}
+            "fracture_energy": ts["stats"]["G_f"],
+            "crack_fracture_energy": ts["stats"]["G_crack"],
+            "peak_strain": ts["stats"]["peak_strain_over_elastic"],
+            "young_modulus": ts["stats"]["E"], "poisson": ts["stats"]["nu"],
+            "samples_followed_to_5_percent": ts["stats"]["followed"],
+            "samples_without_dynamic_drop": ts["stats"]["no_dynamic_drop"]}
     if cal.compression_final is not None:
         cs = cal.compression_final
         strength["compression"] = {
             "label": cs["label"], "compressive_strength_Pa": _per_seed(cs, "peak_stress_Pa"),
             "strain_at_peak": _per_seed(cs, "strain_at_peak"),
-            "peak_passed": _per_seed(cs, "peak_passed"), "strength": cs["stats"]["peak"]}
+            "peak_passed": _per_seed(cs, "peak_passed"), "strength": cs["stats"]["peak"],
+            "young_modulus": cs["stats"]["E"], "poisson": cs["stats"]["nu"]}
     if "tension" in strength and "compression" in strength:
         strength["ratio_compression_over_tension"] = (
             strength["compression"]["strength"]["mean"] / strength["tension"]["strength"]["mean"])
-        strength["paper"] = ("20 samples: sigma_cm 36 MPa, sigma_tm 4.4 MPa, dispersions 19 % "
-                             "and 31 %, std of sigma/sigma_m 0.047 and 0.083")
+        strength["paper"] = ("20 samples: sigma_cm 36 MPa, sigma_tm 4.4 MPa; dispersion "
+                             "(max - min)/mean 19 % in compression and 31 % in tension, "
+                             "std of sigma/sigma_m 0.047 and 0.083")
+        strength["dispersions"] = {
+            "note": "std/mean is the population standard deviation of sigma/sigma_m; the "
+                    "dispersion (max - min)/mean; paper: Hentz et al. 2004, Results: Rupture",
+            "tension_std_over_mean": strength["tension"]["strength"]["std_of_ratio_to_mean"],
+            "tension_dispersion": strength["tension"]["strength"]["dispersion"],
+            "compression_std_over_mean":
+                strength["compression"]["strength"]["std_of_ratio_to_mean"],
+            "compression_dispersion": strength["compression"]["strength"]["dispersion"],
+            "paper_tension_std_over_mean": 0.083, "paper_tension_dispersion": 0.31,
+            "paper_compression_std_over_mean": 0.047, "paper_compression_dispersion": 0.19}
     if strength:
         rec["strength"] = strength
     if cal.elastic_final is not None and status != "stopped":
         p = cal.params
+        soft = ENERGY_PARAMETER[cal.law]
         rec["calibrated"] = {
             "stiffness_ratio": p.xi, "energy_factor": p.e(seeds[0]),
             "energy_factor_seed": seeds[0], "tensile_strength_Pa": p.tensile_strength,
             "cohesion_Pa": p.cohesion, "internal_friction_deg": p.internal_friction,
-            "softening_factor": p.softening_factor,
+            "softening_law": cal.law, "softening_factor": p.softening_factor,
+            "link_fracture_energy_J_per_m2": p.link_fracture_energy,
             "identified": (["stiffness_ratio", "energy_factor"] if cal.elastic_only else
                            ["stiffness_ratio", "energy_factor", "tensile_strength", "cohesion",
-                            "softening_factor"]),
-            "held": ["internal_friction"] + ([] if not cal.elastic_only else
-                                             ["tensile_strength", "cohesion",
-                                              "softening_factor"])}
+                            soft]),
+            "held": _held(cal, soft),
+            "first_guess": {k: v for k, v in cal.first_guess.as_dict().items()
+                            if k != "energy_factor"},
+            "jacobian_d_ln_sigma_t_sigma_c_G_over_d_ln_T_c_P": cal.jacobian.tolist()}
         rec["results"] = cal.results()
         rec["results"]["all_reached"] = all(v["reached"] for v in rec["results"].values()
                                             if isinstance(v, dict))
     rec["iterations"] = [
         {"label": r["label"], "kind": r["kind"], "wall_s": r["wall_s"],
+         "samples": len(r["samples"]), "new_runs_in_batch": r["new_runs"],
          **{k: v for k, v in r["params"].as_dict().items() if k != "energy_factor"},
          "energy_factor_mean": float(np.mean([e for _, e in r["params"].energy_factor])),
          **_flat_means(r)} for r in cal.rounds]
@@ -142,8 +177,21 @@ def _flat_means(rnd: dict) -> dict:
     out = {"peak_stress_mean_Pa": s["peak"]["mean"], "peak_dispersion": s["peak"]["dispersion"]}
     if rnd["kind"] == "tension":
         out.update(fracture_energy_mean_J_per_m2=s["G_f"]["mean"],
-                   samples_softening=s["softening"])
+                   crack_fracture_energy_mean_J_per_m2=s["G_crack"]["mean"],
+                   peak_strain_over_elastic_mean=s["peak_strain_over_elastic"]["mean"],
+                   samples_followed_to_5_percent=s["followed"])
     return out
+
+
+def _held(cal: Calibration, soft: str) -> list[str]:
+    held = ["internal_friction"]
+    if cal.deck.material.strength_distribution != "none":
+        held.append("strength_spread")
+    if cal.deck.material.shear_fracture_energy > 0:
+        held.append("shear_fracture_energy")
+    if cal.elastic_only:
+        held += ["tensile_strength", "cohesion", soft]
+    return held
 
 
 SAMPLE_COLUMNS = (
@@ -155,7 +203,8 @@ SAMPLE_COLUMNS = (
     "stiffness_ratio_calibrated", "energy_factor_calibrated", "young_modulus_calibrated_Pa",
     "poisson_ratio_calibrated", "interaction_surface_sum_calibrated_m2",
     "tensile_strength_Pa", "strain_at_tensile_peak", "fracture_energy_J_per_m2",
-    "tension_post_peak", "compressive_strength_Pa", "strain_at_compressive_peak",
+    "crack_fracture_energy_J_per_m2", "peak_strain_over_elastic", "tension_young_modulus_Pa",
+    "tension_followed_to_5_percent", "tension_post_peak", "compressive_strength_Pa", "strain_at_compressive_peak",
     "compressive_peak_passed")
 
 
@@ -189,6 +238,10 @@ def sample_rows(cal: Calibration) -> list[dict]:
             row.update(tensile_strength_Pa=r["peak_stress_Pa"],
                        strain_at_tensile_peak=r["strain_at_peak"],
                        fracture_energy_J_per_m2=r["fracture_energy_J_per_m2"],
+                       crack_fracture_energy_J_per_m2=r["crack_fracture_energy_J_per_m2"],
+                       peak_strain_over_elastic=r["peak_strain_over_elastic"],
+                       tension_young_modulus_Pa=r["young_modulus_Pa"],
+                       tension_followed_to_5_percent=r["followed_to_5_percent"],
                        tension_post_peak=r["post_peak"])
         if cal.compression_final is not None:
             r = cal.compression_final["samples"][k]
@@ -217,8 +270,11 @@ def calibrated_deck(cal: Calibration) -> dict:
     p = cal.params
     d["material"].update(stiffness_ratio=p.xi, energy_factor=p.e(cal.seeds[0]),
                          tensile_strength=p.tensile_strength, cohesion=p.cohesion,
-                         internal_friction=p.internal_friction,
-                         softening_factor=p.softening_factor)
+                         internal_friction=p.internal_friction)
+    if cal.law == "fracture_energy":
+        d["material"]["link_fracture_energy"] = p.link_fracture_energy
+    else:
+        d["material"]["softening_factor"] = p.softening_factor
     d["run"]["seed"] = cal.seeds[0]
     d["title"] = (cal.deck.title + " " if cal.deck.title else "") + "(calibrated)"
     return d
@@ -280,7 +336,8 @@ def report_text(rec: dict, rows: list[dict]) -> str:
         out.append("")
         out.append("strength of the calibrated samples")
         out.append(f"{'seed':>6} {'e':>7} {'E[GPa]':>8} {'nu':>7} {'sig_t[MPa]':>10} "
-                   f"{'G_f[J/m2]':>9} {'tension post-peak':>24} {'sig_c[MPa]':>10}")
+                   f"{'G_f[J/m2]':>9} {'crack[J/m2]':>11} {'eps_pk E/s':>10} {'to 5 %':>6} "
+                   f"{'sig_c[MPa]':>10}")
         for row in rows:
             def f(v, scale=1.0, fmt=".3f"):
                 return format(v / scale, fmt) if isinstance(v, float) else "-"
@@ -289,14 +346,19 @@ def report_text(rec: dict, rows: list[dict]) -> str:
                        f"{f(row['poisson_ratio_calibrated'], 1, '.4f'):>7} "
                        f"{f(row['tensile_strength_Pa'], 1e6):>10} "
                        f"{f(row['fracture_energy_J_per_m2'], 1, '.2f'):>9} "
-                       f"{str(row['tension_post_peak'] or '-'):>24} "
+                       f"{f(row['crack_fracture_energy_J_per_m2'], 1, '.2f'):>11} "
+                       f"{f(row['peak_strain_over_elastic'], 1, '.2f'):>10} "
+                       f"{str(row['tension_followed_to_5_percent']):>6} "
                        f"{f(row['compressive_strength_Pa'], 1e6):>10}")
+        paper = {"tension": (31, 0.083), "compression": (19, 0.047)}
         for name, key in (("tension", "tension"), ("compression", "compression")):
             if key in st:
                 s = st[key]["strength"]
                 out.append(f"  sigma_{name[0]}: mean {s['mean'] / 1e6:.3f} MPa, dispersion "
-                           f"{100 * s['dispersion']:.1f} %, std(sigma/sigma_m) "
-                           f"{s['std_of_ratio_to_mean']:.4f}")
+                           f"{100 * s['dispersion']:.1f} % (paper {paper[key][0]} %), "
+                           f"std(sigma/sigma_m) {s['std_of_ratio_to_mean']:.4f} (paper "
+                           f"{paper[key][1]}); E {st[key]['young_modulus']['mean'] / 1e9:.2f} "
+                           f"GPa and nu {st[key]['poisson']['mean']:.3f} in these runs")
         if "ratio_compression_over_tension" in st:
             out.append(f"  sigma_c/sigma_t = {st['ratio_compression_over_tension']:.2f}; paper: "
                        + st["paper"])
@@ -306,19 +368,27 @@ def report_text(rec: dict, rows: list[dict]) -> str:
         out.append(f"calibrated: xi = {p['stiffness_ratio']:.5f}, e = {p['energy_factor']:.5f} "
                    f"(seed {p['energy_factor_seed']}), T = {p['tensile_strength_Pa'] / 1e6:.4f}"
                    f" MPa, c = {p['cohesion_Pa'] / 1e6:.4f} MPa, phi_i = "
-                   f"{p['internal_friction_deg']:g} deg (held), beta = "
-                   f"{p['softening_factor']:.4f}")
+                   f"{p['internal_friction_deg']:g} deg, "
+                   + (f"G_l = {p['link_fracture_energy_J_per_m2']:.4f} J/m2"
+                      if p["softening_law"] == "fracture_energy"
+                      else f"beta = {p['softening_factor']:.4f}")
+                   + f"; held: {', '.join(p['held'])}")
     if "results" in rec:
         out.append("targets (sample means):")
         for name, r in rec["results"].items():
             if not isinstance(r, dict):
                 continue
-            extra = (f", softening in {r['samples_softening']}/{r['samples']}"
-                     if "samples_softening" in r else "")
-            out.append(f"  {name:<26} {r['value']:.6g} vs {r['target']:.6g} "
-                       f"({100 * r['relative_error']:+.2f} %, tolerance "
-                       f"{100 * r['tolerance']:.0f} %{extra}): "
+            extra = (f", followed to 5 % of the peak in {r['samples_followed_to_5_percent']}/"
+                     f"{r['samples']}, no dynamic drop in {r['samples_without_dynamic_drop']}"
+                     if "samples_followed_to_5_percent" in r else "")
+            how = ("at most; checked, not identified" if r.get("bound") else
+                   f"tolerance {100 * r['tolerance']:.0f} %")
+            out.append(f"  {name:<31} {r['value']:.6g} vs {r['target']:.6g} "
+                       f"({100 * r['relative_error']:+.2f} %, {how}{extra}): "
                        f"{'reached' if r['reached'] else 'NOT REACHED'}")
+        ps = rec["results"].get("peak_strain_over_elastic")
+        if ps and not ps["reached"]:
+            out.append(f"  peak strain: {ps['note']}")
     out.append(f"status: {c['status']}" + (f" - {c['note']}" if c["note"] else ""))
     return "\n".join(out)
 

@@ -51,6 +51,14 @@ def run_sample(resolved: dict, seed: int) -> dict:
         "strain_at_peak": float(res.get("strain_at_peak", math.nan)),
         "peak_passed": bool(rows) and peak_row < len(rows) - 1,
         "fracture_energy_J_per_m2": float(res.get("fracture_energy_J_per_m2", math.nan)),
+        "crack_fracture_energy_J_per_m2": float(res.get("crack_fracture_energy_J_per_m2",
+                                                        math.nan)),
+        "peak_strain_over_elastic": float(res.get("peak_strain_over_elastic", math.nan)),
+        "followed_to_5_percent": str(res.get("fracture_energy_end", "")).startswith(
+            "stress below"),
+        "no_dynamic_drop": bool(res.get("no_dynamic_drop", False)),
+        "kinetic_after_peak_over_elastic_at_peak": float(
+            res.get("kinetic_after_peak_over_elastic_at_peak", math.nan)),
         "post_peak": str(res.get("post_peak", "")),
         "stop_reason": str(res.get("stop_reason", "")),
         "fit_points": int(res.get("fit_points", 0)),
@@ -65,6 +73,7 @@ def run_sample(resolved: dict, seed: int) -> dict:
         "voigt_young_modulus_Pa": float(s["elastic_estimate"]["voigt_young_modulus_Pa"]),
         "voigt_poisson_ratio": float(s["elastic_estimate"]["voigt_poisson_ratio"]),
         "steps": int(s["run"]["steps"]),
+        "kernel_ready_s": float(s["run"]["compile_wall_time_s"]),
         "wall_s": time.perf_counter() - t0,
         "host": _host(),
     }

@@ -86,6 +86,95 @@ def test_secant_steps_by_hand():
     assert cal.affine_modulus_shape(0.1) == pytest.approx(2.6 / 1.09 * 2.3 / 12.3)
 
 
+def test_newton_and_broyden_by_hand():
+    # J = diag(1, 2, 4): from f = 0 to goal (0.1, 0.2, 0.4) the step is 0.1 everywhere
+    jac = np.diag([1.0, 2.0, 4.0])
+    assert cal.newton_step(jac, np.zeros(3), np.array([0.1, 0.2, 0.4])) == pytest.approx(
+        [0.1, 0.1, 0.1])
+    # a step longer than ln 2 in one parameter is shortened, keeping its direction
+    dx = cal.newton_step(jac, np.zeros(3), np.array([2.0, 0.0, 0.0]))
+    assert dx == pytest.approx([math.log(2.0), 0.0, 0.0])
+    # Broyden: the step (0.1, 0, 0) changed f by (0.3, 0.1, 0): the first column becomes
+    # (3, 1, 0), the others stay
+    new = cal.broyden_update(jac, np.array([0.1, 0.0, 0.0]), np.array([0.3, 0.1, 0.0]))
+    assert new == pytest.approx(np.array([[3.0, 0, 0], [1.0, 2, 0], [0, 0, 4]]))
+    # an update that makes a parameter lower its own measure is refused
+    same = cal.broyden_update(jac, np.array([0.1, 0.0, 0.0]), np.array([-0.1, 0.0, 0.0]))
+    assert same is jac
+
+
+# a smooth synthetic response in place of the tension and compression runs (elastic runs are
+# real): sigma_t, sigma_c and the crack energy as powers of T, c and G_l, with cross terms the
+# first Jacobian does not know, a curvature, and a scatter from seed to seed
+
+def _synthetic_strengths(monkeypatch):
+    real = cal_samples.run_sample
+    calls = {"tension": 0, "compression": 0}
+
+    def fake(resolved, seed):
+        ld, m = resolved["loading"], resolved["material"]
+        if m["tensile_strength"] >= cal.ELASTIC_STRENGTH:
+            return real(resolved, seed)
+        calls[ld["programme"]] += 1
+        lt, lc, lg = (math.log(m["tensile_strength"] / 7e6), math.log(m["cohesion"] / 20e6),
+                      math.log(m["link_fracture_energy"] / 5.0))
+        k = 1.0 + 0.02 * (seed - 2)
+        sig_t = 5.5e6 * k * math.exp(0.4 * lt + 0.3 * lg + 0.05 * lg * lg)
+        sig_c = 45e6 / k * math.exp(0.15 * lt + 0.5 * lc + 0.2 * lg)
+        crack = 40.0 * k * math.exp(0.3 * lt + 0.8 * lg - 0.03 * lt * lg)
+        tension = ld["programme"] == "tension"
+        assert ld["control"] == ("gauge" if tension else "platen")
+        return {"seed": int(seed), "programme": ld["programme"], "elastic": False,
+                "young_modulus_Pa": 30e9, "poisson_ratio": 0.2,
+                "peak_stress_Pa": sig_t if tension else sig_c,
+                "strain_at_peak": 2e-4, "peak_passed": True,
+                "fracture_energy_J_per_m2": 1.4 * crack, "crack_fracture_energy_J_per_m2": crack,
+                "peak_strain_over_elastic": 1.9, "followed_to_5_percent": True,
+                "no_dynamic_drop": True, "kinetic_after_peak_over_elastic_at_peak": 0.001,
+                "post_peak": "softening", "stop_reason": "", "fit_points": 9,
+                "final_strain": 1e-3, "final_elastic_J": 1.0, "section_m2": 1.0,
+                "volume_m3": 1.0, "energy_factor": m["energy_factor"],
+                "interaction_surface_sum_m2": 1.0, "links_per_element": 7.0, "xi": 0.2,
+                "voigt_young_modulus_Pa": 30e9, "voigt_poisson_ratio": 0.2, "steps": 1,
+                "kernel_ready_s": 0.0, "wall_s": 0.0, "host": "test"}
+
+    monkeypatch.setattr(cal_samples, "run_sample", fake)
+    return calls
+
+
+def test_two_first_guesses_end_together(monkeypatch, tmp_path):
+    """Uniqueness: T, c and G_l started x0.7 and x1.4 end within 1 % of each other (the
+    rounds first on 2 of 3 samples, then on all 3), with the crack energy as the target."""
+    calls = _synthetic_strengths(monkeypatch)
+    ends = []
+    for f in (0.7, 1.4):
+        out = tmp_path / f"x{f}"
+        cal.calibrate_job(TINY, samples=3, workers=1, outdir=str(out), quiet=True, overrides=[
+            "material.softening_law=fracture_energy", f"material.tensile_strength={7e6 * f}",
+            f"material.cohesion={20e6 * f}", f"material.link_fracture_energy={5.0 * f}"])
+        rec = tomllib.loads((out / "calibration.toml").read_text())
+        res = rec["results"]
+        for name in ("tensile_strength_Pa", "compressive_strength_Pa",
+                     "crack_fracture_energy_J_per_m2"):
+            assert res[name]["reached"], (f, name, res[name])
+        assert "fracture_energy_J_per_m2" not in res  # the crack's, not the total
+        assert res["crack_fracture_energy_J_per_m2"]["tolerance"] == 0.30
+        # the peak strain is checked (1.9 > 1.3: not reached), never identified
+        assert not res["peak_strain_over_elastic"]["reached"]
+        assert rec["calibration"]["status"].startswith("identified targets reached")
+        c = rec["calibrated"]
+        assert "link_fracture_energy" in c["identified"]
+        assert c["first_guess"]["tensile_strength_Pa"] == pytest.approx(7e6 * f)
+        deck = tomllib.loads((out / "calibrated.toml").read_text())
+        assert deck["material"]["link_fracture_energy"] == c["link_fracture_energy_J_per_m2"]
+        ends.append(np.array([c["tensile_strength_Pa"], c["cohesion_Pa"],
+                              c["link_fracture_energy_J_per_m2"]]))
+        # few rounds: at most 8 on the subset (4 runs each) and 2 on all (2 new runs each)
+        assert rec["calibration"]["runs"] <= 6 + 8 * 4 + 2 * 2 + 2 * 6
+    assert np.max(np.abs(ends[0] / ends[1] - 1.0)) < 0.01, ends
+    assert calls["tension"] == calls["compression"]  # the same rounds identify all three
+
+
 # --------------------------------------------------------------------------------------------
 # a real Dask cluster: `dask scheduler` and two `dask worker` processes on 127.0.0.1
 
@@ -186,13 +275,23 @@ def test_command_end_to_end_through_a_scheduler(scheduler, tmp_path):
     # what is reported as reached is what the numbers say, never more
     res = rec["results"]
     for name, v in res.items():
-        if isinstance(v, dict):
+        if isinstance(v, dict) and v.get("bound"):  # the peak strain: an upper bound
+            assert v["reached"] == (v["value"] <= v["target"]) and not v["identified"]
+        elif isinstance(v, dict):
             assert v["reached"] == (abs(v["value"] / v["target"] - 1) <= v["tolerance"]
-                                    and v.get("softening_ok", True))
+                                    and v.get("post_peak_ok", True))
     assert res["young_modulus_Pa"]["reached"] and res["poisson_ratio"]["reached"]
     assert res["all_reached"] == all(v["reached"] for v in res.values() if isinstance(v, dict))
     assert (rec["calibration"]["status"] == "all targets reached") == res["all_reached"]
     assert {"tension", "compression"} <= set(rec["strength"])
+    # the paper's law: the total G_f is the energy target, beta identified, no "raise beta"
+    assert "fracture_energy_J_per_m2" in res and "crack_fracture_energy_J_per_m2" not in res
+    assert "softening_factor" in rec["calibrated"]["identified"]
+    # the strength dispersions beside the paper's
+    d = rec["strength"]["dispersions"]
+    assert d["paper_tension_std_over_mean"] == 0.083 and d["paper_compression_dispersion"] == 0.19
+    sig_t = np.array(rec["strength"]["tension"]["tensile_strength_Pa"])
+    assert d["tension_std_over_mean"] == pytest.approx(np.std(sig_t) / sig_t.mean())
     # calibrated.toml: the deck's seed and its energy factor; runs as it is and as tension and
     # Hopkinson tests
     deck = tomllib.loads((out / "calibrated.toml").read_text())
