@@ -280,15 +280,14 @@ def calibrated_deck(cal: Calibration) -> dict:
     return d
 
 
-def _header(cal: Calibration, reached: bool) -> str:
+def _header(cal: Calibration, status: str) -> str:
     s = cal.seeds
     return (f"# calibrated by sdec {__version__} `sdec calibrate` from {cal.deck_path} over "
             f"{len(s)} packings (seeds {s[0]}..{s[-1]})\n"
             f"# material.energy_factor belongs to the packing of run.seed = {s[0]}: another "
             "seed or specimen\n# needs its own (per-seed values in calibration.toml). "
             f"material.stiffness_ratio is xi = K_s/K_n.\n"
-            f"# targets {'all reached' if reached else 'NOT all reached'}: see "
-            "calibration.toml [results]\n")
+            f"# {status}: see calibration.toml [results]\n")
 
 
 def report_text(rec: dict, rows: list[dict]) -> str:
@@ -405,9 +404,8 @@ def write_outputs(cal: Calibration, out: Path, status: str, note: str,
     write_toml_atomic(out / "calibration.toml", rec)
     write_text_atomic(out / "samples.csv", _csv_text(rows))
     if "calibrated" in rec:
-        reached = rec["results"]["all_reached"]
         write_text_atomic(out / "calibrated.toml",
-                          _header(cal, reached) + tomli_w.dumps(calibrated_deck(cal)))
+                          _header(cal, status) + tomli_w.dumps(calibrated_deck(cal)))
     return rec, rows
 
 
