@@ -2,10 +2,11 @@
 
     python benchmarks/bench_kernels.py [--specimens 2000,6200] [--threads 1]
 
-- link forces: one pass of forces.link_forces (M link-updates/s), and of forces.link_range,
-  which also adds each force onto the two elements (what the step does);
-- integration: the step kernel with every pair group emptied, i.e. kick, drift, damping and
-  platens only (us per step, M element-steps/s);
+- link forces: one pass of forces.link_forces (M link-updates/s), and of forces.link_leaves,
+  which also adds the force of each link inside a leaf onto its two elements (what the step
+  does);
+- integration: the step kernel with no pair at all, i.e. kick, drift, damping and platens
+  only (us per step, M element-steps/s);
 - contact detection: a Verlet-list rebuild (cell-list search within R_a + R_b + skin, links
   excluded, shear history carried over), ms per rebuild;
 - critical time step: the power iteration at build time, ms.
@@ -25,10 +26,9 @@ from _common import build_loading, peak_memory_mib, record, timed  # noqa: E402
 
 def integration_only(sim, nsteps):
     """nsteps of the step kernel on copies of the elements, with no links and no contacts."""
-    from sdec_cli import integrate, partition
+    from sdec_cli import integrate
 
     b, lk, c, g = sim.kernel_args()
-    empty = np.zeros(partition.GROUPS + 1, np.int64)
     no = slice(0, 0)
     b = b._replace(pos=b.pos.copy(), vel=b.vel.copy(), force=b.force.copy(),
                    damp_work=b.damp_work.copy(), ref_pos=b.pos.copy())
@@ -36,8 +36,12 @@ def integration_only(sim, nsteps):
     c = c._make(x[no] for x in c)
     law = sim.law._replace(trigger=1e9)
     bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())
-    integrate.advance(nsteps, sim.dt, 0, b, lk, c, g._replace(links=empty, contacts=empty),
-                      law, bc, sim.acc.copy())
+    ranges = np.zeros_like(g.links)
+    ptr = np.zeros_like(g.link_ptr)
+    none = g.link_elem[:0]
+    g = integrate.Leaves(ranges, ranges, ptr, none, none, ptr, none, none)
+    integrate.advance(nsteps, sim.dt, 0, b, lk, c, g, law, bc, sim.acc.copy(),
+                      numba.get_num_threads())
 
 
 def main():
@@ -45,21 +49,23 @@ def main():
     ap.add_argument("--specimens", default="2000,6200")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
-    from sdec_cli import forces, integrate
+    from sdec_cli import forces, integrate, partition
 
     rows = []
     for name in args.specimens.split(","):
         numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
         deck, sim = build_loading(name, 100)
         e, lk, c = sim.state.elements, sim.state.links, sim.state.contacts
-        kb, kl, _, _ = sim.kernel_args()
+        kb, kl, _, kg = sim.kernel_args()
         lw, _ = timed(lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0), repeat=50,
                       best=True)
-        # the same link pass with each force added onto the elements, group by group
-        sw, _ = timed(lambda: forces.link_range(0, lk.m, kb, kl, sim.dt, sim.law, 0),
-                      repeat=50, best=True)
+        # the links as the step runs them: leaf by leaf, interior ones added onto the elements
+        # (here onto a copy of their force)
+        kf = kb._replace(force=kb.force.copy())
+        sw, _ = timed(lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl, sim.dt,
+                                                 sim.law, 0), repeat=50, best=True)
         # integration alone: the step kernel on copies of the elements with no pair at all
-        # (kick, drift, damping, platens, the level loop over empty groups)
+        # (kick, drift, damping, platens, the leaf loop over empty leaves)
         iw, _ = timed(lambda: integration_only(sim, 100), repeat=5, best=True)
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
         kn = sim.law.kappa * lk.area / lk.d_eq

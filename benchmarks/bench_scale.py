@@ -26,7 +26,7 @@ def state_bytes(sim) -> int:
     total = 0
     for obj in (st.elements, st.links, st.contacts):
         total += sum(v.nbytes for v in vars(obj).values() if isinstance(v, np.ndarray))
-    total += sim.leaf.nbytes + sim.link_groups.nbytes + sim.contact_groups.nbytes
+    total += sim.leaf.nbytes + sum(a.nbytes for a in sim.link_split + sim.contact_split)
     return total
 
 

@@ -1,13 +1,15 @@
-"""[kernels] Pair loops: link and contact forces, and their scatter onto the elements.
+"""[kernels] Pair loops: link and contact forces, and their scatter inside a leaf.
 
-Each pair writes only its own slots (its force vector and history); :func:`scatter_one` then
-adds the pair's force to its two elements.  :func:`link_range` and :func:`contact_range` run
-one group of pairs; the step kernel (:mod:`sdec_cli.integrate`) calls them group by group so
-that no two threads write the same element (:mod:`sdec_cli.partition`).  The ``link_forces``
-wrapper runs one pass over the links, without the scatter, for tests and benchmarks.  The
-arrays come grouped in the named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L``
-links, ``C`` contacts, ``law``) and are unpacked here, so the compiled loops see plain arrays.
-Imports numba (via ``_jit``), numpy and :mod:`sdec_cli.laws`.
+Each pair writes its own slots (its force vector ``fvec`` and its history) and adds its force
+onto its elements in its leaf (their ``leaf_force``), which only its leaf's thread writes (:mod:`sdec_cli.partition`):
+both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
+(:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
+pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
+thread.  The ``link_forces`` wrapper (one parallel pass over the links, no scatter) serves
+tests and benchmarks.  The arrays come grouped in the
+named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
+and are unpacked here, so the compiled loops see plain arrays.  Imports numba (via ``_jit``),
+numpy and :mod:`sdec_cli.laws`.
 """
 
 from __future__ import annotations
@@ -127,8 +129,7 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
 
 @pjit
 def link_forces(B, L, dt, law, step):
-    """One pass over all links, without the scatter; returns the number that broke (tests and
-    benchmarks)."""
+    """One parallel pass over all links; returns the number that broke (tests and benchmarks)."""
     # plain arrays in the parallel loop: numba's parfor loses writes made through the fields
     # of a named tuple inside it
     pos, vel, radius = B.pos, B.vel, B.radius
@@ -204,49 +205,86 @@ def scatter_one(p, pi, pj, pfvec, force):
 
 
 @njit_inline
+def react_one(p, pi, pfvec, force):
+    """Subtract pair p's force from its a only (a cut pair: b adds it, integrate.add_cut)."""
+    a = pi[p]
+    force[a, 0] -= pfvec[p, 0]
+    force[a, 1] -= pfvec[p, 1]
+    force[a, 2] -= pfvec[p, 2]
+
+
+@njit_inline
 def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
                rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-               rupture_mode, law, step, force):
+               rupture_mode, law, step, force, scatter):
     nb = 0
     for l in range(li.shape[0]):
         nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
                        slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
                        broken_step, rupture_mode, law, step)
-        scatter_one(l, li, lj, fvec, force)
+        if scatter:
+            scatter_one(l, li, lj, fvec, force)
+        else:
+            react_one(l, li, fvec, force)
     return nb
 
 
-@njit_loop
-def link_range(l0, l1, B, L, dt, law, step):
-    """Links l0 .. l1-1 in order, each force added onto its elements; returns how many broke.
-
-    A function of its own, called once per group from the step kernel's parallel loop, over
-    views of the link arrays: a loop over ``range(len)`` of views compiles to code about 10 %
-    faster than the same body in a parallel loop or over ``range(l0, l1)``.
-    """
+@njit_inline
+def _link_part(l0, l1, B, L, dt, law, step, scatter):
     return _link_loop(B.pos, B.vel, B.radius, dt, L.i[l0:l1], L.j[l0:l1], L.d_eq[l0:l1],
                       L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
                       L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
                       L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
                       L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law, step,
-                      B.force)
+                      B.leaf_force, scatter)
+
+
+@njit_loop
+def link_leaves(c0, c1, ptr, B, L, dt, law, step):
+    """The links of leaves c0 .. c1-1 in order (``ptr``: their ranges, partition.pair_order),
+    each force into its ``fvec`` and onto its elements in the leaf (both for an interior link,
+    its i for a cut one); returns how many broke.
+
+    A function of its own, called once per thread from the step kernel's parallel loop; each
+    part of a leaf is a loop over ``range(len)`` of views of the link arrays, which compiles to
+    code about 10 % faster than over ``range(l0, l1)`` or in a parallel loop (the indices are
+    then known to be non-negative: no wraparound test at each access).
+    """
+    nb = 0
+    for c in range(c0, c1):
+        nb += _link_part(ptr[2 * c], ptr[2 * c + 1], B, L, dt, law, step, True)
+        nb += _link_part(ptr[2 * c + 1], ptr[2 * c + 2], B, L, dt, law, step, False)
+    return nb
 
 
 @njit_inline
 def _contact_loop(pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, kappa, xi, tan_c,
-                  efac, force):
+                  efac, force, scatter):
     touching = 0
     for c in range(ci.shape[0]):
         if contact_one(c, pos, vel, radius, dt, ci, cj, fs, fn, slip_work, fvec, kappa, xi,
                        tan_c, efac):
             touching += 1
-            scatter_one(c, ci, cj, fvec, force)
+            if scatter:
+                scatter_one(c, ci, cj, fvec, force)
+            else:
+                react_one(c, ci, fvec, force)
     return touching
 
 
+@njit_inline
+def _contact_part(k0, k1, B, C, dt, law, scatter):
+    return _contact_loop(B.pos, B.vel, B.radius, dt, C.i[k0:k1], C.j[k0:k1], C.fs[k0:k1],
+                         C.fn[k0:k1], C.slip_work[k0:k1], C.fvec[k0:k1], law.kappa, law.xi,
+                         law.tan_c, law.efac, B.leaf_force, scatter)
+
+
 @njit_loop
-def contact_range(c0, c1, B, C, dt, law):
-    """Contacts c0 .. c1-1 in order, forces added onto the elements; returns how many touch."""
-    return _contact_loop(B.pos, B.vel, B.radius, dt, C.i[c0:c1], C.j[c0:c1], C.fs[c0:c1],
-                         C.fn[c0:c1], C.slip_work[c0:c1], C.fvec[c0:c1], law.kappa, law.xi,
-                         law.tan_c, law.efac, B.force)
+def contact_leaves(c0, c1, ptr, B, C, dt, law):
+    """The contacts of leaves c0 .. c1-1 in order, forces into ``fvec`` (0 when apart) and onto
+    their elements in the leaf; returns how many touch."""
+    touching = 0
+    for c in range(c0, c1):
+        touching += _contact_part(ptr[2 * c], ptr[2 * c + 1], B, C, dt, law, True)
+        touching += _contact_part(ptr[2 * c + 1], ptr[2 * c + 2], B, C, dt, law, False)
+    return touching

@@ -1,10 +1,12 @@
 """[kernels] Leapfrog time stepping, local damping, prescribed platens, critical time step.
 
 One call of :func:`advance` makes many steps without returning to Python: per step it sets the
-platen velocities from the programme, kicks and drifts the elements (translations only: rotations
-are blocked, as in the paper), computes link and contact forces at the new positions and adds
-them onto the elements (race-free, group by group: :mod:`sdec_cli.partition`), sums the platen
-forces and the external work.  It returns a status instead of raising:
+platen velocities from the programme, completes each element's pair force and kicks and drifts
+it (translations only: rotations are blocked, as in the paper), then computes the link and
+contact forces at the new positions leaf by leaf (:mod:`sdec_cli.partition`), and sums the
+platen forces and the external work.  Two parallel regions per step, and bit-identical results
+whatever the number of threads (see :func:`advance`).  It returns a status instead
+of raising:
 
 * ``DONE``: all steps made;
 * ``REBUILD``: an element moved more than the Verlet trigger since the contact list was built;
@@ -24,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
-from sdec_cli.forces import contact_range, link_range
+from sdec_cli.forces import contact_leaves, link_leaves
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
@@ -49,6 +51,7 @@ class Bodies(NamedTuple):
     ext_force: np.ndarray  # (n, 3) N, applied forces (pressures) on free elements
     ext_work: np.ndarray   # (n,) J, work of ext_force
     ref_pos: np.ndarray    # (n, 3) m, positions when the contact list was built
+    leaf_force: np.ndarray  # (n, 3) N, what the element's leaf added of the pair forces
 
 
 class LinkArrays(NamedTuple):
@@ -85,12 +88,20 @@ class ContactArrays(NamedTuple):
     fvec: np.ndarray
 
 
-class Groups(NamedTuple):
-    """Pair ranges of the race-free groups (sdec_cli.partition)."""
+class Leaves(NamedTuple):
+    """The leaves of the parallel step (sdec_cli.partition): the pair ranges of each leaf, and
+    the cut pairs by their element j, element by element in the fixed order of its force sum
+    (:func:`sdec_cli.partition.incidence`: element ``elem[q]`` adds the fvec of pair
+    ``pair[q]``, for q in ``ptr[e]:ptr[e+1]``)."""
 
-    links: np.ndarray     # (GROUPS + 1,) int64
-    contacts: np.ndarray  # (GROUPS + 1,) int64
-    levels: np.ndarray    # (LEVELS + 1,) int64: group range of each level
+    links: np.ndarray         # (2 LEAVES + 1,) int64: interior, then cut links of each leaf
+    contacts: np.ndarray      # (2 LEAVES + 1,) int64: the same for contacts
+    link_ptr: np.ndarray      # (n + 1,) int64
+    link_elem: np.ndarray     # (cut links,) int32
+    link_pair: np.ndarray     # (cut links,) int32
+    contact_ptr: np.ndarray   # (n + 1,) int64
+    contact_elem: np.ndarray  # (cut contacts,) int32
+    contact_pair: np.ndarray  # (cut contacts,) int32
 
 
 class Law(NamedTuple):
@@ -179,10 +190,45 @@ def group_speed(kind, prm, table, t, fx, fy, fz, dx, dy, dz):
 
 
 @njit_inline
+def add_cut(e0, e1, force, ptr, elem, pair, fvec):
+    """Add onto elements e0 .. e1-1 the forces of the cut pairs of which they are the j
+    (``force``: their ``leaf_force``, which holds the rest), in the order of the incidence
+    lists.  One flat loop over them: a loop per element costs more than its few pairs.  Unsigned indices: numba then skips the
+    negative-index wraparound test of every access."""
+    for q in range(ptr[e0], ptr[e1]):
+        uq = np.uint64(q)
+        e = np.uint64(elem[uq])
+        p = np.uint64(pair[uq])
+        force[e, 0] += fvec[p, 0]
+        force[e, 1] += fvec[p, 1]
+        force[e, 2] += fvec[p, 2]
+
+
+@njit_inline
+def pair_sum(e, force, ptr, pair, fvec, cptr, cpair, cfvec):
+    """The whole pair force on element e as :func:`add_cut` makes it (the same additions in the
+    same order), without writing it."""
+    fx = force[e, 0]
+    fy = force[e, 1]
+    fz = force[e, 2]
+    for q in range(ptr[e], ptr[e + 1]):
+        p = pair[q]
+        fx += fvec[p, 0]
+        fy += fvec[p, 1]
+        fz += fvec[p, 2]
+    for q in range(cptr[e], cptr[e + 1]):
+        p = cpair[q]
+        fx += cfvec[p, 0]
+        fy += cfvec[p, 1]
+        fz += cfvec[p, 2]
+    return fx, fy, fz
+
+
+@njit_inline
 def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, ref_pos, vel_g,
              dt, damping, has_ext, trigger2):
-    """Leapfrog kick + drift of element e, then its force is zeroed; returns (non-finite?,
-    past the Verlet trigger?)."""
+    """Leapfrog kick (under its whole pair force ``force[e]``) + drift of element e; returns
+    (non-finite?, past the Verlet trigger?)."""
     g = bc_id[e]
     bad = 0
     if g == 0:
@@ -213,9 +259,6 @@ def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, re
         vel[e, 0] = vel_g[g, 0]
         vel[e, 1] = vel_g[g, 1]
         vel[e, 2] = vel_g[g, 2]
-    force[e, 0] = 0.0  # used: the pair loops of this step add the new forces
-    force[e, 1] = 0.0
-    force[e, 2] = 0.0
     x = pos[e, 0] + dt * vel[e, 0]
     y = pos[e, 1] + dt * vel[e, 1]
     z = pos[e, 2] + dt * vel[e, 2]
@@ -228,9 +271,37 @@ def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, re
     return bad, 1 if rx * rx + ry * ry + rz * rz > trigger2 else 0
 
 
+@njit_inline
+def part_range(total, parts, c):
+    """Range c of ``total`` items cut into ``parts`` ranges of (nearly) equal counts."""
+    return total * c // parts, total * (c + 1) // parts
+
+
+def thread_shares(A: Leaves, threads: int) -> dict[str, float]:
+    """The largest share of one thread in each parallel region of a step, for ``threads``
+    threads, as :func:`advance` splits the work: ``elements`` (:func:`part_range` of the
+    elements; work 3 per element, the kick, plus 1 per cut pair end it adds: about their costs
+    at 1 thread, 8 and 2.5 ns) and ``pairs`` (:func:`part_range` of the leaves; work one per
+    pair).  1 / threads is a perfect split."""
+    n = A.link_ptr.shape[0] - 1
+    work = 3.0 + np.diff(A.link_ptr) + np.diff(A.contact_ptr)
+    cum = np.concatenate([[0.0], np.cumsum(work)])
+    cuts = [part_range(n, threads, c)[0] for c in range(threads)] + [n]
+    elem = float(np.max(np.diff(cum[cuts])) / cum[-1]) if n else 0.0
+    leaves = (A.links.shape[0] - 1) // 2
+    per = []
+    for c in range(threads):
+        c0, c1 = part_range(leaves, threads, c)
+        per.append(A.links[2 * c1] - A.links[2 * c0] + A.contacts[2 * c1] - A.contacts[2 * c0])
+    total = A.links[-1] + A.contacts[-1]
+    pairs = float(max(per) / total) if total else 0.0
+    return {"elements": elem, "pairs": pairs}
+
+
 @njit
-def boundary_sums(B, bc):
-    """Pair forces on each prescribed group (into bc.force) and their power on the specimen."""
+def group_forces(B, bc):
+    """The pair forces on each prescribed group (into bc.force), from the whole ``force`` of
+    its elements, and their power on the specimen at the elements' velocities."""
     ng = bc.force.shape[0]
     for g in range(ng):
         bc.force[g, 0] = 0.0
@@ -250,14 +321,20 @@ def boundary_sums(B, bc):
 
 
 @pjit
-def advance(nsteps, dt, step0, B, L, C, G, law, bc, acc):
+def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    Per step: the speed of every prescribed group at mid-step (:func:`group_speed`); kick and
-    drift of every element (free ones under their pair, applied and damping forces, prescribed
-    ones at their group's velocity); pair forces at the new positions, scattered group by
-    group (the groups of one level in parallel: :mod:`sdec_cli.partition`); the forces on the
-    prescribed groups and the external work.
+    Per step: a parallel loop over ``parts`` even ranges of elements (the thread count: one
+    range each): their pair force completed (``leaf_force`` holds what their leaf added; the cut
+    pairs of other leaves ending on them are added, :func:`add_cut`), then each free element
+    kicked under it, the applied and the damping forces, and drifted; serially, the forces on
+    the prescribed groups (:func:`group_forces`), the speed of each group at mid-step
+    (:func:`group_speed`), its elements moved at it; a parallel loop over ``parts`` even ranges
+    of leaves, the pair forces at the new positions, each into its own slot and onto its
+    elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.partition`, ``A``:
+    :class:`Leaves`).  No element is written by two threads and every sum has one order, so
+    the bits do not depend on the number of threads.  Before returning, one more parallel loop
+    completes ``force`` (:func:`pair_sum`), the group forces and the work of the last step.
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
     how a run is cut into calls (outputs, checkpoints, resume).  ``acc`` accumulates the
@@ -267,16 +344,62 @@ def advance(nsteps, dt, step0, B, L, C, G, law, bc, acc):
     trigger2 = law.trigger * law.trigger
     damping = law.damping
     has_ext = law.has_ext
-    # plain arrays in the parallel loop (numba's parfor does not write through the fields of
+    # plain arrays in the parallel loops (numba's parfor does not write through the fields of
     # a named tuple there: the writes to B.pos were lost)
-    pos, vel, force, mass = B.pos, B.vel, B.force, B.mass
+    pos, vel, force, mass, acc_f = B.pos, B.vel, B.force, B.mass, B.leaf_force
     damp_work, bc_id, ext_force, ext_work, ref_pos = (B.damp_work, B.bc_id, B.ext_force,
                                                       B.ext_work, B.ref_pos)
+    lptr, lelem, lpair = A.link_ptr, A.link_elem, A.link_pair
+    cptr, celem, cpair = A.contact_ptr, A.contact_elem, A.contact_pair
+    lranges = A.links
+    cranges = A.contacts
+    lfvec = L.fvec
+    cfvec = C.fvec
     n = pos.shape[0]
+    leaves = (lranges.shape[0] - 1) // 2
     ng = bc.kind.shape[0]
+    elems = bc.elems
     vel_g = np.zeros((ng, 3))
+    p_old = 0.0
+    made = 0
+    far = 0
     for s in range(nsteps):
         t = (step0 + s) * dt
+        bad = 0
+        far = 0
+        for q in prange(parts):
+            e0, e1 = part_range(n, parts, q)
+            add_cut(e0, e1, acc_f, lptr, lelem, lpair, lfvec)
+            add_cut(e0, e1, acc_f, cptr, celem, cpair, cfvec)
+            b_ = 0
+            f_ = 0
+            for e in range(e0, e1):
+                ue = np.uint64(e)
+                # the whole pair force; the leaf's part starts again from 0 for this step
+                force[ue, 0] = acc_f[ue, 0]
+                force[ue, 1] = acc_f[ue, 1]
+                force[ue, 2] = acc_f[ue, 2]
+                acc_f[ue, 0] = 0.0
+                acc_f[ue, 1] = 0.0
+                acc_f[ue, 2] = 0.0
+                if bc_id[ue] == 0:
+                    x_, y_ = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
+                                      ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
+                    b_ += x_
+                    f_ += y_
+            bad += b_
+            far += f_
+        if bad > 0:
+            for e in range(n):
+                for q in range(3):
+                    if not math.isfinite(vel[e, q]):
+                        return NONFINITE, s, e
+        # the prescribed groups: their forces (of this step's positions) and the power on the
+        # last velocities close the previous step's work (trapezoid over the step) ...
+        p_new = group_forces(B, bc)
+        if s > 0:
+            acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
+        # ... their speeds at mid-step, the power of these forces on them, their move
         p_old = 0.0
         for g in range(1, ng):
             d = bc.dirn[g]
@@ -286,40 +409,39 @@ def advance(nsteps, dt, step0, B, L, C, G, law, bc, acc):
             vel_g[g, 0] = v * d[0]
             vel_g[g, 1] = v * d[1]
             vel_g[g, 2] = v * d[2]
-            # power of the old forces on the new velocities (trapezoid over the step)
-            p_old += (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
+            p_old -= (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
                       + bc.force[g, 2] * vel_g[g, 2])
-        p_old = -p_old
-        bad = 0
-        far = 0
-        for e in prange(n):
-            b_, f_ = kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work,
-                              ref_pos, vel_g, dt, damping, has_ext, trigger2)
-            bad += b_
-            far += f_
-        if bad > 0:
-            for e in range(n):
-                for q in range(3):
-                    if not math.isfinite(vel[e, q]):
-                        return NONFINITE, s, e
-        # pair forces, scattered onto the elements group by group (sdec_cli.partition): the
-        # groups of a level share no element, so they run in parallel; each element gets its
-        # forces in a fixed order (level, group, links then contacts, pair index)
+        for q in range(elems.shape[0]):
+            _, y_ = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
+                             ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
+            far += y_
+        # pair forces at the new positions, leaf by leaf, the leaves in parallel: a pair adds
+        # onto its elements in its leaf only, which no other thread writes
         nb = 0
         touching = 0
         step = step0 + s + 1
-        for lev in range(G.levels.shape[0] - 1):
-            g0 = G.levels[lev]
-            for q in prange(G.levels[lev + 1] - g0):
-                g = g0 + q
-                nb += link_range(G.links[g], G.links[g + 1], B, L, dt, law, step)
-                touching += contact_range(G.contacts[g], G.contacts[g + 1], B, C, dt, law)
-        p_new = boundary_sums(B, bc)
-        acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
+        for q in prange(parts):
+            c0, c1 = part_range(leaves, parts, q)
+            nb += link_leaves(c0, c1, lranges, B, L, dt, law, step)
+            touching += contact_leaves(c0, c1, cranges, B, C, dt, law)
         acc[BROKEN_COUNT] += nb
         acc[TOUCHING] = touching
+        made = s + 1
         if far > 0:
-            return REBUILD, s + 1, far
+            break
+    if made > 0:
+        # the last step's pair forces, group forces and work, as the next step will find them
+        for q in prange(parts):
+            e0, e1 = part_range(n, parts, q)
+            for e in range(e0, e1):
+                fx, fy, fz = pair_sum(e, acc_f, lptr, lpair, lfvec, cptr, cpair, cfvec)
+                force[e, 0] = fx
+                force[e, 1] = fy
+                force[e, 2] = fz
+        p_new = group_forces(B, bc)
+        acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
+        if far > 0:
+            return REBUILD, made, far
     return DONE, nsteps, 0
 
 

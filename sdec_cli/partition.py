@@ -1,57 +1,98 @@
-"""Nested-dissection order of the pairs: a race-free parallel force scatter with serial bits.
+"""[kernels] Leaves and pair order of the parallel step: scatter inside a leaf, gather across.
 
-The elements are cut into :data:`PARTS` leaves of equal counts along the Morton curve of their
-initial positions.  A pair whose elements lie in leaves ``la`` and ``lb`` belongs to level
-``L = bit_length(la ^ lb)`` and to group ``la >> L`` of that level: level 0 holds the pairs
-inside one leaf, level 1 those joining two sibling leaves, and so on up to the one group of the
-pairs that cross the first cut.  Two groups of one level share no element.
+The elements are cut into :data:`LEAVES` leaves along the Morton curve of their initial
+positions, of equal work (one per element plus one per link end).  A pair whose two elements
+lie in one leaf is *interior* to it; a pair across two leaves is *cut* and belongs to the leaf
+of its ``i``.  Links (at build) and contacts (at each rebuild) are stored leaf by leaf, each
+leaf's interior pairs first, then its cut pairs, keeping their order within each part
+(:func:`pair_order`; the checkpoint holds them in this order).
 
-Links and contacts are numbered level by level and group by group, keeping their order within
-a group.  The step kernel then runs the groups of a level in parallel, each adding the forces of
-its links, then of its contacts, straight onto its own elements, with a barrier between levels.
-Every element receives its pair forces in the same order whatever the number of threads, so
-the sums have the same bits: results do not depend on the thread count.  The serial share is the
-top level, the pairs across the first cut (a few per cent).  Elements move during a run; that
-does not matter, the leaves only have to be fixed.  Imports numpy and :mod:`neighbours`.
+The step kernel (:func:`sdec_cli.integrate.advance`) computes the pairs leaf by leaf, the
+leaves in parallel: an interior pair adds its force straight onto its two elements (only its
+own leaf's thread writes them), a cut pair onto its ``i`` (in the same leaf) and into its own
+slot, and its ``j`` adds it at the next kick, in the fixed order of :func:`incidence`.  So
+every element sums its pair forces in one order whatever the number of threads (its leaf's
+links, interior then cut ones, its leaf's contacts likewise, each by pair index, then the cut
+links and contacts of other leaves that end on it): the bits do not depend on it, and the
+leaves are the unit of parallel work (64 for up to 64 threads; about 38 % of the links are cut
+on the 6200-element specimen).  Elements move during a run; that does not
+matter, the leaves only have to be fixed.  Imports numba (via ``_jit``), numpy and
+:mod:`neighbours`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from sdec_cli._jit import njit
 from sdec_cli.neighbours import morton_order
 
-PARTS = 16  # leaves; fixed, so that the pair order (hence the bits) is the same on every machine
-LEVELS = PARTS.bit_length()  # levels 0 .. log2(PARTS)
-_BIT_LENGTH = np.array([int(v).bit_length() for v in range(PARTS)], dtype=np.int64)
-# first group of each level, level-major: PARTS groups at level 0, PARTS/2 at level 1, ...
-LEVEL_PTR = np.concatenate([[0], np.cumsum([PARTS >> k for k in range(LEVELS)])]).astype(
-    np.int64)
-GROUPS = int(LEVEL_PTR[-1])
+LEAVES = 64  # fixed, so that the pair order (hence the bits) is the same on every machine
 
 
-def element_leaves(pos: np.ndarray) -> np.ndarray:
-    """Leaf (0 .. PARTS-1) of each element: equal shares of the Morton order of ``pos``."""
+def element_leaves(pos: np.ndarray, weight=None) -> np.ndarray:
+    """Leaf (0 .. LEAVES-1) of each element: consecutive stretches of the Morton order of
+    ``pos`` of equal total ``weight`` (integers, one per element by default)."""
     n = len(pos)
     leaf = np.zeros(n, dtype=np.int32)
     if n:
-        leaf[morton_order(pos)] = (np.arange(n, dtype=np.int64) * PARTS // n).astype(np.int32)
+        order = morton_order(pos)
+        w = np.ones(n, np.int64) if weight is None else np.asarray(weight, np.int64)[order]
+        before = np.cumsum(w) - w
+        leaf[order] = (before * LEAVES // max(int(w.sum()), 1)).astype(np.int32)
     return leaf
 
 
-def pair_groups(i: np.ndarray, j: np.ndarray, leaf: np.ndarray) -> np.ndarray:
-    """Group number (level-major) of each pair (i, j)."""
-    la = leaf[i].astype(np.int64)
-    lb = leaf[j].astype(np.int64)
-    level = _BIT_LENGTH[la ^ lb]
-    return LEVEL_PTR[level] + (la >> level)
+def link_weight(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
+    """Work of each element in the step: 1 plus the number of its link ends."""
+    return 1 + np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
 
 
-def group_order(i: np.ndarray, j: np.ndarray, leaf: np.ndarray):
-    """``(order, ptr)``: the stable permutation putting the pairs in group order, and the
-    CSR pointer (GROUPS + 1,) of the pair range of each group after it."""
-    gid = pair_groups(np.asarray(i), np.asarray(j), leaf)
-    order = np.argsort(gid, kind="stable")
-    ptr = np.zeros(GROUPS + 1, dtype=np.int64)
-    np.cumsum(np.bincount(gid, minlength=GROUPS), out=ptr[1:])
-    return order, ptr
+def pair_order(i: np.ndarray, j: np.ndarray, leaf: np.ndarray):
+    """``(order, ptr, cut)``: the stable permutation putting the pairs in leaf order, the
+    pointer (2 LEAVES + 1,) int64 (after it, leaf c's interior pairs are
+    ``[ptr[2c], ptr[2c+1])`` and its cut pairs ``[ptr[2c+1], ptr[2c+2])``) and the cut flag
+    of each pair after it."""
+    la = leaf[np.asarray(i)].astype(np.int64)
+    lb = leaf[np.asarray(j)].astype(np.int64)
+    key = 2 * la + (la != lb)
+    order = np.argsort(key, kind="stable")
+    ptr = np.zeros(2 * LEAVES + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=2 * LEAVES), out=ptr[1:])
+    return order, ptr, (key[order] & 1).astype(bool)
+
+
+@njit
+def _incidence(j, keep, n):
+    ptr = np.zeros(n + 1, np.int64)
+    for p in range(j.shape[0]):
+        if keep[p]:
+            ptr[j[p] + 1] += 1
+    for e in range(n):
+        ptr[e + 1] += ptr[e]
+    fill = ptr[:-1].copy()
+    elem = np.empty(ptr[n], np.int32)
+    pair = np.empty(ptr[n], np.int32)
+    for p in range(j.shape[0]):
+        if keep[p]:
+            q = fill[j[p]]
+            elem[q] = j[p]
+            pair[q] = p
+            fill[j[p]] += 1
+    return ptr, elem, pair
+
+
+def incidence(j: np.ndarray, n: int, keep=None):
+    """``(ptr, elem, pair)``: the pairs flagged ``keep`` (all by default) by their element j,
+    each element's by increasing pair index: element e's are ``pair[ptr[e]:ptr[e+1]]`` (and
+    ``elem`` holds e there); ``ptr`` (n + 1,) int64, ``elem`` and ``pair`` int32 (a counting
+    sort)."""
+    keep = np.ones(len(j), bool) if keep is None else np.asarray(keep, bool)
+    return _incidence(np.ascontiguousarray(j, np.int64), keep, int(n))
+
+
+def leaf_split(i: np.ndarray, j: np.ndarray, leaf: np.ndarray, n: int):
+    """``(order, (ranges, ptr, elem, pair))``: :func:`pair_order` of the pairs, and after it
+    the leaf ranges and the :func:`incidence` of the cut pairs (what the step kernel needs)."""
+    order, ranges, cut = pair_order(i, j, leaf)
+    return order, (ranges, *incidence(np.asarray(j)[order], n, cut))

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import get_num_threads
 
 from sdec_cli import integrate, partition
 from sdec_cli._jit import use_threads
@@ -25,8 +26,9 @@ from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
 
 # version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
 # since boundary conditions are data, links carry their own strengths and the file carries
-# its checksum and the digest of its deck
-STATE_FORMAT = 3
+# its checksum and the digest of its deck, 4 since the pairs are in leaf order
+# (partition.pair_order) and elements/leaf_force holds the leaf's part of the pair forces
+STATE_FORMAT = 4
 # Verlet skin of the contact list, in mean specimen radii (rebuilt when an element has moved
 # 0.45 of it).  Quasistatic runs never rebuild; in the Hopkinson deck elements flying off after
 # rupture set the pace: 0.25 gave 123 rebuilds in 2020 steps and 2.68 s of stepping, 0.5 gives
@@ -67,7 +69,7 @@ class Simulation:
     dt_crit: float
     dt_crit_bound: float
     leaf: np.ndarray        # (n,) int32: partition leaf of each element (sdec_cli.partition)
-    link_groups: np.ndarray  # (GROUPS + 1,) int64: link range of each group
+    link_split: tuple        # (ranges, ptr, elem, code) of the links (partition.leaf_split)
     n_spec: int
     n_bottom: int
     phi_g: float
@@ -75,8 +77,7 @@ class Simulation:
     report: LinkReport
     bc: integrate.Boundary = field(default_factory=free_boundary)
     acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
-    contact_groups: np.ndarray = field(
-        default_factory=lambda: np.zeros(partition.GROUPS + 1, np.int64))
+    contact_split: tuple = ()  # the same for the contacts, set with each contact list
     rebuilds: int = 0
     threads: int = 1
     _link_keys: np.ndarray | None = None
@@ -139,23 +140,24 @@ class Simulation:
         """The grouped arguments of :func:`sdec_cli.integrate.advance`."""
         st = self.state
         e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
-        # the group ranges must cover the pairs exactly, or groups could overlap (a race)
-        if self.link_groups[-1] != lk.m or self.contact_groups[-1] != c.k:
-            raise RuntimeError("pair groups out of date with the links or contacts")
+        # the leaf ranges must cover these pairs exactly, or leaves could overlap (a race)
+        if self.link_split[0][-1] != lk.m or self.contact_split[0][-1] != c.k:
+            raise RuntimeError("leaf ranges out of date with the links or contacts")
         bodies = integrate.Bodies(e.pos, e.vel, e.force, e.radius, e.mass, e.damp_work,
-                                  e.bc_id, e.ext_force, e.ext_work, c.ref_pos)
+                                  e.bc_id, e.ext_force, e.ext_work, c.ref_pos, e.leaf_force)
         links = integrate.LinkArrays(lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min,
                                      lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
                                      lk.breakable, lk.tensile, lk.cohesion, lk.beta,
                                      lk.broken_step, lk.rupture_mode)
         contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec)
-        groups = integrate.Groups(self.link_groups, self.contact_groups, partition.LEVEL_PTR)
-        return bodies, links, contacts, groups
+        (lr, lp, le, lc), (cr, cp, ce, cc) = self.link_split, self.contact_split
+        leaves = integrate.Leaves(lr, cr, lp, le, lc, cp, ce, cc)
+        return bodies, links, contacts, leaves
 
     def _kernel(self, nsteps: int):
         b, lk, c, g = self.kernel_args()
         return integrate.advance(nsteps, self.dt, self.state.clock.step, b, lk, c, g, self.law,
-                                 self.bc, self.acc)
+                                 self.bc, self.acc, get_num_threads())
 
     def compile(self) -> None:
         """Compile (or load from the cache) the step kernel without making a step."""
@@ -220,7 +222,7 @@ class Simulation:
             pos_ = np.searchsorted(lk_keys, keys)
             linked = (pos_ < len(lk_keys)) & (lk_keys[np.minimum(pos_, len(lk_keys) - 1)] == keys)
             i, j, keys = i[~linked], j[~linked], keys[~linked]
-        order, self.contact_groups = partition.group_order(i, j, self.leaf)
+        order, self.contact_split = partition.leaf_split(i, j, self.leaf, n)
         i, j, keys = i[order], j[order], keys[order]
         k = len(i)
         fs = np.zeros((k, 3))
@@ -296,7 +298,8 @@ class Simulation:
                 value[...] = saved
         c = {name: arrays[f"contacts/{name}"] for name in
              ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos")}
-        order, self.contact_groups = partition.group_order(c["i"], c["j"], self.leaf)
+        order, self.contact_split = partition.leaf_split(c["i"], c["j"], self.leaf,
+                                                         st.elements.n)
         pair = {name: c[name][order] for name in ("i", "j", "fs", "fn", "slip_work", "fvec")}
         st.contacts = Contacts(pair["i"].astype(np.int32), pair["j"].astype(np.int32),
                                pair["fs"], pair["fn"], pair["slip_work"], pair["fvec"],
@@ -347,8 +350,8 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
                         ext_work=np.zeros(n))
     links, law, report = build_links(pos, radius, group, deck.material, specimen_volume,
                                      interior_mask, seed=deck.run.seed)
-    leaf = partition.element_leaves(pos)
-    order, link_groups = partition.group_order(links.i, links.j, leaf)
+    leaf = partition.element_leaves(pos, partition.link_weight(links.i, links.j, n))
+    order, link_split = partition.leaf_split(links.i, links.j, leaf, n)
     for name, value in vars(links).items():
         if isinstance(value, np.ndarray):
             setattr(links, name, np.ascontiguousarray(value[order]))
@@ -376,7 +379,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
                                g_shear=float(deck.material.shear_fracture_energy))
     sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
-                     leaf=leaf, link_groups=link_groups,
+                     leaf=leaf, link_split=link_split,
                      n_spec=n_spec, n_bottom=n_bottom, phi_g=phi_g, skin=skin,
                      report=report)
     sim.set_groups(group)

@@ -29,6 +29,13 @@ class Elements:
     bc_id: np.ndarray    # (n,) int8: 0 free, g > 0 moves with prescribed group g (platens)
     ext_force: np.ndarray  # (n, 3) float64, N, applied force on free elements (pressures)
     ext_work: np.ndarray   # (n,) float64, J, work done by ext_force
+    # (n, 3) float64, N: the part of the pair forces of the last step that the element's leaf
+    # added (the step kernel's accumulator; force = leaf_force + the cut pairs ending on it)
+    leaf_force: np.ndarray = None
+
+    def __post_init__(self):
+        if self.leaf_force is None:
+            self.leaf_force = np.zeros_like(self.pos)
 
     @property
     def n(self) -> int:

@@ -137,3 +137,16 @@ def test_a_checkpoint_of_an_older_state_format_is_refused_with_a_reason(tmp_path
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 2 and "state format 1" in r.output, r.output
     assert before == {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+
+
+def test_a_checkpoint_of_state_format_3_is_refused(tmp_path):
+    """Format 3 held the pairs in the former nested-dissection order and the whole pair force
+    in elements/force: read as format 4 it would continue another run, silently."""
+    out = tmp_path / "old3"
+    r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=400"] + ARGS)
+    assert r.exit_code == 0, r.output
+    with h5py.File(out / "state.h5", "r+") as f:
+        f.attrs["state_format"] = 3
+        del f.attrs["sha256"]
+    r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
+    assert r.exit_code == 2 and "state format 3" in r.output, r.output

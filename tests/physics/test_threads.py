@@ -1,66 +1,80 @@
-"""The parallel step equals the serial one bit for bit (no race, no reordered sums:
-sdec_cli.partition), and the same deck gives the same result twice."""
+"""The step gives the same bits on 1, 2, 16 and 64 threads (no race, one order for every sum:
+sdec_cli.integrate.advance, sdec_cli.partition.incidence), and the same deck gives the same
+result twice.  numba allows more threads than cores: a subprocess with NUMBA_NUM_THREADS=64."""
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+
+PROBE = """
+import hashlib, json, sys
+sys.path[:0] = [{root!r}, {here!r}]
 import numba
-
+import numpy as np
 from sdec_cli import integrate
-import pytest
-
 from sdec_cli.deck import load_deck
 from sdec_cli.runner import simulate
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 threads")
-def test_one_and_two_threads_give_identical_histories():
-    runs = {}
-    for k in (1, 2, 2):
-        deck = load_deck(ROOT / "decks" / "tiny.toml", [f"run.threads={k}",
-                                                        "loading.stop_strain=0.002"])
-        s = simulate(deck)
-        assert s["run"]["threads"] == k
-        runs.setdefault(k, []).append(s["history"])
-    assert runs[1][0] == runs[2][0]  # serial == parallel, exactly
-    assert runs[2][0] == runs[2][1]  # parallel is repeatable
-    assert runs[1][0][-1]["links_broken"] > 0  # the run did break links (a real test)
+from test_engine import make_sim
 
 
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 threads")
-def test_one_and_two_threads_give_the_same_bits_in_every_branch():
-    """One thread runs the pair groups in turn, two run the groups of a level side by side:
-    the same state after links softened and broke, broken links touched again and never-linked
-    pairs collided."""
-    import numpy as np
+def digest(arrays):
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        h.update(key.encode() + np.ascontiguousarray(arrays[key]).tobytes())
+    return h.hexdigest()
 
-    from test_engine import make_sim  # pytest puts this folder on sys.path (prepend mode)
 
-    def run(threads):
-        rng = np.random.default_rng(5)
-        n = 200
-        r = rng.uniform(0.3e-3, 0.9e-3, n)
-        pos = rng.uniform(0, 0.01, (n, 3))
-        sim = make_sim(pos, r, np.zeros(n), material={"interaction_range": 1.0,
-                                                      "tensile_strength": 3e7,
-                                                      "cohesion": 6e7})
-        sim.state.elements.vel[:] = rng.standard_normal((n, 3)) * 2.0
-        numba.set_num_threads(threads)
-        try:
-            touched = 0
-            for _ in range(40):
-                sim.advance(50)
-                touched = max(touched, int(sim.acc[integrate.TOUCHING]))
-        finally:
-            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-        return sim, touched
+def branches(threads):
+    # links soften and break, broken links touch again, never-linked pairs collide
+    rng = np.random.default_rng(5)
+    n = 200
+    r = rng.uniform(0.3e-3, 0.9e-3, n)
+    pos = rng.uniform(0, 0.01, (n, 3))
+    sim = make_sim(pos, r, np.zeros(n), material={{"interaction_range": 1.0,
+                                                  "tensile_strength": 3e7,
+                                                  "cohesion": 6e7}})
+    sim.state.elements.vel[:] = rng.standard_normal((n, 3)) * 2.0
+    numba.set_num_threads(threads)
+    touched = 0
+    for _ in range(40):
+        sim.advance(50)
+        touched = max(touched, int(sim.acc[integrate.TOUCHING]))
+    states = np.bincount(sim.state.links.state, minlength=3).tolist()
+    return digest(sim.state_arrays()), touched, states
 
-    (one, touched), (two, _) = run(1), run(2)
-    states = np.bincount(one.state.links.state, minlength=3)
-    assert touched > 0 and np.all(states > 0), (touched, states)  # every branch ran
-    a, b = one.state_arrays(), two.state_arrays()
-    for key in a:
-        if key.startswith("contacts/") and a[key].shape != b[key].shape:
-            raise AssertionError(f"{key}: {a[key].shape} != {b[key].shape}")
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+out = {{}}
+for k in (1, 2, 16, 64, 64):
+    deck = load_deck({deck!r}, [f"run.threads={{k}}", "loading.stop_strain=0.002"])
+    s = simulate(deck)
+    state, touched, states = branches(k)
+    out.setdefault(str(k), []).append({{
+        "threads": s["run"]["threads"], "history": json.dumps(s["history"]),
+        "broken": s["history"][-1]["links_broken"], "state": state, "touched": touched,
+        "link_states": states}})
+print(json.dumps(out))
+"""
+
+
+def test_1_2_16_and_64_threads_give_the_same_bits():
+    code = PROBE.format(root=str(ROOT), here=str(HERE), deck=str(ROOT / "decks" / "tiny.toml"))
+    env = dict(os.environ, NUMBA_NUM_THREADS="64")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    runs = json.loads(done.stdout.strip().splitlines()[-1])
+    ref = runs["1"][0]
+    assert ref["broken"] > 0  # the run did break links (a real test)
+    # every branch of the law ran: intact, softening and broken links, touching contacts
+    assert ref["touched"] > 0 and all(c > 0 for c in ref["link_states"]), ref
+    for k, rows in runs.items():
+        for row in rows:
+            assert row["threads"] == int(k)
+            assert row["history"] == ref["history"], f"{k} threads: another history"
+            assert row["state"] == ref["state"], f"{k} threads: another state"
+    assert len(runs["64"]) == 2  # and 64 threads twice: repeatable
