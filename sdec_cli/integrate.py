@@ -299,9 +299,10 @@ def thread_shares(A: Leaves, threads: int) -> dict[str, float]:
 
 
 @njit
-def group_forces(B, bc):
+def group_forces(B, bc, power, moved):
     """The pair forces on each prescribed group (into bc.force), from the whole ``force`` of
-    its elements, and their power on the specimen at the elements' velocities."""
+    its elements, and their power on the specimen at the elements' velocities (``moved``:
+    their new velocities are set already, ``power[e]`` holds ``F . v`` at the old ones)."""
     ng = bc.force.shape[0]
     for g in range(ng):
         bc.force[g, 0] = 0.0
@@ -316,8 +317,24 @@ def group_forces(B, bc):
         bc.force[g, 0] += force[e, 0]
         bc.force[g, 1] += force[e, 1]
         bc.force[g, 2] += force[e, 2]
-        p -= force[e, 0] * vel[e, 0] + force[e, 1] * vel[e, 1] + force[e, 2] * vel[e, 2]
+        if moved:
+            p -= power[e]
+        else:
+            p -= force[e, 0] * vel[e, 0] + force[e, 1] * vel[e, 1] + force[e, 2] * vel[e, 2]
     return p
+
+
+@njit
+def set_speeds(bc, t, vel_g):
+    """The speed of every prescribed group at time t (into bc.speed) and its velocity."""
+    for g in range(1, bc.kind.shape[0]):
+        d = bc.dirn[g]
+        v = group_speed(bc.kind[g], bc.params[g], bc.table, t, bc.force[g, 0], bc.force[g, 1],
+                        bc.force[g, 2], d[0], d[1], d[2])
+        bc.speed[g] = v
+        vel_g[g, 0] = v * d[0]
+        vel_g[g, 1] = v * d[1]
+        vel_g[g, 2] = v * d[2]
 
 
 @pjit
@@ -327,9 +344,11 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     Per step: a parallel loop over ``parts`` even ranges of elements (the thread count: one
     range each): their pair force completed (``leaf_force`` holds what their leaf added; the cut
     pairs of other leaves ending on them are added, :func:`add_cut`), then each free element
-    kicked under it, the applied and the damping forces, and drifted; serially, the forces on
-    the prescribed groups (:func:`group_forces`), the speed of each group at mid-step
-    (:func:`group_speed`), its elements moved at it; a parallel loop over ``parts`` even ranges
+    kicked under it, the applied and the damping forces, and drifted, and each prescribed one
+    moved at its group's speed at mid-step (:func:`set_speeds`); serially, the forces on the
+    prescribed groups (:func:`group_forces`) and their work (with elastic bars, whose speed
+    depends on these forces, the groups' speeds and moves come only then, serially); a
+    parallel loop over ``parts`` even ranges
     of leaves, the pair forces at the new positions, each into its own slot and onto its
     elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.partition`, ``A``:
     :class:`Leaves`).  No element is written by two threads and every sum has one order, so
@@ -360,11 +379,19 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     ng = bc.kind.shape[0]
     elems = bc.elems
     vel_g = np.zeros((ng, 3))
+    # without elastic bars no speed depends on the forces: the groups move in the parallel loop
+    early = True
+    for g in range(1, ng):
+        if bc.kind[g] == BAR_INPUT or bc.kind[g] == BAR_OUTPUT:
+            early = False
+    power = np.zeros(n) if early else np.zeros(0)
     p_old = 0.0
     made = 0
     far = 0
     for s in range(nsteps):
         t = (step0 + s) * dt
+        if early:
+            set_speeds(bc, t + 0.5 * dt, vel_g)
         bad = 0
         far = 0
         for q in prange(parts):
@@ -376,13 +403,18 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             for e in range(e0, e1):
                 ue = np.uint64(e)
                 # the whole pair force; the leaf's part starts again from 0 for this step
-                force[ue, 0] = acc_f[ue, 0]
-                force[ue, 1] = acc_f[ue, 1]
-                force[ue, 2] = acc_f[ue, 2]
+                fx = acc_f[ue, 0]
+                fy = acc_f[ue, 1]
+                fz = acc_f[ue, 2]
+                force[ue, 0] = fx
+                force[ue, 1] = fy
+                force[ue, 2] = fz
                 acc_f[ue, 0] = 0.0
                 acc_f[ue, 1] = 0.0
                 acc_f[ue, 2] = 0.0
-                if bc_id[ue] == 0:
+                if bc_id[ue] == 0 or early:
+                    if bc_id[ue] != 0:
+                        power[ue] = fx * vel[ue, 0] + fy * vel[ue, 1] + fz * vel[ue, 2]
                     x_, y_ = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
                                       ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
                     b_ += x_
@@ -396,25 +428,22 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                         return NONFINITE, s, e
         # the prescribed groups: their forces (of this step's positions) and the power on the
         # last velocities close the previous step's work (trapezoid over the step) ...
-        p_new = group_forces(B, bc)
+        p_new = group_forces(B, bc, power, early)
         if s > 0:
             acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
-        # ... their speeds at mid-step, the power of these forces on them, their move
+        # ... their speeds at mid-step (elastic bars: from these forces), the power of these
+        # forces on them, and (elastic bars) their move
+        if not early:
+            set_speeds(bc, t + 0.5 * dt, vel_g)
         p_old = 0.0
         for g in range(1, ng):
-            d = bc.dirn[g]
-            v = group_speed(bc.kind[g], bc.params[g], bc.table, t + 0.5 * dt, bc.force[g, 0],
-                            bc.force[g, 1], bc.force[g, 2], d[0], d[1], d[2])
-            bc.speed[g] = v
-            vel_g[g, 0] = v * d[0]
-            vel_g[g, 1] = v * d[1]
-            vel_g[g, 2] = v * d[2]
             p_old -= (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
                       + bc.force[g, 2] * vel_g[g, 2])
-        for q in range(elems.shape[0]):
-            _, y_ = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
-                             ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
-            far += y_
+        if not early:
+            for q in range(elems.shape[0]):
+                _, y_ = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
+                                 ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
+                far += y_
         # pair forces at the new positions, leaf by leaf, the leaves in parallel: a pair adds
         # onto its elements in its leaf only, which no other thread writes
         nb = 0
@@ -438,7 +467,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 force[e, 0] = fx
                 force[e, 1] = fy
                 force[e, 2] = fz
-        p_new = group_forces(B, bc)
+        p_new = group_forces(B, bc, power, False)
         acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
         if far > 0:
             return REBUILD, made, far
