@@ -9,8 +9,9 @@ whatever the number of threads (see :func:`advance`).  It returns a status inste
 of raising:
 
 * ``DONE``: all steps made;
-* ``REBUILD``: an element moved more than the Verlet trigger since the contact list was built;
-  the caller rebuilds the list and calls again (the state is consistent: a whole step was made);
+* ``REBUILD``: the two largest displacements since the contact list was built add up to more
+  than the Verlet trigger (two elements may have closed the skin: no other pair can have
+  approached by more); the caller rebuilds the list and calls again (the state is consistent: a whole step was made);
 * ``NONFINITE``: a velocity became non-finite; ``info`` is the element index.
 
 Between steps the state is ``(x_n, v_{n-1/2}, F_n)``; the damping of Cundall,
@@ -114,7 +115,7 @@ class Law(NamedTuple):
     alpha: float    # unloading factor
     efac: float     # interaction surface factor e (contacts)
     damping: float  # local damping coefficient lambda
-    trigger: float  # m, Verlet rebuild distance
+    trigger: float  # m, rebuild when the two largest displacements add up to more
     has_ext: bool   # any non-zero ext_force
     per_link: bool  # T, c, beta differ between links (read the arrays)
     tensile: float  # Pa, T of every link when not per_link
@@ -226,9 +227,9 @@ def pair_sum(e, force, ptr, pair, fvec, cptr, cpair, cfvec):
 
 @njit_inline
 def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, ref_pos, vel_g,
-             dt, damping, has_ext, trigger2):
+             dt, damping, has_ext):
     """Leapfrog kick (under its whole pair force ``force[e]``) + drift of element e; returns
-    (non-finite?, past the Verlet trigger?)."""
+    (non-finite?, squared displacement since the contact list was built)."""
     g = bc_id[e]
     bad = 0
     if g == 0:
@@ -268,7 +269,7 @@ def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, re
     rx = x - ref_pos[e, 0]
     ry = y - ref_pos[e, 1]
     rz = z - ref_pos[e, 2]
-    return bad, 1 if rx * rx + ry * ry + rz * rz > trigger2 else 0
+    return bad, rx * rx + ry * ry + rz * rz
 
 
 @njit_inline
@@ -360,7 +361,6 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     external work of the prescribed groups and the broken-link count and holds the number of
     touching contacts (slots EXT_WORK, BROKEN_COUNT, TOUCHING).
     """
-    trigger2 = law.trigger * law.trigger
     damping = law.damping
     has_ext = law.has_ext
     # plain arrays in the parallel loops (numba's parfor does not write through the fields of
@@ -385,6 +385,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
         if bc.kind[g] == BAR_INPUT or bc.kind[g] == BAR_OUTPUT:
             early = False
     power = np.zeros(n) if early else np.zeros(0)
+    top = np.zeros((parts, 2))  # the two largest squared displacements of each range
     p_old = 0.0
     made = 0
     far = 0
@@ -399,7 +400,8 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             add_cut(e0, e1, acc_f, lptr, lelem, lpair, lfvec)
             add_cut(e0, e1, acc_f, cptr, celem, cpair, cfvec)
             b_ = 0
-            f_ = 0
+            d1 = 0.0
+            d2 = 0.0
             for e in range(e0, e1):
                 ue = np.uint64(e)
                 # the whole pair force; the leaf's part starts again from 0 for this step
@@ -415,12 +417,18 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 if bc_id[ue] == 0 or early:
                     if bc_id[ue] != 0:
                         power[ue] = fx * vel[ue, 0] + fy * vel[ue, 1] + fz * vel[ue, 2]
-                    x_, y_ = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
-                                      ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
+                    x_, r2 = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
+                                      ext_work, ref_pos, vel_g, dt, damping, has_ext)
                     b_ += x_
-                    f_ += y_
+                    if r2 > d2:
+                        if r2 > d1:
+                            d2 = d1
+                            d1 = r2
+                        else:
+                            d2 = r2
             bad += b_
-            far += f_
+            top[q, 0] = d1
+            top[q, 1] = d2
         if bad > 0:
             for e in range(n):
                 for q in range(3):
@@ -439,11 +447,29 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
         for g in range(1, ng):
             p_old -= (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
                       + bc.force[g, 2] * vel_g[g, 2])
+        d1 = 0.0
+        d2 = 0.0
+        for q in range(parts):
+            for r2 in (top[q, 0], top[q, 1]):
+                if r2 > d2:
+                    if r2 > d1:
+                        d2 = d1
+                        d1 = r2
+                    else:
+                        d2 = r2
         if not early:
             for q in range(elems.shape[0]):
-                _, y_ = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
-                                 ext_work, ref_pos, vel_g, dt, damping, has_ext, trigger2)
-                far += y_
+                _, r2 = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
+                                 ext_work, ref_pos, vel_g, dt, damping, has_ext)
+                if r2 > d2:
+                    if r2 > d1:
+                        d2 = d1
+                        d1 = r2
+                    else:
+                        d2 = r2
+        # the two largest displacements (a max: the same whatever the split among threads)
+        if math.sqrt(d1) + math.sqrt(d2) > law.trigger:
+            far = 1
         # pair forces at the new positions, leaf by leaf, the leaves in parallel: a pair adds
         # onto its elements in its leaf only, which no other thread writes
         nb = 0

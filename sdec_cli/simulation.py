@@ -29,10 +29,12 @@ from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
 # its checksum and the digest of its deck, 4 since the pairs are in leaf order
 # (partition.pair_order) and elements/leaf_force holds the leaf's part of the pair forces
 STATE_FORMAT = 4
-# Verlet skin of the contact list, in mean specimen radii (rebuilt when an element has moved
-# 0.45 of it).  Quasistatic runs never rebuild; in the Hopkinson deck elements flying off after
-# rupture set the pace: 0.25 gave 123 rebuilds in 2020 steps and 2.68 s of stepping, 0.5 gives
-# 60 and 2.32 s (1.0: 30 and 2.26 s, with longer contact lists); the results are unchanged.
+# Verlet skin of the contact list, in mean specimen radii: rebuilt when the two largest
+# displacements since the last rebuild add up to 0.9 of it (no pair can have approached by
+# more; until the leaf kernel, when one element had moved 0.45 of it).  Quasistatic runs never
+# rebuild; in the Hopkinson deck elements flying off after rupture set the pace: with the
+# one-element trigger 0.25 gave 123 rebuilds in 2020 steps, 0.5 gave 60 (1.0: 30, with longer
+# contact lists); the two largest: see benchmarks/results.md.
 VERLET_SKIN = 0.5
 
 
@@ -374,7 +376,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     skin = VERLET_SKIN * r_mean
     kernel_law = integrate.Law(kappa=law.kappa, xi=law.xi, tan_i=law.tan_internal,
                                tan_c=law.tan_contact, alpha=law.alpha, efac=law.energy_factor,
-                               damping=float(deck.damping), trigger=0.45 * skin, has_ext=False,
+                               damping=float(deck.damping), trigger=0.9 * skin, has_ext=False,
                                **uniform_strengths(links),
                                g_shear=float(deck.material.shear_fracture_energy))
     sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
