@@ -273,6 +273,16 @@ def kick_one(e, pos, vel, force, mass, damp_work, bc_id, ext_force, ext_work, re
 
 
 @njit_inline
+def top_two(d1, d2, r):
+    """The two largest of (d1 >= d2) and r."""
+    if r > d2:
+        if r > d1:
+            return r, d1
+        return d1, r
+    return d1, d2
+
+
+@njit_inline
 def part_range(total, parts, c):
     """Range c of ``total`` items cut into ``parts`` ranges of (nearly) equal counts."""
     return total * c // parts, total * (c + 1) // parts
@@ -420,12 +430,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                     x_, r2 = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
                                       ext_work, ref_pos, vel_g, dt, damping, has_ext)
                     b_ += x_
-                    if r2 > d2:
-                        if r2 > d1:
-                            d2 = d1
-                            d1 = r2
-                        else:
-                            d2 = r2
+                    d1, d2 = top_two(d1, d2, r2)
             bad += b_
             top[q, 0] = d1
             top[q, 1] = d2
@@ -450,23 +455,13 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
         d1 = 0.0
         d2 = 0.0
         for q in range(parts):
-            for r2 in (top[q, 0], top[q, 1]):
-                if r2 > d2:
-                    if r2 > d1:
-                        d2 = d1
-                        d1 = r2
-                    else:
-                        d2 = r2
+            d1, d2 = top_two(d1, d2, top[q, 0])
+            d1, d2 = top_two(d1, d2, top[q, 1])
         if not early:
             for q in range(elems.shape[0]):
                 _, r2 = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
                                  ext_work, ref_pos, vel_g, dt, damping, has_ext)
-                if r2 > d2:
-                    if r2 > d1:
-                        d2 = d1
-                        d1 = r2
-                    else:
-                        d2 = r2
+                d1, d2 = top_two(d1, d2, r2)
         # the two largest displacements (a max: the same whatever the split among threads)
         if math.sqrt(d1) + math.sqrt(d2) > law.trigger:
             far = 1
