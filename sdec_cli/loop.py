@@ -108,6 +108,7 @@ class Run:
         self.rows: list[dict] = []
         self.reason = ""
         self.wall = counters["wall"]
+        self.output_wall = 0.0  # records, snapshots, checkpoints (this session)
         self._open_outputs()
 
     # ---- outputs ----------------------------------------------------------------------------
@@ -216,14 +217,23 @@ class Run:
         # what the loop spends outside the step kernel: records, snapshots, checkpoints
         self.counters["outside_kernel_fraction"] = (
             1.0 - (self.wall - wall_start) / loop if loop > 0 else 0.0)
+        self.counters["loop_wall_s"] = loop
+        self.counters["kernel_wall_s"] = self.wall - wall_start
+        self.counters["output_wall_s"] = self.output_wall
         return self.rows, self.wall, self.reason
+
+    def _output(self, action, **kw) -> None:
+        """An output action (record, snapshot, checkpoint), its wall time counted."""
+        t0 = time.perf_counter()
+        action(**kw)
+        self.output_wall += time.perf_counter() - t0
 
     def _loop(self, last_ckpt: float, per_step: float) -> None:
         sim, r = self.sim, self.deck.run
         with Signals() as signals:
             if not self.resume:
-                self.record()
-                self.snapshot()
+                self._output(self.record)
+                self._output(self.snapshot)
             while not self.reason:
                 n = self._chunk(sim.step, per_step)
                 t0 = time.perf_counter()
@@ -237,23 +247,23 @@ class Run:
                 if self.servo.fires(step):
                     self.programme.control()
                 if self.history.fires(step) or step >= self.max_steps:
-                    self.record()
+                    self._output(self.record)
                 if not self.reason and step >= self.max_steps:
                     self.reason = f"step limit run.max_steps = {self.max_steps} reached"
                 if self.snapshots.fires(step):
-                    self.snapshot()
+                    self._output(self.snapshot)
                 due = self.checkpoints.fires(step) or (
                     r.checkpoint_minutes
                     and time.monotonic() - last_ckpt > 60 * r.checkpoint_minutes)
                 if due or signals.received:
-                    self.checkpoint()
+                    self._output(self.checkpoint)
                     last_ckpt = time.monotonic()
                 if signals.received and not self.reason:
                     self._stop_by_signal(signals.received)
             self.programme.stop_reason = self.reason
             if not self.snapshots.fires(sim.step):
-                self.snapshot()
-            self.checkpoint(finished=self.reason)
+                self._output(self.snapshot)
+            self._output(self.checkpoint, finished=self.reason)
 
     def _stop_by_signal(self, name: str) -> None:
         self.log.clear_bar()

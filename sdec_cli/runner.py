@@ -177,6 +177,32 @@ def simulate(deck: Deck, quiet: bool = True) -> dict:
     return summary
 
 
+def _shares(sim, counters: dict) -> dict:
+    """The loop's wall time by part (docs/architecture.md, "Performance line"): links,
+    contacts and integration split the kernel's time by a sample (sdec_cli.kernel_shares);
+    rebuilds and output are timed; other is the rest (servo, progress)."""
+    from sdec_cli import kernel_shares
+
+    loop = counters.get("loop_wall_s", 0.0)
+    kernel = counters.get("kernel_wall_s", 0.0)
+    if loop <= 0 or kernel <= 0:
+        return {}
+    rebuild = min(sim.rebuild_wall, kernel)
+    split = kernel_shares.sample(sim, kernel - rebuild)
+    if not split:
+        return {}
+    out = {"loop_wall_time_s": loop}
+    for part in ("links", "contacts", "integration"):
+        out[f"share_{part}"] = split[part] * (kernel - rebuild) / loop
+    out["share_rebuilds"] = rebuild / loop
+    out["share_output"] = counters.get("output_wall_s", 0.0) / loop
+    out["share_other"] = max(0.0, 1.0 - sum(v for k, v in out.items() if k.startswith("share_")))
+    out["shares_note"] = (f"links, contacts and integration split the kernel time by {split['steps']}"
+                          " steps of each alone on a copy of the final state (sampled); "
+                          "rebuilds and output timed")
+    return out
+
+
 def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
              counters: dict) -> dict:
     sim, programme = built["sim"], built["programme"]
@@ -191,7 +217,8 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
                         "steps_per_s": sim.step / wall if wall > 0 else 0.0,
                         "element_steps_per_s": (sim.step * sim.state.elements.n / wall
                                                 if wall > 0 else 0.0),
-                        "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0)},
+                        "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0),
+                        **_shares(sim, counters)},
                    cracks=crack_summary(sim, load_axis(programme)),
                    **built["info"])
     summary["result"]["stop_reason"] = reason
@@ -253,6 +280,11 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
         f"{run['link_updates_per_s'] / 1e6:.1f} M link-updates/s on {sim.threads} thread(s); "
         f"{100 * run['outside_kernel_fraction']:.0f} % of the loop outside the step kernel "
         f"(records, snapshots, checkpoints); {sim.rebuilds} contact rebuilds")
+    if "share_links" in run:
+        log(f"loop time {run['loop_wall_time_s']:.1f} s: " + ", ".join(
+            f"{part} {100 * run['share_' + part]:.0f} %" for part in
+            ("links", "contacts", "integration", "rebuilds", "output", "other"))
+            + " (links/contacts/integration sampled)")
     if "peak_stress_Pa" in res:
         line = (f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
                 f"{res['strain_at_peak']:.3e}")

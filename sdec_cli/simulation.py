@@ -10,6 +10,7 @@ The loading programmes (``sdec_cli.programmes``) drive it.  No I/O here.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,6 +82,7 @@ class Simulation:
     acc: np.ndarray = field(default_factory=lambda: np.zeros(integrate.N_ACC))
     contact_split: tuple = ()  # the same for the contacts, set with each contact list
     rebuilds: int = 0
+    rebuild_wall: float = 0.0  # s spent in contact rebuilds inside advance (this session)
     threads: int = 1
     _link_keys: np.ndarray | None = None
     _cell: float = 0.0  # cell size of the contact search, chosen at the first rebuild
@@ -181,7 +183,9 @@ class Simulation:
                     f"non-finite velocity at step {st.clock.step}, time {st.clock.time:.6g} s, "
                     f"element {el} (radius {e.radius[el]:.3g} m); {self.likely_cause()}")
             if status == integrate.REBUILD:
+                t0 = time.perf_counter()
                 self.rebuild_contacts()
+                self.rebuild_wall += time.perf_counter() - t0
 
     def likely_cause(self) -> str:
         """What most probably made a run blow up: the time step, or the load."""
