@@ -145,6 +145,9 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
         uy = 0.0
         uz = 0.0
         fmin = _wall_clearance(xi, yi, zi, ri, shape, half_x, half_y, height)
+        # Branch-free over the pairs (whether a listed pair overlaps is a coin toss for the
+        # branch predictor): a pair that does not overlap adds w = 0, which leaves the push's
+        # bits unchanged (its components never hold -0.0); min() is exact.
         for k in range(start[i], start[i + 1]):
             j = idx[k]
             rj = radius[j]
@@ -153,19 +156,16 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
             dz = pos[j, 2] - zi
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
             s = ri + rj
-            q = d / s
-            if q < fmin:
-                fmin = q
+            fmin = min(fmin, d / s)
             ov = f_out * s - d
-            if ov > 0.0:
-                if d > 1e-12 * s:
-                    w = 0.5 * ov / d
-                    ux -= w * dx
-                    uy -= w * dy
-                    uz -= w * dz
-                else:
-                    # Coincident centres: a fixed direction, opposite for the two members.
-                    ux -= 0.5 * ov if j > i else -0.5 * ov
+            if d > 1e-12 * s:
+                w = 0.5 * max(ov, 0.0) / d
+                ux -= w * dx
+                uy -= w * dy
+                uz -= w * dz
+            elif ov > 0.0:
+                # Coincident centres: a fixed direction, opposite for the two members.
+                ux -= 0.5 * ov if j > i else -0.5 * ov
         # A push into a wall is blocked: keep only the part of it the wall lets through.
         x, y, z = _project(xi + ux, yi + uy, zi + uz, f_out * ri, shape, half_x, half_y, height)
         push[i, 0] = x - xi

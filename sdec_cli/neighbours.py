@@ -306,3 +306,98 @@ def morton_order(pos) -> np.ndarray:
     scale = ((1 << 21) - 1) / span if span > 0.0 else 0.0
     code = _morton_codes(pos, lo, scale)
     return np.argsort(code, kind="stable").astype(np.int64)
+
+
+# --- full neighbour rows (the growth's Verlet list) ----------------------------------------
+
+
+@pjit
+def _scan_rows(spos, srad, order, rmax, factor, skin, origin, inv_h, dims, start, rows, nbr, fill):
+    """Like :func:`_scan`, but every sphere finds *all* its partners (the full, symmetric
+    list) and writes them into its own row, sorted: pass 1 (``fill`` False) counts the
+    partners of the sphere in sorted slot q into ``rows[order[q] + 1]``, pass 2 writes them
+    into ``nbr[rows[i]:rows[i + 1]]`` (i = order[q]) and sorts the row.  The pair test is the
+    one of :func:`_scan` (``d^2 <= (factor (r_i + r_j) + skin)^2``, symmetric in i and j to
+    the bit), so the rows hold exactly the pairs of :func:`find_pairs`."""
+    n = spos.shape[0]
+    for q in prange(n):
+        i = order[q]
+        ri = srad[q]
+        xi = spos[q, 0]
+        yi = spos[q, 1]
+        zi = spos[q, 2]
+        e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
+        x0, x1 = _scan_range(xi, e, origin[0], inv_h, dims[0])
+        y0, y1 = _scan_range(yi, e, origin[1], inv_h, dims[1])
+        z0, z1 = _scan_range(zi, e, origin[2], inv_h, dims[2])
+        k = 0
+        end = 0
+        if fill:
+            k = rows[i]
+            end = rows[i + 1]
+        # Branch-free tests (a candidate is a pair about one time in ten: a branch on it is
+        # mispredicted often); the fill pass writes every candidate at the row's next free
+        # slot and advances only past a pair, never beyond the row's end.
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = (cz * dims[1] + cy) * dims[0]
+                for p in range(start[row + x0], start[row + x1 + 1]):
+                    dx = spos[p, 0] - xi
+                    dy = spos[p, 1] - yi
+                    dz = spos[p, 2] - zi
+                    d2 = dx * dx + dy * dy + dz * dz
+                    cut = factor * (ri + srad[p]) + skin
+                    hit = (d2 <= cut * cut) & (p != q)
+                    if fill and k < end:
+                        nbr[k] = order[p]
+                    k += hit
+        if fill:
+            s = rows[i]
+            for p in range(s + 1, k):
+                v = nbr[p]
+                m = p - 1
+                while m >= s and nbr[m] > v:
+                    nbr[m + 1] = nbr[m]
+                    m -= 1
+                nbr[m + 1] = v
+        else:
+            rows[i + 1] = k
+
+
+def neighbour_rows(pos, radius, factor: float, skin: float, cell: float = 0.0):
+    """The full neighbour list of :func:`find_pairs` (both directions): ``(rows, nbr)``, the
+    partners of sphere a are ``nbr[rows[a]:rows[a + 1]]`` in increasing order; ``rows`` int64,
+    ``nbr`` int32 (int64 above 2**31 - 1 spheres).  Same pairs as
+    ``find_pairs(pos, radius, factor, skin)``, built in parallel without a transpose (each
+    sphere scans for partners of any size: for radius ratios up to a few).  ``cell``: a cell
+    size to use, as for :func:`find_pairs` (0: the largest reach of a pair)."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    n = pos.shape[0]
+    factor = float(factor)
+    skin = float(skin)
+    rows = np.zeros(n + 1, dtype=np.int64)
+    itype = np.int32 if n < 2 ** 31 - 1 else np.int64
+    if n < 2:
+        return rows, np.empty(0, dtype=itype)
+    lo = pos.min(axis=0)
+    hi = pos.max(axis=0)
+    rmax = float(radius.max())
+    h = float(cell)
+    max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
+    if not h > 0.0:
+        h = max(2.0 * factor * rmax + skin, float((hi - lo).max()) * 1e-9, 1e-300)
+    while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
+        h *= 1.5
+    dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
+    inv_h = 1.0 / h
+    cellid = _cell_index(pos, lo, inv_h, dims)
+    start, order = _bin_cells(cellid, int(np.prod(dims)))
+    spos = pos[order]
+    srad = radius[order]
+    nbr = np.empty(0, dtype=itype)
+    _scan_rows(spos, srad, order, rmax, factor, skin, lo, inv_h, dims, start, rows, nbr, False)
+    np.cumsum(rows, out=rows)
+    nbr = np.empty(rows[-1], dtype=itype)
+    _scan_rows(spos, srad, order, rmax, factor, skin, lo, inv_h, dims, start, rows, nbr, True)
+    return rows, nbr

@@ -21,7 +21,7 @@ import numpy as np
 
 from sdec_cli import grow
 from sdec_cli.errors import DeckError, PackingError, Problem
-from sdec_cli.neighbours import find_pairs, morton_order
+from sdec_cli.neighbours import find_pairs, morton_order, neighbour_rows
 
 GROUP_SPECIMEN = 0
 GROUP_BOTTOM = 1
@@ -225,8 +225,10 @@ def _draw_radii(law, rmin, rmax, n, rng):
 _FCC_BASIS = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]])
 
 
-def _fcc_sites(code, hx, hy, height, a):
-    """FCC sites (cubic cell edge a) whose sphere of radius a / (2 sqrt 2) lies inside."""
+def _fcc_axes(code, hx, hy, height, a):
+    """Per FCC basis vector: the x, y and z coordinates of the sites (cubic cell edge a)
+    whose sphere of radius a / (2 sqrt 2) lies inside the box around the container, and the
+    limit of x^2 + y^2 for a cylinder (None for a box)."""
     r = a / (2.0 * math.sqrt(2.0))
     nx = int(math.ceil(hx / a)) + 1
     ny = int(math.ceil(hy / a)) + 1
@@ -234,7 +236,7 @@ def _fcc_sites(code, hx, hy, height, a):
     ix = np.arange(-nx, nx + 1, dtype=np.float64)
     iy = np.arange(-ny, ny + 1, dtype=np.float64)
     iz = np.arange(-nz, nz + 1, dtype=np.float64)
-    out = []
+    lim = (hx - r) ** 2 if code == grow.SHAPE_CYLINDER else None
     for b in _FCC_BASIS:
         x = (ix + b[0]) * a
         y = (iy + b[1]) * a
@@ -244,10 +246,29 @@ def _fcc_sites(code, hx, hy, height, a):
         z = z[(z >= r) & (z <= height - r)]
         if x.size == 0 or y.size == 0 or z.size == 0:
             continue
+        yield x, y, z, lim
+
+
+def _fcc_count(code, hx, hy, height, a) -> int:
+    """len(_fcc_sites(...)) without making the sites: a layer's (x, y) count times the layers."""
+    total = 0
+    for x, y, z, lim in _fcc_axes(code, hx, hy, height, a):
+        if lim is None:
+            total += x.size * y.size * z.size
+        else:
+            gy, gx = np.meshgrid(y, x, indexing="ij")
+            total += int(np.count_nonzero(gx ** 2 + gy ** 2 <= lim)) * z.size
+    return total
+
+
+def _fcc_sites(code, hx, hy, height, a):
+    """FCC sites (cubic cell edge a) whose sphere of radius a / (2 sqrt 2) lies inside."""
+    out = []
+    for x, y, z, lim in _fcc_axes(code, hx, hy, height, a):
         gz, gy, gx = np.meshgrid(z, y, x, indexing="ij")
         p = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
-        if code == grow.SHAPE_CYLINDER:
-            p = p[p[:, 0] ** 2 + p[:, 1] ** 2 <= (hx - r) ** 2]
+        if lim is not None:
+            p = p[p[:, 0] ** 2 + p[:, 1] ** 2 <= lim]
         out.append(p)
     if not out:
         return np.zeros((0, 3))
@@ -261,17 +282,17 @@ def _fcc_lattice(code, hx, hy, height, n):
     vol = (math.pi * hx * hx if code == grow.SHAPE_CYLINDER else 4.0 * hx * hy) * height
     a_ok = (4.0 * vol / n) ** (1.0 / 3.0)
     for _ in range(200):
-        if len(_fcc_sites(code, hx, hy, height, a_ok)) >= n:
+        if _fcc_count(code, hx, hy, height, a_ok) >= n:
             break
         a_ok *= 0.97
     else:  # pragma: no cover - a container that holds nothing
         return a_ok, np.zeros((0, 3))
     a_bad = a_ok / 0.97
-    while len(_fcc_sites(code, hx, hy, height, a_bad)) >= n:
+    while _fcc_count(code, hx, hy, height, a_bad) >= n:
         a_ok, a_bad = a_bad, a_bad / 0.97
     for _ in range(40):
         mid = 0.5 * (a_ok + a_bad)
-        if len(_fcc_sites(code, hx, hy, height, mid)) >= n:
+        if _fcc_count(code, hx, hy, height, mid) >= n:
             a_ok = mid
         else:
             a_bad = mid
@@ -354,8 +375,7 @@ def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     f_in = 0.0
     best, best_at = -np.inf, 0
     while True:
-        pi, pj = find_pairs(pos, radius, f_out, skin)
-        start, idx = grow.neighbour_rows(n, pi, pj)
+        start, idx = neighbour_rows(pos, radius, f_out, skin)
         ref = pos.copy()
         status = grow.STATUS_BUDGET
         while status == grow.STATUS_BUDGET:
