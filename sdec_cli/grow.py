@@ -131,10 +131,11 @@ def _project(x, y, z, r, shape, half_x, half_y, height):
 
 
 @pjit
-def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio):
+def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, push, ratio):
     """Force-biased pushes at the outer factor: ``push[i]`` is the sum over the neighbours j
     overlapping i of ``-overlap_ij / 2 * n_ij`` (the separation shared equally), less what a
-    wall blocks; ``ratio[i]`` is sphere i's own inner factor (pairs in the list and walls)."""
+    wall blocks; ``ratio[i]`` is sphere i's own inner factor (pairs in the list and walls).
+    The neighbours of i are ``idx[start[i]:stop[i]]``, in increasing order."""
     n = pos.shape[0]
     for i in prange(n):
         xi = pos[i, 0]
@@ -148,7 +149,7 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
         # Branch-free over the pairs (whether a listed pair overlaps is a coin toss for the
         # branch predictor): a pair that does not overlap adds w = 0, which leaves the push's
         # bits unchanged (its components never hold -0.0); min() is exact.
-        for k in range(start[i], start[i + 1]):
+        for k in range(start[i], stop[i]):
             j = idx[k]
             rj = radius[j]
             dx = pos[j, 0] - xi
@@ -227,7 +228,7 @@ FIRE_F_ALPHA = 0.99
 
 
 @njit
-def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, height,
+def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half_y, height,
           f_out, f_floor, f_done, contraction, skin, max_iter, push_tol, max_step):
     """Sweeps until the target radii fit with the outer factor down to ``f_done``
     (``STATUS_DONE``), a sphere drifted half the skin
@@ -252,7 +253,7 @@ def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, he
     alpha = fire[1]
     calm = fire[2]
     for it in range(max_iter):
-        sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio)
+        sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, push, ratio)
         f_in = ratio.min()
         if f_in >= 1.0 and f_out <= f_done:
             fire[0] = dt

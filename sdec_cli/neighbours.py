@@ -311,14 +311,28 @@ def morton_order(pos) -> np.ndarray:
 # --- full neighbour rows (the growth's Verlet list) ----------------------------------------
 
 
+@njit
+def _gap(x, lo, hi, margin):
+    """Distance from x to the interval [lo, hi], less a margin (0 inside or nearly inside)."""
+    if x < lo:
+        g = lo - x - margin
+    elif x > hi:
+        g = x - hi - margin
+    else:
+        return 0.0
+    return g if g > 0.0 else 0.0
+
+
 @pjit
-def _scan_rows(spos, srad, order, rmax, factor, skin, origin, inv_h, dims, start, rows, nbr, fill):
-    """Like :func:`_scan`, but every sphere finds *all* its partners (the full, symmetric
-    list) and writes them into its own row, sorted: pass 1 (``fill`` False) counts the
-    partners of the sphere in sorted slot q into ``rows[order[q] + 1]``, pass 2 writes them
-    into ``nbr[rows[i]:rows[i + 1]]`` (i = order[q]) and sorts the row.  The pair test is the
-    one of :func:`_scan` (``d^2 <= (factor (r_i + r_j) + skin)^2``, symmetric in i and j to
-    the bit), so the rows hold exactly the pairs of :func:`find_pairs`."""
+def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count):
+    """Every sphere finds *all* its partners (the full, symmetric list): the sphere in sorted
+    slot q (original index i = order[q]) writes them into ``nbr[first[i]:first[i] + cap[i]]``
+    and their number into ``count[i]``; a row that fits (count <= cap) is sorted.  A row that
+    does not fit is counted only (cap = 0: a counting pass).  The pair test is the one of
+    :func:`_scan` (``d^2 <= (factor (r_i + r_j) + skin)^2``, symmetric in i and j to the bit),
+    so the rows hold exactly the pairs of :func:`find_pairs`.  Cells are ``h[0] x h[1] x
+    h[2]``; a row of cells along x whose (y, z) distance exceeds the reach is skipped, the
+    others are scanned over the x extent of the reach's circle at that distance."""
     n = spos.shape[0]
     for q in prange(n):
         i = order[q]
@@ -327,19 +341,26 @@ def _scan_rows(spos, srad, order, rmax, factor, skin, origin, inv_h, dims, start
         yi = spos[q, 1]
         zi = spos[q, 2]
         e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
-        x0, x1 = _scan_range(xi, e, origin[0], inv_h, dims[0])
-        y0, y1 = _scan_range(yi, e, origin[1], inv_h, dims[1])
-        z0, z1 = _scan_range(zi, e, origin[2], inv_h, dims[2])
-        k = 0
-        end = 0
-        if fill:
-            k = rows[i]
-            end = rows[i + 1]
-        # Branch-free tests (a candidate is a pair about one time in ten: a branch on it is
-        # mispredicted often); the fill pass writes every candidate at the row's next free
-        # slot and advances only past a pair, never beyond the row's end.
+        e2 = e * e
+        y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
+        z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
+        # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
+        my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
+        mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
+        k = first[i]
+        end = k + cap[i]
+        # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
+        # mispredicted often); every candidate is written at the row's next free slot, which
+        # advances only past a pair and is never written beyond the row's end.
         for cz in range(z0, z1 + 1):
+            gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
             for cy in range(y0, y1 + 1):
+                gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
+                r2 = gy * gy + gz * gz
+                if r2 > e2:
+                    continue
+                w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
+                x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
                 row = (cz * dims[1] + cy) * dims[0]
                 for p in range(start[row + x0], start[row + x1 + 1]):
                     dx = spos[p, 0] - xi
@@ -348,11 +369,12 @@ def _scan_rows(spos, srad, order, rmax, factor, skin, origin, inv_h, dims, start
                     d2 = dx * dx + dy * dy + dz * dz
                     cut = factor * (ri + srad[p]) + skin
                     hit = (d2 <= cut * cut) & (p != q)
-                    if fill and k < end:
+                    if k < end:
                         nbr[k] = order[p]
                     k += hit
-        if fill:
-            s = rows[i]
+        s = first[i]
+        count[i] = k - s
+        if k <= end:
             for p in range(s + 1, k):
                 v = nbr[p]
                 m = p - 1
@@ -360,44 +382,109 @@ def _scan_rows(spos, srad, order, rmax, factor, skin, origin, inv_h, dims, start
                     nbr[m + 1] = nbr[m]
                     m -= 1
                 nbr[m + 1] = v
+
+
+@pjit
+def _cell_index_par(pos, origin, h, dims, cell):
+    for i in prange(pos.shape[0]):
+        c = 0
+        for a in range(2, -1, -1):
+            k = int(np.floor((pos[i, a] - origin[a]) * (1.0 / h[a])))
+            if k < 0:
+                k = 0
+            elif k >= dims[a]:
+                k = dims[a] - 1
+            c = c * dims[a] + k
+        cell[i] = c
+
+
+@njit
+def _bounds(pos):
+    """(lo, hi): the bounding box, as pos.min(axis=0), pos.max(axis=0) (which stride)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    for i in range(1, pos.shape[0]):
+        for a in range(3):
+            v = pos[i, a]
+            if v < lo[a]:
+                lo[a] = v
+            if v > hi[a]:
+                hi[a] = v
+    return lo, hi
+
+
+@pjit
+def _gather(pos, radius, order, spos, srad):
+    for q in prange(order.shape[0]):
+        i = order[q]
+        spos[q, 0] = pos[i, 0]
+        spos[q, 1] = pos[i, 1]
+        spos[q, 2] = pos[i, 2]
+        srad[q] = radius[i]
+
+
+class RowBuilder:
+    """Builds the full neighbour rows of :func:`find_pairs`' pairs again and again for spheres
+    that move a little between builds (the growth's Verlet list).  ``build(pos, radius,
+    factor, skin)`` returns ``(begin, end, nbr)``: the partners of sphere a are
+    ``nbr[begin[a]:end[a]]``, in increasing order (int32 below 2**31 - 1 spheres).  Each row
+    gets room for the partners it had at the last build and a margin, so one scan usually
+    fills them; rows that overflow make a second, exact scan."""
+
+    def __init__(self, cell_fractions=(0.25, 1.0, 1.0)):
+        self.cell_fractions = cell_fractions
+        self.count = None
+
+    def build(self, pos, radius, factor: float, skin: float):
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        radius = np.ascontiguousarray(radius, dtype=np.float64)
+        n = pos.shape[0]
+        factor = float(factor)
+        skin = float(skin)
+        itype = np.int32 if n < 2 ** 31 - 1 else np.int64
+        if n < 2:
+            z = np.zeros(n, dtype=np.int64)
+            return z, z.copy(), np.empty(0, dtype=itype)
+        lo, hi = _bounds(pos)
+        rmax = float(radius.max())
+        reach = 2.0 * factor * rmax + skin
+        tiny = max(float((hi - lo).max()) * 1e-9, 1e-300)
+        h = np.maximum(np.array(self.cell_fractions) * reach, tiny)
+        max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
+        while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
+            h *= 1.5
+        dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
+        cell = np.empty(n, dtype=np.int64)
+        _cell_index_par(pos, lo, h, dims, cell)
+        start, order = _bin_cells(cell, int(np.prod(dims)))
+        spos = np.empty_like(pos)
+        srad = np.empty_like(radius)
+        _gather(pos, radius, order, spos, srad)
+        count = np.empty(n, dtype=np.int64)
+        if self.count is None or len(self.count) != n:
+            cap = np.zeros(n, dtype=np.int64)  # a counting pass first
         else:
-            rows[i + 1] = k
+            cap = self.count + (4 + self.count // 4)
+        for _ in range(2):
+            first = np.zeros(n, dtype=np.int64)
+            np.cumsum(cap[:-1], out=first[1:])
+            nbr = np.empty(int(first[-1] + cap[-1]), dtype=itype)
+            _scan_rows(spos, srad, order, rmax, factor, skin, lo, h, dims, start, first, cap, nbr, count)
+            if np.all(count <= cap):
+                break
+            cap = count.copy()
+        self.count = count
+        return first, first + count, nbr
 
 
-def neighbour_rows(pos, radius, factor: float, skin: float, cell: float = 0.0):
-    """The full neighbour list of :func:`find_pairs` (both directions): ``(rows, nbr)``, the
-    partners of sphere a are ``nbr[rows[a]:rows[a + 1]]`` in increasing order; ``rows`` int64,
-    ``nbr`` int32 (int64 above 2**31 - 1 spheres).  Same pairs as
+def neighbour_rows(pos, radius, factor: float, skin: float):
+    """The full neighbour list of :func:`find_pairs` (both directions), compact: ``(rows,
+    nbr)``, the partners of sphere a are ``nbr[rows[a]:rows[a + 1]]`` in increasing order;
+    ``rows`` int64, ``nbr`` int32 (int64 above 2**31 - 1 spheres).  Same pairs as
     ``find_pairs(pos, radius, factor, skin)``, built in parallel without a transpose (each
-    sphere scans for partners of any size: for radius ratios up to a few).  ``cell``: a cell
-    size to use, as for :func:`find_pairs` (0: the largest reach of a pair)."""
-    pos = np.ascontiguousarray(pos, dtype=np.float64)
-    radius = np.ascontiguousarray(radius, dtype=np.float64)
-    n = pos.shape[0]
-    factor = float(factor)
-    skin = float(skin)
+    sphere scans for partners of any size: meant for radius ratios up to a few)."""
+    n = len(radius)
+    begin, end, nbr = RowBuilder().build(pos, radius, factor, skin)
     rows = np.zeros(n + 1, dtype=np.int64)
-    itype = np.int32 if n < 2 ** 31 - 1 else np.int64
-    if n < 2:
-        return rows, np.empty(0, dtype=itype)
-    lo = pos.min(axis=0)
-    hi = pos.max(axis=0)
-    rmax = float(radius.max())
-    h = float(cell)
-    max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
-    if not h > 0.0:
-        h = max(2.0 * factor * rmax + skin, float((hi - lo).max()) * 1e-9, 1e-300)
-    while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
-        h *= 1.5
-    dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
-    inv_h = 1.0 / h
-    cellid = _cell_index(pos, lo, inv_h, dims)
-    start, order = _bin_cells(cellid, int(np.prod(dims)))
-    spos = pos[order]
-    srad = radius[order]
-    nbr = np.empty(0, dtype=itype)
-    _scan_rows(spos, srad, order, rmax, factor, skin, lo, inv_h, dims, start, rows, nbr, False)
-    np.cumsum(rows, out=rows)
-    nbr = np.empty(rows[-1], dtype=itype)
-    _scan_rows(spos, srad, order, rmax, factor, skin, lo, inv_h, dims, start, rows, nbr, True)
+    rows[1:] = end
     return rows, nbr

@@ -21,7 +21,7 @@ import numpy as np
 
 from sdec_cli import grow
 from sdec_cli.errors import DeckError, PackingError, Problem
-from sdec_cli.neighbours import find_pairs, morton_order, neighbour_rows
+from sdec_cli.neighbours import RowBuilder, find_pairs, morton_order
 
 GROUP_SPECIMEN = 0
 GROUP_BOTTOM = 1
@@ -370,18 +370,19 @@ def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
     f_done = F_DONE
     vel = np.zeros_like(pos)
+    rows = RowBuilder()
     fire = np.array([grow.FIRE_DT_START, grow.FIRE_ALPHA_START, 0.0])
     sweeps = 0
     f_in = 0.0
     best, best_at = -np.inf, 0
     while True:
-        start, idx = neighbour_rows(pos, radius, f_out, skin)
+        start, stop, idx = rows.build(pos, radius, f_out, skin)
         ref = pos.copy()
         status = grow.STATUS_BUDGET
         while status == grow.STATUS_BUDGET:
             budget = min(CHUNK, MAX_SWEEPS - sweeps)
             status, done, f_out, f_in = grow.relax(
-                pos, vel, fire, radius, ref, start, idx, code, hx, hy, height,
+                pos, vel, fire, radius, ref, start, stop, idx, code, hx, hy, height,
                 f_out, F_FLOOR, f_done, CONTRACTION, skin, budget, JAM_PUSH * rmean, MAX_STEP)
             sweeps += int(done)
             if log is not None:

@@ -1,9 +1,9 @@
-"""find_pairs against a naive O(n^2) numpy reference; morton_order is a permutation."""
+"""find_pairs and the full rows against a naive O(n^2) numpy reference; morton_order is a permutation."""
 
 import numpy as np
 import pytest
 
-from sdec_cli.neighbours import find_pairs, morton_order
+from sdec_cli.neighbours import RowBuilder, find_pairs, morton_order, neighbour_rows
 
 
 def naive_pairs(pos, radius, factor, skin):
@@ -137,3 +137,58 @@ def test_morton_order_is_a_stable_permutation_with_locality():
     assert step < 0.25 * rand
     assert morton_order(np.zeros((0, 3))).shape == (0,)
     np.testing.assert_array_equal(morton_order(np.zeros((3, 3))), [0, 1, 2])
+
+
+# --- the growth's full rows (neighbours.neighbour_rows, RowBuilder) --------------------------
+
+
+def rows_of(pairs, n):
+    """The full rows (both directions, increasing) of pairs i < j, from the naive reference."""
+    i, j = pairs
+    a = np.concatenate([i, j])
+    b = np.concatenate([j, i])
+    order = np.lexsort((b, a))
+    a, b = a[order], b[order]
+    rows = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(rows, a + 1, 1)
+    return np.cumsum(rows), b
+
+
+@pytest.mark.parametrize("factor,skin", [(1.0, 0.0), (1.4, 0.0), (1.1, 0.03), (0.0, 0.1), (3.0, 0.0)])
+@pytest.mark.parametrize("ratio", [1.0, 2.0, 5.0])
+def test_full_rows_match_naive(factor, skin, ratio):
+    pos, radius = polydisperse(600, ratio, seed=int(10 * factor + 100 * skin + ratio) + 1)
+    rows, nbr = neighbour_rows(pos, radius, factor, skin)
+    want_rows, want = rows_of(naive_pairs(pos, radius, factor, skin), len(radius))
+    np.testing.assert_array_equal(rows, want_rows)
+    np.testing.assert_array_equal(nbr, want)
+
+
+def test_full_rows_flat_sparse_coincident_and_tiny():
+    rng = np.random.default_rng(11)
+    flat = np.column_stack([rng.uniform(0, 3, 400), rng.uniform(0, 3, 400), np.zeros(400)])
+    sparse = rng.uniform(-1e3, 1e3, size=(300, 3))
+    same = np.zeros((5, 3))
+    for pos, r in [(flat, np.full(400, 0.1)), (sparse, rng.uniform(1, 40, 300)), (same, np.ones(5)),
+                   (np.zeros((1, 3)), np.ones(1)), (np.zeros((0, 3)), np.ones(0))]:
+        rows, nbr = neighbour_rows(pos, r, 1.0, 0.05)
+        want_rows, want = rows_of(naive_pairs(pos, r, 1.0, 0.05), len(r))
+        np.testing.assert_array_equal(rows, want_rows)
+        np.testing.assert_array_equal(nbr, want)
+
+
+def test_row_builder_reuses_room_and_overflows_correctly():
+    """Rebuilt after moves (the room of the last build, then rows that outgrow it): every
+    build is the naive list; the rows are at ``nbr[begin:end]``."""
+    rng = np.random.default_rng(5)
+    pos, radius = polydisperse(800, 2.0, seed=9, box=0.6)
+    builder = RowBuilder()
+    for step, scale in enumerate([0.0, 0.01, 0.3, 0.0]):
+        pos = pos + rng.normal(0.0, scale * 0.05, size=pos.shape)
+        if step == 2:
+            pos *= 0.7  # denser: rows grow beyond the room of the last build
+        begin, end, nbr = builder.build(pos, radius, 1.1, 0.02)
+        want_rows, want = rows_of(naive_pairs(pos, radius, 1.1, 0.02), len(radius))
+        np.testing.assert_array_equal(end - begin, np.diff(want_rows))
+        got = np.concatenate([nbr[b:e] for b, e in zip(begin, end)])
+        np.testing.assert_array_equal(got, want)
