@@ -57,31 +57,6 @@ STATUS_JAMMED = 3
 
 
 @njit
-def neighbour_rows(n, pi, pj):
-    """Full neighbour list (both directions) from pairs ``i < j`` sorted by ``(i, j)``.
-
-    Returns ``start`` (n + 1,) and ``idx``: the neighbours of ``a`` are
-    ``idx[start[a]:start[a + 1]]``, in increasing order."""
-    m = pi.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for p in range(m):
-        start[pi[p] + 1] += 1
-        start[pj[p] + 1] += 1
-    for a in range(n):
-        start[a + 1] += start[a]
-    fill = start[:-1].copy()
-    idx = np.empty(2 * m, dtype=np.int64)
-    for p in range(m):
-        a = pi[p]
-        b = pj[p]
-        idx[fill[a]] = b
-        fill[a] += 1
-        idx[fill[b]] = a
-        fill[b] += 1
-    return start, idx
-
-
-@njit
 def _wall_clearance(x, y, z, r, shape, half_x, half_y, height):
     """Largest factor f such that the sphere (x, r f) is inside the container."""
     if shape == SHAPE_CYLINDER:

@@ -364,7 +364,6 @@ def _element_count(spec) -> int:
 def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     """Force-biased growth of the target radii from the perturbed lattice; positions in place.
     Returns (done, sweeps, f_in)."""
-    n = len(radius)
     rmean = float(radius.mean())
     skin = SKIN * rmean
     f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
