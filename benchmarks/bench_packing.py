@@ -4,14 +4,18 @@
     python benchmarks/bench_packing.py --large    # and 1 000 000 elements
 
 Each case runs in its own process (after a warm-up that loads the compiled kernels), so its
-time excludes compilation and its peak memory (getrusage ru_maxrss) is its own.  Prints a
-table and appends it to benchmarks/results.md with the machine, the date and the git commit.
+time excludes compilation and its peak memory (getrusage ru_maxrss) is its own; the CPU time
+(all threads) and a SHA-256 of the packing's arrays are printed too, to compare two trees'
+bits: ``PYTHONPATH=/other/tree python benchmarks/bench_packing.py`` measures that tree's code.
+Prints a table and appends it to benchmarks/results.md with the machine, the date and the
+git commit.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import hashlib
 import json
 import os
 import platform
@@ -47,17 +51,24 @@ LIMITS = {"cylinder-2000": 2.0, "hopkinson-6200": 5.0, "cylinder-100000": 60.0}
 
 
 def run_case(name: str) -> dict:
-    sys.path.insert(0, str(ROOT))
+    sys.path.append(str(ROOT))  # after PYTHONPATH: PYTHONPATH=/other/tree measures that tree
+    import sdec_cli
     from sdec_cli.packing import build_packing
 
     build_packing(_spec(200, 0.006, 0.008, 0.4e-3, 0.8e-3, "uniform", 0.5), seed=0)  # warm-up
     spec = CASES[name]()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     p = build_packing(spec, seed=1)
     seconds = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     q = p.quality
+    h = hashlib.sha256()
+    for a in (p.pos, p.radius, p.group):
+        h.update(a.tobytes())
     return {
-        "case": name, "elements": q["elements"], "seconds": seconds,
+        "case": name, "elements": q["elements"], "seconds": seconds, "cpu_s": cpu, "sha256": h.hexdigest(),
+        "tree": str(Path(sdec_cli.__file__).resolve().parents[1]),
         "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "sweeps": q["growth_sweeps"], "phi_g": q["compacity_global"], "phi_i": q["compacity_interior"],
         "q6": q["q6"], "fabric": [q["fabric_1"], q["fabric_2"], q["fabric_3"]],
@@ -102,7 +113,8 @@ def main() -> int:
             return 1
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         r = rows[-1]
-        print(f"{name}: {r['seconds']:.2f} s, {r['peak_mib']:.0f} MiB", flush=True)
+        print(f"{name}: {r['seconds']:.2f} s (CPU {r['cpu_s']:.1f} s), {r['peak_mib']:.0f} MiB, "
+              f"sha256 of pos/radius/group {r['sha256'][:16]}, tree {r['tree']}", flush=True)
     header = ("| case | elements | build s | limit s | peak MiB | sweeps | phi_g | phi_interior | Q6 "
               "| fabric eigenvalues | Z(gamma=1.4) | max overlap / R |")
     lines = [header, "|" + "---|" * 12]
