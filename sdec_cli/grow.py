@@ -57,31 +57,6 @@ STATUS_JAMMED = 3
 
 
 @njit
-def neighbour_rows(n, pi, pj):
-    """Full neighbour list (both directions) from pairs ``i < j`` sorted by ``(i, j)``.
-
-    Returns ``start`` (n + 1,) and ``idx``: the neighbours of ``a`` are
-    ``idx[start[a]:start[a + 1]]``, in increasing order."""
-    m = pi.shape[0]
-    start = np.zeros(n + 1, dtype=np.int64)
-    for p in range(m):
-        start[pi[p] + 1] += 1
-        start[pj[p] + 1] += 1
-    for a in range(n):
-        start[a + 1] += start[a]
-    fill = start[:-1].copy()
-    idx = np.empty(2 * m, dtype=np.int64)
-    for p in range(m):
-        a = pi[p]
-        b = pj[p]
-        idx[fill[a]] = b
-        fill[a] += 1
-        idx[fill[b]] = a
-        fill[b] += 1
-    return start, idx
-
-
-@njit
 def _wall_clearance(x, y, z, r, shape, half_x, half_y, height):
     """Largest factor f such that the sphere (x, r f) is inside the container."""
     if shape == SHAPE_CYLINDER:
@@ -131,10 +106,11 @@ def _project(x, y, z, r, shape, half_x, half_y, height):
 
 
 @pjit
-def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio):
+def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, push, ratio):
     """Force-biased pushes at the outer factor: ``push[i]`` is the sum over the neighbours j
     overlapping i of ``-overlap_ij / 2 * n_ij`` (the separation shared equally), less what a
-    wall blocks; ``ratio[i]`` is sphere i's own inner factor (pairs in the list and walls)."""
+    wall blocks; ``ratio[i]`` is sphere i's own inner factor (pairs in the list and walls).
+    The neighbours of i are ``idx[start[i]:stop[i]]``, in increasing order."""
     n = pos.shape[0]
     for i in prange(n):
         xi = pos[i, 0]
@@ -145,7 +121,10 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
         uy = 0.0
         uz = 0.0
         fmin = _wall_clearance(xi, yi, zi, ri, shape, half_x, half_y, height)
-        for k in range(start[i], start[i + 1]):
+        # Branch-free over the pairs (whether a listed pair overlaps is a coin toss for the
+        # branch predictor): a pair that does not overlap adds w = 0, which leaves the push's
+        # bits unchanged (its components never hold -0.0); min() is exact.
+        for k in range(start[i], stop[i]):
             j = idx[k]
             rj = radius[j]
             dx = pos[j, 0] - xi
@@ -153,19 +132,16 @@ def sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, r
             dz = pos[j, 2] - zi
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
             s = ri + rj
-            q = d / s
-            if q < fmin:
-                fmin = q
+            fmin = min(fmin, d / s)
             ov = f_out * s - d
-            if ov > 0.0:
-                if d > 1e-12 * s:
-                    w = 0.5 * ov / d
-                    ux -= w * dx
-                    uy -= w * dy
-                    uz -= w * dz
-                else:
-                    # Coincident centres: a fixed direction, opposite for the two members.
-                    ux -= 0.5 * ov if j > i else -0.5 * ov
+            if d > 1e-12 * s:
+                w = 0.5 * max(ov, 0.0) / d
+                ux -= w * dx
+                uy -= w * dy
+                uz -= w * dz
+            elif ov > 0.0:
+                # Coincident centres: a fixed direction, opposite for the two members.
+                ux -= 0.5 * ov if j > i else -0.5 * ov
         # A push into a wall is blocked: keep only the part of it the wall lets through.
         x, y, z = _project(xi + ux, yi + uy, zi + uz, f_out * ri, shape, half_x, half_y, height)
         push[i, 0] = x - xi
@@ -227,7 +203,7 @@ FIRE_F_ALPHA = 0.99
 
 
 @njit
-def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, height,
+def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half_y, height,
           f_out, f_floor, f_done, contraction, skin, max_iter, push_tol, max_step):
     """Sweeps until the target radii fit with the outer factor down to ``f_done``
     (``STATUS_DONE``), a sphere drifted half the skin
@@ -252,7 +228,7 @@ def relax(pos, vel, fire, radius, pos_ref, start, idx, shape, half_x, half_y, he
     alpha = fire[1]
     calm = fire[2]
     for it in range(max_iter):
-        sweep(pos, radius, f_out, start, idx, shape, half_x, half_y, height, push, ratio)
+        sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, push, ratio)
         f_in = ratio.min()
         if f_in >= 1.0 and f_out <= f_done:
             fire[0] = dt

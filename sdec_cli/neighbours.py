@@ -306,3 +306,185 @@ def morton_order(pos) -> np.ndarray:
     scale = ((1 << 21) - 1) / span if span > 0.0 else 0.0
     code = _morton_codes(pos, lo, scale)
     return np.argsort(code, kind="stable").astype(np.int64)
+
+
+# --- full neighbour rows (the growth's Verlet list) ----------------------------------------
+
+
+@njit
+def _gap(x, lo, hi, margin):
+    """Distance from x to the interval [lo, hi], less a margin (0 inside or nearly inside)."""
+    if x < lo:
+        g = lo - x - margin
+    elif x > hi:
+        g = x - hi - margin
+    else:
+        return 0.0
+    return g if g > 0.0 else 0.0
+
+
+@pjit
+def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count):
+    """Every sphere finds *all* its partners (the full, symmetric list): the sphere in sorted
+    slot q (original index i = order[q]) writes them into ``nbr[first[i]:first[i] + cap[i]]``
+    and their number into ``count[i]``; a row that fits (count <= cap) is sorted.  A row that
+    does not fit is counted only (cap = 0: a counting pass).  The pair test is the one of
+    :func:`_scan` (``d^2 <= (factor (r_i + r_j) + skin)^2``, symmetric in i and j to the bit),
+    so the rows hold exactly the pairs of :func:`find_pairs`.  Cells are ``h[0] x h[1] x
+    h[2]``; a row of cells along x whose (y, z) distance exceeds the reach is skipped, the
+    others are scanned over the x extent of the reach's circle at that distance."""
+    n = spos.shape[0]
+    for q in prange(n):
+        i = order[q]
+        ri = srad[q]
+        xi = spos[q, 0]
+        yi = spos[q, 1]
+        zi = spos[q, 2]
+        e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
+        e2 = e * e
+        y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
+        z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
+        # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
+        my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
+        mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
+        k = first[i]
+        end = k + cap[i]
+        # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
+        # mispredicted often); every candidate is written at the row's next free slot, which
+        # advances only past a pair and is never written beyond the row's end.
+        for cz in range(z0, z1 + 1):
+            gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
+            for cy in range(y0, y1 + 1):
+                gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
+                r2 = gy * gy + gz * gz
+                if r2 > e2:
+                    continue
+                w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
+                x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
+                row = (cz * dims[1] + cy) * dims[0]
+                for p in range(start[row + x0], start[row + x1 + 1]):
+                    dx = spos[p, 0] - xi
+                    dy = spos[p, 1] - yi
+                    dz = spos[p, 2] - zi
+                    d2 = dx * dx + dy * dy + dz * dz
+                    cut = factor * (ri + srad[p]) + skin
+                    hit = (d2 <= cut * cut) & (p != q)
+                    if k < end:
+                        nbr[k] = order[p]
+                    k += hit
+        s = first[i]
+        count[i] = k - s
+        if k <= end:
+            for p in range(s + 1, k):
+                v = nbr[p]
+                m = p - 1
+                while m >= s and nbr[m] > v:
+                    nbr[m + 1] = nbr[m]
+                    m -= 1
+                nbr[m + 1] = v
+
+
+@pjit
+def _cell_index_par(pos, origin, h, dims, cell):
+    for i in prange(pos.shape[0]):
+        c = 0
+        for a in range(2, -1, -1):
+            k = int(np.floor((pos[i, a] - origin[a]) * (1.0 / h[a])))
+            if k < 0:
+                k = 0
+            elif k >= dims[a]:
+                k = dims[a] - 1
+            c = c * dims[a] + k
+        cell[i] = c
+
+
+@njit
+def _bounds(pos):
+    """(lo, hi): the bounding box, as pos.min(axis=0), pos.max(axis=0) (which stride)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    for i in range(1, pos.shape[0]):
+        for a in range(3):
+            v = pos[i, a]
+            if v < lo[a]:
+                lo[a] = v
+            if v > hi[a]:
+                hi[a] = v
+    return lo, hi
+
+
+@pjit
+def _gather(pos, radius, order, spos, srad):
+    for q in prange(order.shape[0]):
+        i = order[q]
+        spos[q, 0] = pos[i, 0]
+        spos[q, 1] = pos[i, 1]
+        spos[q, 2] = pos[i, 2]
+        srad[q] = radius[i]
+
+
+class RowBuilder:
+    """Builds the full neighbour rows of :func:`find_pairs`' pairs again and again for spheres
+    that move a little between builds (the growth's Verlet list).  ``build(pos, radius,
+    factor, skin)`` returns ``(begin, end, nbr)``: the partners of sphere a are
+    ``nbr[begin[a]:end[a]]``, in increasing order (int32 below 2**31 - 1 spheres).  Each row
+    gets room for the partners it had at the last build and a margin, so one scan usually
+    fills them; rows that overflow make a second, exact scan."""
+
+    def __init__(self, cell_fractions=(0.25, 1.0, 1.0)):
+        self.cell_fractions = cell_fractions
+        self.count = None
+
+    def build(self, pos, radius, factor: float, skin: float):
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        radius = np.ascontiguousarray(radius, dtype=np.float64)
+        n = pos.shape[0]
+        factor = float(factor)
+        skin = float(skin)
+        itype = np.int32 if n < 2 ** 31 - 1 else np.int64
+        if n < 2:
+            z = np.zeros(n, dtype=np.int64)
+            return z, z.copy(), np.empty(0, dtype=itype)
+        lo, hi = _bounds(pos)
+        rmax = float(radius.max())
+        reach = 2.0 * factor * rmax + skin
+        tiny = max(float((hi - lo).max()) * 1e-9, 1e-300)
+        h = np.maximum(np.array(self.cell_fractions) * reach, tiny)
+        max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
+        while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
+            h *= 1.5
+        dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
+        cell = np.empty(n, dtype=np.int64)
+        _cell_index_par(pos, lo, h, dims, cell)
+        start, order = _bin_cells(cell, int(np.prod(dims)))
+        spos = np.empty_like(pos)
+        srad = np.empty_like(radius)
+        _gather(pos, radius, order, spos, srad)
+        count = np.empty(n, dtype=np.int64)
+        if self.count is None or len(self.count) != n:
+            cap = np.zeros(n, dtype=np.int64)  # a counting pass first
+        else:
+            cap = self.count + (4 + self.count // 4)
+        for _ in range(2):
+            first = np.zeros(n, dtype=np.int64)
+            np.cumsum(cap[:-1], out=first[1:])
+            nbr = np.empty(int(first[-1] + cap[-1]), dtype=itype)
+            _scan_rows(spos, srad, order, rmax, factor, skin, lo, h, dims, start, first, cap, nbr, count)
+            if np.all(count <= cap):
+                break
+            cap = count.copy()
+        self.count = count
+        return first, first + count, nbr
+
+
+def neighbour_rows(pos, radius, factor: float, skin: float):
+    """The full neighbour list of :func:`find_pairs` (both directions), compact: ``(rows,
+    nbr)``, the partners of sphere a are ``nbr[rows[a]:rows[a + 1]]`` in increasing order;
+    ``rows`` int64, ``nbr`` int32 (int64 above 2**31 - 1 spheres).  Same pairs as
+    ``find_pairs(pos, radius, factor, skin)``, built in parallel without a transpose (each
+    sphere scans for partners of any size: meant for radius ratios up to a few)."""
+    n = len(radius)
+    begin, end, nbr = RowBuilder().build(pos, radius, factor, skin)
+    rows = np.zeros(n + 1, dtype=np.int64)
+    rows[1:] = end
+    return rows, nbr
