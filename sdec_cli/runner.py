@@ -181,14 +181,12 @@ def _shares(sim, counters: dict) -> dict:
     """The loop's wall time by part (docs/architecture.md, "Performance line"): links,
     contacts and integration split the kernel's time by a sample (sdec_cli.kernel_shares);
     rebuilds and output are timed; other is the rest (servo, progress)."""
-    from sdec_cli import kernel_shares
-
     loop = counters.get("loop_wall_s", 0.0)
     kernel = counters.get("kernel_wall_s", 0.0)
     if loop <= 0 or kernel <= 0:
         return {}
     rebuild = min(sim.rebuild_wall, kernel)
-    split = kernel_shares.sample(sim, kernel - rebuild)
+    split = sim.sample_kernel_shares(kernel - rebuild)
     if not split:
         return {}
     out = {"loop_wall_time_s": loop}

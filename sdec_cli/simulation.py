@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import get_num_threads
 
-from sdec_cli import integrate, partition
+from sdec_cli import integrate, kernel_shares, partition
 from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
@@ -162,6 +162,11 @@ class Simulation:
         b, lk, c, g = self.kernel_args()
         return integrate.advance(nsteps, self.dt, self.state.clock.step, b, lk, c, g, self.law,
                                  self.bc, self.acc, get_num_threads())
+
+    def sample_kernel_shares(self, stepping_seconds: float) -> dict:
+        """Shares of links, contacts and integration in the kernel's time, sampled on copies
+        of the state (:mod:`sdec_cli.kernel_shares`)."""
+        return kernel_shares.sample(self, stepping_seconds)
 
     def compile(self) -> None:
         """Compile (or load from the cache) the step kernel without making a step."""
