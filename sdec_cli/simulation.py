@@ -21,6 +21,7 @@ from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
+from sdec_cli.programmes.registry import REGISTRY
 from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
                             State)
 
@@ -35,8 +36,12 @@ STATE_FORMAT = 4
 # more; until the leaf kernel, when one element had moved 0.45 of it).  Quasistatic runs never
 # rebuild; in the Hopkinson deck elements flying off after rupture set the pace: with the
 # one-element trigger 0.25 gave 123 rebuilds in 2020 steps, 0.5 gave 60 (1.0: 30, with longer
-# contact lists); the two largest: see benchmarks/results.md.
+# contact lists); the two largest: see benchmarks/results.md.  Dynamic programmes (fragments
+# in flight) use DYNAMIC_VERLET_SKIN: on decks/hopkinson.toml 29 rebuilds instead of 60 and a
+# 4 % faster run, the longer contact list costing less than the rebuilds it saves; quasistatic
+# runs keep the shorter list (they seldom rebuild, and every step pays for its length).
 VERLET_SKIN = 0.5
+DYNAMIC_VERLET_SKIN = 1.0
 
 
 N_GROUPS = 3  # prescribed-velocity groups at build: 0 free, 1 bottom platen, 2 top platen
@@ -382,7 +387,8 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         dt = deck.run.timestep_safety * dt_crit
     state = State(elements, links, Contacts.empty(pos), law, Clock())
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
-    skin = VERLET_SKIN * r_mean
+    dynamic = not REGISTRY[deck.loading.programme].quasistatic
+    skin = (DYNAMIC_VERLET_SKIN if dynamic else VERLET_SKIN) * r_mean
     kernel_law = integrate.Law(kappa=law.kappa, xi=law.xi, tan_i=law.tan_internal,
                                tan_c=law.tan_contact, alpha=law.alpha, efac=law.energy_factor,
                                damping=float(deck.damping), trigger=0.9 * skin, has_ext=False,
