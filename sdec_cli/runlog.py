@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from sdec_cli import __version__
+from sdec_cli.errors import SdecError
 
 
 def provenance(deck) -> dict:
@@ -146,10 +147,32 @@ class Signals:
 
 class StopWhileBuilding(Signals):
     """SIGINT / SIGTERM while the specimen is packed and built (nothing written yet) stop the
-    command at once with a message and exit 1, instead of dying silently."""
+    command at once with a message and exit 1, instead of dying silently.
+
+    The handler raises wherever the main thread is, which may be inside numba compiling a
+    kernel: there the exception passes through a C callback, is reported as "unraisable" and
+    numba raises its own error instead.  So the context also silences the unraisable report of
+    its own error and, on the way out, turns whatever the signal caused into the message."""
+
+    def __enter__(self):
+        self._hook = sys.unraisablehook
+        sys.unraisablehook = self._unraisable
+        return super().__enter__()
+
+    def _error(self):
+        return SdecError(f"stopped by {self.received} while building the specimen; nothing "
+                         "was written")
 
     def _handle(self, signum, frame):
-        from sdec_cli.errors import SdecError
+        self.received = signal.Signals(signum).name
+        raise self._error()
 
-        raise SdecError(f"stopped by {signal.Signals(signum).name} while building the "
-                        "specimen; nothing was written")
+    def _unraisable(self, info) -> None:
+        if not (self.received and isinstance(info.exc_value, SdecError)):
+            self._hook(info)
+
+    def __exit__(self, exc_type, exc, tb):
+        super().__exit__(exc_type, exc, tb)
+        sys.unraisablehook = self._hook
+        if self.received and exc is not None and not isinstance(exc, SdecError):
+            raise self._error() from None

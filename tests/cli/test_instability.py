@@ -152,3 +152,25 @@ def test_sigterm_while_packing_stops_with_a_message_and_writes_nothing(tmp_path)
     assert "stopped by SIGTERM while building the specimen" in rest
     assert "Traceback" not in rest
     assert not out.exists()
+
+
+def test_a_signal_inside_a_compilation_still_gives_the_message():
+    """The handler's error raised inside a C callback (numba compiling a kernel) is reported
+    as unraisable and replaced by another error: the context still ends with the message."""
+    import os
+    import signal
+
+    from sdec_cli.errors import SdecError
+    from sdec_cli.runlog import StopWhileBuilding
+
+    def compile_like_numba():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # the handler runs at the next bytecode
+                pass
+        except SdecError:
+            raise RuntimeError("no compiled object yet") from None
+
+    with pytest.raises(SdecError, match="stopped by SIGTERM while building"):
+        with StopWhileBuilding():
+            compile_like_numba()
