@@ -151,8 +151,9 @@ class StopWhileBuilding(Signals):
 
     The handler raises wherever the main thread is, which may be inside numba compiling a
     kernel: there the exception passes through a C callback, is reported as "unraisable" and
-    numba raises its own error instead.  So the context also silences the unraisable report of
-    its own error and, on the way out, turns whatever the signal caused into the message."""
+    numba raises its own error instead, or carries on.  So the context also silences the
+    unraisable report of its own error and, on the way out, turns whatever the signal caused
+    (another error, or nothing) into the message."""
 
     def __enter__(self):
         self._hook = sys.unraisablehook
@@ -174,5 +175,6 @@ class StopWhileBuilding(Signals):
     def __exit__(self, exc_type, exc, tb):
         super().__exit__(exc_type, exc, tb)
         sys.unraisablehook = self._hook
-        if self.received and exc is not None and not isinstance(exc, SdecError):
+        # a signal whose error was swallowed (a C callback ignores it) or replaced still stops
+        if self.received and not isinstance(exc, SdecError):
             raise self._error() from None

@@ -174,3 +174,25 @@ def test_a_signal_inside_a_compilation_still_gives_the_message():
     with pytest.raises(SdecError, match="stopped by SIGTERM while building"):
         with StopWhileBuilding():
             compile_like_numba()
+
+
+def test_a_swallowed_signal_still_stops_at_the_end_of_the_build():
+    """A callback that ignores the handler's error: the build goes on, but the context ends
+    with the message instead of letting the run start."""
+    import os
+    import signal
+
+    from sdec_cli.errors import SdecError
+    from sdec_cli.runlog import StopWhileBuilding
+
+    def swallowing_callback():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):
+                pass
+        except SdecError:
+            pass
+
+    with pytest.raises(SdecError, match="stopped by SIGTERM while building"):
+        with StopWhileBuilding():
+            swallowing_callback()
