@@ -21,10 +21,9 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from summarise import history, residual_at_three_peak_strains  # noqa: E402
+from summarise import column, residual_cell  # noqa: E402
 
 COLS = [("result.peak_stress_Pa", "peak MPa", 1e-6),
         ("result.crack_fracture_energy_J_per_m2", "G crack J/m2", 1.0),
@@ -50,7 +49,7 @@ def load(batches):
 
 
 def stats(rows, key, scale):
-    v = np.array([float(r[key]) * scale for r in rows if r.get(key) not in ("", None)])
+    v = column(rows, key, scale)
     return (float(v.mean()), float(v.std())) if len(v) else (math.nan, math.nan)
 
 
@@ -76,12 +75,7 @@ def main() -> None:
         for key, _, scale in COLS:
             m, s = table[(prog, d, h, n)][key]
             cells.append(f"{m:.3g} ± {s:.2g}")
-        if prog == "compression":
-            v = np.array([residual_at_three_peak_strains(history(r["_batch"], r["folder"]))
-                          for r in rows])
-            cells.append(f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "not reached")
-        else:
-            cells.append("-")
+        cells.append(residual_cell(lambda r: r["_batch"], rows))
         print("| " + " | ".join(cells) + " |")
     if args.figure:
         figure(table, args.figure)

@@ -45,6 +45,21 @@ def residual_at_three_peak_strains(rows) -> float:
     return float(s[later[0]] / s[i]) if len(later) else float("nan")
 
 
+def column(rows, key, scale=1.0) -> np.ndarray:
+    """One summary value of every job that has it, times scale."""
+    return np.array([float(r[key]) * scale for r in rows if r.get(key) not in ("", None)])
+
+
+def residual_cell(batch_of, rows) -> str:
+    """The table cell of sigma(3 eps_c) / sigma_c: its mean over the compression jobs that
+    reach 3 eps_c (``batch_of(row)``: the batch folder of a job)."""
+    if rows[0].get("result.programme") != "compression":
+        return "-"
+    v = np.array([residual_at_three_peak_strains(history(batch_of(r), r["folder"]))
+                  for r in rows])
+    return f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "not reached"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("batch", type=Path)
@@ -63,14 +78,9 @@ def main() -> None:
     for g, rows in groups.items():
         cells = list(g) + [str(len(rows))]
         for key, _, scale in MEASURES:
-            v = np.array([float(r[key]) * scale for r in rows if r.get(key) not in ("", None)])
+            v = column(rows, key, scale)
             cells.append(f"{v.mean():.3g} ± {v.std():.2g}" if len(v) else "-")
-        if rows[0].get("result.programme") == "compression":
-            v = np.array([residual_at_three_peak_strains(history(args.batch, r["folder"]))
-                          for r in rows])
-            cells.append(f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "not reached")
-        else:
-            cells.append("-")
+        cells.append(residual_cell(lambda r: args.batch, rows))
         print("| " + " | ".join(cells) + " |")
     if args.figure:
         import matplotlib

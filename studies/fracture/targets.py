@@ -20,11 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from summarise import history, residual_at_three_peak_strains  # noqa: E402
-
-
-def column(rows, key, scale=1.0):
-    return np.array([float(r[key]) * scale for r in rows if r.get(key) not in ("", None)])
+from summarise import column, history, residual_at_three_peak_strains  # noqa: E402
 
 
 def line(name, v, target, holds):
