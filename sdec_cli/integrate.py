@@ -4,14 +4,17 @@ One call of :func:`advance` makes many steps without returning to Python: per st
 platen velocities from the programme, completes each element's pair force and kicks and drifts
 it (translations only: rotations are blocked, as in the paper), then computes the link and
 contact forces at the new positions leaf by leaf (:mod:`sdec_cli.partition`), and sums the
-platen forces and the external work.  Two parallel regions per step, and bit-identical results
-whatever the number of threads (see :func:`advance`).  It returns a status instead
-of raising:
+platen forces and the external work.  One parallel loop per call, its threads meeting between
+the phases of each step (:mod:`sdec_cli.team`), and bit-identical results whatever the number
+of threads (see :func:`advance`).  It returns ``(status, steps made, info)`` instead of raising:
 
-* ``DONE``: all steps made;
+* ``DONE``: all steps made; ``info`` the number of them that thread 0 made alone, because a
+  thread kept missing the meetings (its core given to another process: the caller may use
+  fewer threads, :mod:`sdec_cli.governor`);
 * ``REBUILD``: the two largest displacements since the contact list was built add up to more
   than the Verlet trigger (two elements may have closed the skin: no other pair can have
-  approached by more); the caller rebuilds the list and calls again (the state is consistent: a whole step was made);
+  approached by more); the caller rebuilds the list and calls again (the state is consistent:
+  a whole step was made); ``info`` as for DONE;
 * ``NONFINITE``: a velocity became non-finite; ``info`` is the element index.
 
 Between steps the state is ``(x_n, v_{n-1/2}, F_n)``; the damping of Cundall,
@@ -28,8 +31,16 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.forces import contact_leaves, link_leaves
+from sdec_cli.team import barrier, cycles
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
+
+# thread 0 makes the rest of a call alone once the team has spent more than this share of its
+# time waiting at the meetings (the team is then slower than one thread would be; on a quiet
+# machine the share is a few per cent), counted after this many time-stamp cycles of the call
+# on each thread (5-20 ms)
+SOLO_WAIT_SHARE = 0.5
+SOLO_AFTER_CYCLES = 20_000_000
 
 # how the speed of a prescribed group follows time (Boundary.kind); the velocity of each of its
 # elements is speed * direction
@@ -122,6 +133,10 @@ class Law(NamedTuple):
     cohesion: float  # Pa, c of every link when not per_link
     beta: float     # beta of every link when not per_link
     g_shear: float  # J/m^2, shear rupture after this sliding dissipation per surface; 0 never
+    # thread 0 goes on alone once the team has waited more than this share of its time in a
+    # call, counted after solo_after time-stamp cycles per thread (see advance)
+    solo_share: float = SOLO_WAIT_SHARE
+    solo_after: int = SOLO_AFTER_CYCLES
 
 
 class Boundary(NamedTuple):
@@ -338,33 +353,118 @@ def group_forces(B, bc, power, moved):
 @njit
 def set_speeds(bc, t, vel_g):
     """The speed of every prescribed group at time t (into bc.speed) and its velocity."""
+    set_speeds_into(bc, t, vel_g, bc.speed, True)
+
+
+@njit_inline
+def set_speeds_into(bc, t, vel_g, speed, write):
+    """The velocity of every prescribed group at time t into ``vel_g``, and (``write``) its
+    speed into ``speed`` (bc.speed: a plain array, as parallel loops need it)."""
     for g in range(1, bc.kind.shape[0]):
         d = bc.dirn[g]
         v = group_speed(bc.kind[g], bc.params[g], bc.table, t, bc.force[g, 0], bc.force[g, 1],
                         bc.force[g, 2], d[0], d[1], d[2])
-        bc.speed[g] = v
+        if write:
+            speed[g] = v
         vel_g[g, 0] = v * d[0]
         vel_g[g, 1] = v * d[1]
         vel_g[g, 2] = v * d[2]
+
+
+@njit_inline
+def step_elements(q, parts, early, n, pos, vel, force, mass, acc_f, damp_work, bc_id,
+                  ext_force, ext_work, ref_pos, lptr, lelem, lpair, lfvec, cptr, celem, cpair,
+                  cfvec, power, vel_g, dt, damping, has_ext, top, bad):
+    """Phase 1 of a step for element range q of ``parts``: the pair force of each element
+    completed (:func:`add_cut`), each free element (and, without elastic bars, each prescribed
+    one) kicked and drifted; the range's two largest squared displacements into ``top[q]``,
+    its count of non-finite velocities into ``bad[q]``."""
+    e0, e1 = part_range(n, parts, q)
+    add_cut(e0, e1, acc_f, lptr, lelem, lpair, lfvec)
+    add_cut(e0, e1, acc_f, cptr, celem, cpair, cfvec)
+    b_ = 0
+    d1 = 0.0
+    d2 = 0.0
+    for e in range(e0, e1):
+        ue = np.uint64(e)
+        # the whole pair force; the leaf's part starts again from 0 for this step
+        fx = acc_f[ue, 0]
+        fy = acc_f[ue, 1]
+        fz = acc_f[ue, 2]
+        force[ue, 0] = fx
+        force[ue, 1] = fy
+        force[ue, 2] = fz
+        acc_f[ue, 0] = 0.0
+        acc_f[ue, 1] = 0.0
+        acc_f[ue, 2] = 0.0
+        if bc_id[ue] == 0 or early:
+            if bc_id[ue] != 0:
+                power[ue] = fx * vel[ue, 0] + fy * vel[ue, 1] + fz * vel[ue, 2]
+            x_, r2 = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
+                              ext_work, ref_pos, vel_g, dt, damping, has_ext)
+            b_ += x_
+            d1, d2 = top_two(d1, d2, r2)
+    bad[q] = b_
+    top[q, 0] = d1
+    top[q, 1] = d2
+
+
+@njit
+def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shared, elems):
+    """The serial part of a step, after phase 1 (one thread): the forces on the prescribed
+    groups (of this step's positions) and the power on their last velocities close the
+    previous step's work (trapezoid over the step); their speeds at mid-step (elastic bars:
+    from these forces), the power of these forces on them and (elastic bars) their move; the
+    Verlet trigger.  ``shared``: [power of the previous step, 1 if the list must be rebuilt]."""
+    p_new = group_forces(B, bc, power, early)
+    if s > 0:
+        acc[EXT_WORK] += 0.5 * (shared[0] + p_new) * dt
+    ng = bc.kind.shape[0]
+    if not early:
+        set_speeds(bc, t + 0.5 * dt, vel_g)
+    p_old = 0.0
+    for g in range(1, ng):
+        p_old -= (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
+                  + bc.force[g, 2] * vel_g[g, 2])
+    shared[0] = p_old
+    d1 = 0.0
+    d2 = 0.0
+    for q in range(parts):
+        d1, d2 = top_two(d1, d2, top[q, 0])
+        d1, d2 = top_two(d1, d2, top[q, 1])
+    if not early:
+        for q in range(elems.shape[0]):
+            _, r2 = kick_one(elems[q], B.pos, B.vel, B.force, B.mass, B.damp_work, B.bc_id,
+                             B.ext_force, B.ext_work, B.ref_pos, vel_g, dt, law.damping,
+                             law.has_ext)
+            d1, d2 = top_two(d1, d2, r2)
+    # the two largest displacements (a max: the same whatever the split among threads)
+    shared[1] = 1.0 if math.sqrt(d1) + math.sqrt(d2) > law.trigger else 0.0
 
 
 @pjit
 def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    Per step: a parallel loop over ``parts`` even ranges of elements (the thread count: one
-    range each): their pair force completed (``leaf_force`` holds what their leaf added; the cut
-    pairs of other leaves ending on them are added, :func:`add_cut`), then each free element
-    kicked under it, the applied and the damping forces, and drifted, and each prescribed one
-    moved at its group's speed at mid-step (:func:`set_speeds`); serially, the forces on the
-    prescribed groups (:func:`group_forces`) and their work (with elastic bars, whose speed
-    depends on these forces, the groups' speeds and moves come only then, serially); a
-    parallel loop over ``parts`` even ranges
-    of leaves, the pair forces at the new positions, each into its own slot and onto its
+    One parallel loop for the whole call: one iteration per thread (``parts``, at most the
+    thread count), the threads meeting at a barrier (:func:`sdec_cli.team.barrier`) between
+    the phases of each step.  Per step: (1) each thread takes an even range of elements
+    (:func:`step_elements`): their pair force completed (``leaf_force`` holds what their leaf
+    added; the cut pairs of other leaves ending on them are added, :func:`add_cut`), then each
+    free element kicked under it, the applied and the damping forces, and drifted, and each
+    prescribed one moved at its group's speed at mid-step (:func:`set_speeds`, each thread
+    into its own copy); meeting; thread 0 alone the forces on the prescribed groups and their
+    work (:func:`step_groups`; with elastic bars, whose speed depends on these forces, the
+    groups' speeds and moves come only then, and a meeting follows); (2) each thread an even
+    range of leaves, the pair forces at the new positions, each into its own slot and onto its
     elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.partition`, ``A``:
-    :class:`Leaves`).  No element is written by two threads and every sum has one order, so
-    the bits do not depend on the number of threads.  Before returning, one more parallel loop
-    completes ``force`` (:func:`pair_sum`), the group forces and the work of the last step.
+    :class:`Leaves`); meeting.  No element is written by two threads and every sum has one
+    order, so the bits do not depend on the number of threads.  When the team has spent more
+    than ``law.solo_share`` of its time in the call waiting at the meetings (a thread not
+    running: a busy machine; x86-64 only, :func:`sdec_cli.team.cycles`), the others leave and thread 0 makes the rest of the call alone, through the
+    same ranges in the same order (the same bits); ``info`` counts those steps.  Before returning, one more
+    parallel loop completes ``force`` (:func:`pair_sum`), the group forces and the work of the
+    last step.
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
     how a run is cut into calls (outputs, checkpoints, resume).  ``acc`` accumulates the
@@ -388,111 +488,118 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     leaves = (lranges.shape[0] - 1) // 2
     ng = bc.kind.shape[0]
     elems = bc.elems
-    vel_g = np.zeros((ng, 3))
-    # without elastic bars no speed depends on the forces: the groups move in the parallel loop
+    speed = bc.speed
+    team = max(parts, 1)
+    vel_g = np.zeros((team, ng, 3))  # each thread's copy of the groups' velocities
+    # without elastic bars no speed depends on the forces: the groups move in phase 1
     early = True
     for g in range(1, ng):
         if bc.kind[g] == BAR_INPUT or bc.kind[g] == BAR_OUTPUT:
             early = False
     power = np.zeros(n) if early else np.zeros(0)
-    top = np.zeros((parts, 2))  # the two largest squared displacements of each range
-    p_old = 0.0
-    made = 0
-    far = 0
-    for s in range(nsteps):
-        t = (step0 + s) * dt
-        if early:
-            set_speeds(bc, t + 0.5 * dt, vel_g)
-        bad = 0
-        far = 0
-        for q in prange(parts):
-            e0, e1 = part_range(n, parts, q)
-            add_cut(e0, e1, acc_f, lptr, lelem, lpair, lfvec)
-            add_cut(e0, e1, acc_f, cptr, celem, cpair, cfvec)
-            b_ = 0
-            d1 = 0.0
-            d2 = 0.0
-            for e in range(e0, e1):
-                ue = np.uint64(e)
-                # the whole pair force; the leaf's part starts again from 0 for this step
-                fx = acc_f[ue, 0]
-                fy = acc_f[ue, 1]
-                fz = acc_f[ue, 2]
-                force[ue, 0] = fx
-                force[ue, 1] = fy
-                force[ue, 2] = fz
-                acc_f[ue, 0] = 0.0
-                acc_f[ue, 1] = 0.0
-                acc_f[ue, 2] = 0.0
-                if bc_id[ue] == 0 or early:
-                    if bc_id[ue] != 0:
-                        power[ue] = fx * vel[ue, 0] + fy * vel[ue, 1] + fz * vel[ue, 2]
-                    x_, r2 = kick_one(ue, pos, vel, force, mass, damp_work, bc_id, ext_force,
-                                      ext_work, ref_pos, vel_g, dt, damping, has_ext)
-                    b_ += x_
-                    d1, d2 = top_two(d1, d2, r2)
-            bad += b_
-            top[q, 0] = d1
-            top[q, 1] = d2
-        if bad > 0:
-            for e in range(n):
-                for q in range(3):
-                    if not math.isfinite(vel[e, q]):
-                        return NONFINITE, s, e
-        # the prescribed groups: their forces (of this step's positions) and the power on the
-        # last velocities close the previous step's work (trapezoid over the step) ...
-        p_new = group_forces(B, bc, power, early)
-        if s > 0:
-            acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
-        # ... their speeds at mid-step (elastic bars: from these forces), the power of these
-        # forces on them, and (elastic bars) their move
-        if not early:
-            set_speeds(bc, t + 0.5 * dt, vel_g)
-        p_old = 0.0
-        for g in range(1, ng):
-            p_old -= (bc.force[g, 0] * vel_g[g, 0] + bc.force[g, 1] * vel_g[g, 1]
-                      + bc.force[g, 2] * vel_g[g, 2])
-        d1 = 0.0
-        d2 = 0.0
-        for q in range(parts):
-            d1, d2 = top_two(d1, d2, top[q, 0])
-            d1, d2 = top_two(d1, d2, top[q, 1])
-        if not early:
-            for q in range(elems.shape[0]):
-                _, r2 = kick_one(elems[q], pos, vel, force, mass, damp_work, bc_id, ext_force,
-                                 ext_work, ref_pos, vel_g, dt, damping, has_ext)
-                d1, d2 = top_two(d1, d2, r2)
-        # the two largest displacements (a max: the same whatever the split among threads)
-        if math.sqrt(d1) + math.sqrt(d2) > law.trigger:
-            far = 1
-        # pair forces at the new positions, leaf by leaf, the leaves in parallel: a pair adds
-        # onto its elements in its leaf only, which no other thread writes
-        nb = 0
-        touching = 0
-        step = step0 + s + 1
-        for q in prange(parts):
-            c0, c1 = part_range(leaves, parts, q)
-            nb += link_leaves(c0, c1, lranges, B, L, dt, law, step)
-            touching += contact_leaves(c0, c1, cranges, B, C, dt, law)
+    top = np.zeros((team, 2))  # the two largest squared displacements of each range
+    bad = np.zeros(team, np.int64)
+    broken = np.zeros(team, np.int64)
+    touching = np.zeros(team, np.int64)
+    shared = np.zeros(2)  # written by thread 0 only: see step_groups
+    # [steps made, 1 if a velocity became non-finite, 1 + the step from which thread 0 went on
+    # alone (0: never)]
+    made = np.zeros(3, np.int64)
+    counter = np.zeros(1, np.int64)
+    # each thread's time waited at the meetings and time in the call, written before meeting 1
+    waited = np.zeros(team, np.int64)
+    elapsed = np.zeros(team, np.int64)
+    for q in prange(team):
+        vg = vel_g[q]
+        meeting = 0
+        mine = 0  # this thread's waiting so far in the call
+        start = cycles()
+        solo = False  # thread 0 alone makes every range (the others have left)
+        for s in range(nsteps):
+            t = (step0 + s) * dt
+            r0, r1 = (0, team) if solo else (q, q + 1)
+            if early:
+                set_speeds_into(bc, t + 0.5 * dt, vg, speed, q == 0)
+            for r in range(r0, r1):
+                step_elements(r, team, early, n, pos, vel, force, mass, acc_f, damp_work,
+                              bc_id, ext_force, ext_work, ref_pos, lptr, lelem, lpair, lfvec,
+                              cptr, celem, cpair, cfvec, power, vg, dt, damping, has_ext, top,
+                              bad)
+            if not solo:
+                waited[q] = mine
+                elapsed[q] = cycles() - start
+                meeting += 1
+                mine += barrier(counter, meeting, team)
+            nonfinite = 0
+            for r in range(team):
+                nonfinite += bad[r]
+            if nonfinite > 0:
+                if q == 0:
+                    made[0] = s
+                    made[1] = 1
+                break
+            if not solo:
+                # the team waits more than it works (a thread's core given to another
+                # process): thread 0 goes on alone, through the same ranges in their order
+                w_all = 0
+                e_all = 0
+                for r in range(team):
+                    w_all += waited[r]
+                    e_all += elapsed[r]
+                if e_all > law.solo_after * team and w_all > law.solo_share * e_all:
+                    if q != 0:
+                        break
+                    solo = True
+                    made[2] = s + 1
+                    r0, r1 = 0, team
+            if q == 0:
+                step_groups(s, t, dt, early, team, B, bc, law, acc, power, vg, top, shared,
+                            elems)
+            if not early and not solo:
+                meeting += 1
+                mine += barrier(counter, meeting, team)
+            # pair forces at the new positions, leaf by leaf: a pair adds onto its elements in
+            # its leaf only, which no other thread writes
+            for r in range(r0, r1):
+                c0, c1 = part_range(leaves, team, r)
+                broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
+                touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
+            if not solo:
+                meeting += 1
+                mine += barrier(counter, meeting, team)
+            if q == 0:
+                made[0] = s + 1
+            if shared[1] > 0.0:
+                break
+    steps = made[0]
+    alone = steps - (made[2] - 1) if made[2] > 0 else 0
+    nb = 0
+    nt = 0
+    for r in range(team):
+        nb += broken[r]
+        nt += touching[r]
+    if steps > 0:
         acc[BROKEN_COUNT] += nb
-        acc[TOUCHING] = touching
-        made = s + 1
-        if far > 0:
-            break
-    if made > 0:
+        acc[TOUCHING] = nt
+    if made[1] > 0:
+        for e in range(n):
+            for k in range(3):
+                if not math.isfinite(vel[e, k]):
+                    return NONFINITE, steps, e
+    if steps > 0:
         # the last step's pair forces, group forces and work, as the next step will find them
-        for q in prange(parts):
-            e0, e1 = part_range(n, parts, q)
+        for q in prange(team):
+            e0, e1 = part_range(n, team, q)
             for e in range(e0, e1):
                 fx, fy, fz = pair_sum(e, acc_f, lptr, lpair, lfvec, cptr, cpair, cfvec)
                 force[e, 0] = fx
                 force[e, 1] = fy
                 force[e, 2] = fz
         p_new = group_forces(B, bc, power, False)
-        acc[EXT_WORK] += 0.5 * (p_old + p_new) * dt
-        if far > 0:
-            return REBUILD, made, far
-    return DONE, nsteps, 0
+        acc[EXT_WORK] += 0.5 * (shared[0] + p_new) * dt
+        if shared[1] > 0.0:
+            return REBUILD, steps, alone
+    return DONE, nsteps, alone
 
 
 @njit

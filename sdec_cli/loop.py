@@ -7,6 +7,7 @@ writers)::
     while there is no stop reason:
         n = steps until the next trigger fires (history, snapshot, checkpoint, servo, step
             limit), at most about half a second of stepping (so that signals act soon)
+        run.threads = 0: the governor sets this call's thread count (sdec_cli.governor)
         sim.advance(n)                          # the kernel: n steps, no Python in between
         for each action whose trigger fires at this step, in this order:
             servo       programme.control()     # boundary conditions for the next steps
@@ -34,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from sdec_cli.errors import SdecError, UnstableError
+from sdec_cli.governor import PROBE_SECONDS, Governor
 from sdec_cli.runlog import RunLog, Signals, prov_text
 
 # longest stretch of stepping between two returns to Python, in wall seconds: SIGINT/SIGTERM
@@ -109,6 +111,9 @@ class Run:
         self.reason = ""
         self.wall = counters["wall"]
         self.output_wall = 0.0  # records, snapshots, checkpoints (this session)
+        # run.threads = 0 on several cores: the count of each call measured, not assumed
+        self.governor = (Governor(sim.threads, sim.set_threads, lambda: sim.alone_steps)
+                         if r.threads == 0 and sim.threads > 1 else None)
         self._open_outputs()
 
     # ---- outputs ----------------------------------------------------------------------------
@@ -212,6 +217,8 @@ class Run:
             self._loop(last_ckpt, per_step)
         finally:
             self.hist.close()
+            if self.governor is not None:  # the count the run was given, for what follows
+                self.sim.set_threads(self.sim.threads)
         log.clear_bar()
         loop = time.perf_counter() - loop_start
         # what the loop spends outside the step kernel: records, snapshots, checkpoints
@@ -220,6 +227,8 @@ class Run:
         self.counters["loop_wall_s"] = loop
         self.counters["kernel_wall_s"] = self.wall - wall_start
         self.counters["output_wall_s"] = self.output_wall
+        if self.governor is not None:
+            self.counters.update(self.governor.summary())
         return self.rows, self.wall, self.reason
 
     def _output(self, action, **kw) -> None:
@@ -234,11 +243,17 @@ class Run:
             if not self.resume:
                 self._output(self.record)
                 self._output(self.snapshot)
+            gov = self.governor
             while not self.reason:
+                probe = gov.plan() if gov is not None else False
                 n = self._chunk(sim.step, per_step)
+                if probe and per_step > 0:
+                    n = min(n, max(1, int(PROBE_SECONDS / per_step)))
                 t0 = time.perf_counter()
                 sim.advance(n)
                 dt_wall = time.perf_counter() - t0
+                if gov is not None:
+                    gov.done(n, dt_wall)
                 self.wall += dt_wall
                 # the speed to plan the next call with: a slower call counts at once, a
                 # faster one (a lucky slice of a busy machine) only halfway per call

@@ -140,6 +140,18 @@ def threads_used(deck: Deck, sim) -> str:
     return f"run.threads = {asked}: {sim.threads} thread(s)"
 
 
+def _thread_words(sim, run: dict) -> str:
+    """The thread count of the performance line; with run.threads = 0 on several cores, the
+    share of the stepping the governor (sdec_cli.governor) spent on one thread."""
+    words = f"{sim.threads} thread(s)"
+    one = run.get("threads_one_wall_s", 0.0)
+    total = one + run.get("threads_all_wall_s", 0.0)
+    if total > 0:
+        words += (f" (1 thread for {100 * one / total:.0f} % of the stepping, "
+                  f"{run['threads_auto_switches']} switch(es))")
+    return words
+
+
 def build(deck: Deck, log: RunLog) -> dict:
     """Packing, simulation and programme: all input checks that need a build."""
     t0 = time.perf_counter()
@@ -216,6 +228,7 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
                         "element_steps_per_s": (sim.step * sim.state.elements.n / wall
                                                 if wall > 0 else 0.0),
                         "outside_kernel_fraction": counters.get("outside_kernel_fraction", 0.0),
+                        **{k: v for k, v in counters.items() if k.startswith("threads_")},
                         **_shares(sim, counters)},
                    cracks=crack_summary(sim, load_axis(programme)),
                    **built["info"])
@@ -275,7 +288,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
     log.result(f"{out}: done: {reason}; {sim.step} steps in {wall:.1f} s")
     log(f"performance: {run['steps_per_s']:.0f} steps/s, "
         f"{run['element_steps_per_s'] / 1e6:.2f} M element-steps/s, "
-        f"{run['link_updates_per_s'] / 1e6:.1f} M link-updates/s on {sim.threads} thread(s); "
+        f"{run['link_updates_per_s'] / 1e6:.1f} M link-updates/s on {_thread_words(sim, run)}; "
         f"{100 * run['outside_kernel_fraction']:.0f} % of the loop outside the step kernel "
         f"(records, snapshots, checkpoints); {sim.rebuilds} contact rebuilds")
     if "share_links" in run:

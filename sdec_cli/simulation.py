@@ -88,6 +88,8 @@ class Simulation:
     contact_split: tuple = ()  # the same for the contacts, set with each contact list
     rebuilds: int = 0
     rebuild_wall: float = 0.0  # s spent in contact rebuilds inside advance (this session)
+    # steps thread 0 made alone because a thread kept missing the meetings (integrate.DONE)
+    alone_steps: int = 0
     threads: int = 1
     _link_keys: np.ndarray | None = None
     _cell: float = 0.0  # cell size of the contact search, chosen at the first rebuild
@@ -173,6 +175,11 @@ class Simulation:
         of the state (:mod:`sdec_cli.kernel_shares`)."""
         return kernel_shares.sample(self, stepping_seconds)
 
+    def set_threads(self, k: int) -> None:
+        """The thread count of the next kernel calls (the bits do not depend on it);
+        ``self.threads`` keeps the count the run was given."""
+        use_threads(k)
+
     def compile(self) -> None:
         """Compile (or load from the cache) the step kernel without making a step."""
         self._kernel(0)
@@ -187,6 +194,8 @@ class Simulation:
             st.clock.step += made
             st.clock.time = st.clock.step * self.dt
             left -= made
+            if status != integrate.NONFINITE:
+                self.alone_steps += int(info)
             if status == integrate.NONFINITE:
                 el = int(info)
                 raise UnstableError(

@@ -1,9 +1,11 @@
 """The step gives the same bits on 1, 2, 16 and 64 threads (no race, one order for every sum:
 sdec_cli.integrate.advance, sdec_cli.partition.incidence), and the same deck gives the same
-result twice.  numba allows more threads than cores: a subprocess with NUMBA_NUM_THREADS=64."""
+result twice, also when thread 0 goes on alone (a busy machine, forced here).  numba allows
+more threads than cores: a subprocess with NUMBA_NUM_THREADS=64."""
 
 import json
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -29,7 +31,7 @@ def digest(arrays):
     return h.hexdigest()
 
 
-def branches(threads):
+def branches(threads, solo=False):
     # links soften and break, broken links touch again, never-linked pairs collide
     rng = np.random.default_rng(5)
     n = 200
@@ -39,24 +41,29 @@ def branches(threads):
                                                   "tensile_strength": 3e7,
                                                   "cohesion": 6e7}})
     sim.state.elements.vel[:] = rng.standard_normal((n, 3)) * 2.0
+    if solo:  # thread 0 goes on alone at the first meeting of every call
+        sim.law = sim.law._replace(solo_share=-1.0, solo_after=0)
     numba.set_num_threads(threads)
     touched = 0
     for _ in range(40):
         sim.advance(50)
         touched = max(touched, int(sim.acc[integrate.TOUCHING]))
     states = np.bincount(sim.state.links.state, minlength=3).tolist()
-    return digest(sim.state_arrays()), touched, states
+    return digest(sim.state_arrays()), touched, states, sim.alone_steps
 
 
 out = {{}}
 for k in (1, 2, 16, 64, 64):
     deck = load_deck({deck!r}, [f"run.threads={{k}}", "loading.stop_strain=0.002"])
     s = simulate(deck)
-    state, touched, states = branches(k)
+    state, touched, states, _ = branches(k)
     out.setdefault(str(k), []).append({{
         "threads": s["run"]["threads"], "history": json.dumps(s["history"]),
         "broken": s["history"][-1]["links_broken"], "state": state, "touched": touched,
         "link_states": states}})
+for k in (2, 16):
+    state, _, _, alone = branches(k, solo=True)
+    out["solo"] = out.get("solo", []) + [{{"threads": k, "state": state, "alone": alone}}]
 print(json.dumps(out))
 """
 
@@ -72,6 +79,11 @@ def test_1_2_16_and_64_threads_give_the_same_bits():
     assert ref["broken"] > 0  # the run did break links (a real test)
     # every branch of the law ran: intact, softening and broken links, touching contacts
     assert ref["touched"] > 0 and all(c > 0 for c in ref["link_states"]), ref
+    solo = runs.pop("solo")
+    for row in solo:  # thread 0 alone after the first meeting: the same bits
+        assert row["state"] == ref["state"], f"{row['threads']} threads, solo: another state"
+        if platform.machine().lower() in ("x86_64", "amd64"):  # the team's clock
+            assert row["alone"] == 2000, row
     for k, rows in runs.items():
         for row in rows:
             assert row["threads"] == int(k)
