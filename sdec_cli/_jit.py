@@ -38,12 +38,12 @@ def _kernel_cache_dir() -> Path:
     return cache_base() / "numba" / h.hexdigest()[:16]
 
 
-# How long an OpenMP thread spins before it sleeps.  The step opens a few parallel regions per
-# step, so waiting threads matter.  Measured on 2 cores, compression deck, 2 threads against 1
-# (benchmarks/results.md, "Threads"): libgomp's default spin (300 000) gives 1.7x on a quiet
-# machine but 0.04-0.8x with other runs on it; OMP_WAIT_POLICY=PASSIVE 0.5-0.9x quiet;
-# GOMP_SPINCOUNT=1000 1.3x quiet and 0.92-0.95x busy (3000: 1.6-1.9x quiet, 0.55x busy).  We take
-# 1000: threads never cost more than a few percent.  A user's own setting wins.
+# How long an OpenMP thread spins before it sleeps.  The step kernel opens one parallel loop per
+# call (its threads then meet at sdec_cli.team's barrier, which spins briefly and yields the
+# core), so OpenMP's own waiting happens only between calls and around the small loops of the
+# other kernels.  libgomp's default spin (300 000) made threads that wait between parallel loops
+# steal the cores of other processes (0.04-0.8x with runs beside, benchmarks/results.md,
+# "Threads"); GOMP_SPINCOUNT=1000 lets them sleep at once.  A user's own setting wins.
 if not (os.environ.get("GOMP_SPINCOUNT") or os.environ.get("OMP_WAIT_POLICY")):
     os.environ["GOMP_SPINCOUNT"] = "1000"
 # TBB is never chosen (slower and hangs at exit on some machines): OpenMP, else workqueue.
@@ -63,11 +63,9 @@ njit_loop = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 # each array's whole descriptor and costs more than the physics it computes
 njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
-# run.threads = 0 uses every core numba sees (NUMBA_NUM_THREADS, by default the CPU count).  The
-# former rule (one thread below 200 000 links) protected runs on a busy machine from threads
-# that spin while they wait; with GOMP_SPINCOUNT = 1000 above, two threads cost at most about
-# 8 % there and gain 1.3x or more on a quiet machine (benchmarks/results.md, "Threads").
-# Several runs side by side (calibrate, batch, make -j) set run.threads = 1 themselves.
+# run.threads = 0 uses every core numba sees (NUMBA_NUM_THREADS, by default the CPU count), and
+# the run loop's governor (sdec_cli.governor) moves to one thread while that is faster (a busy
+# machine).  Several runs side by side (calibrate, batch, make -j) set run.threads = 1 themselves.
 
 
 def use_threads(requested: int) -> int:

@@ -192,9 +192,10 @@ class Run:
                                 ge=0)
     checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
                                     "passed since the last one; 0 never", "min", ge=0)
-    threads: int = key(0, "numba threads for the step; 0 uses every core (NUMBA_NUM_THREADS); the "
-                       "results are the same bits for any count; for several runs side by side "
-                       "set 1", ge=0)
+    threads: int = key(0, "numba threads for the step; 0 uses every core (NUMBA_NUM_THREADS) "
+                       "while they are faster than one, measured during the run (one thread "
+                       "on a busy machine); N > 0 always N; the results are the same bits for "
+                       "any count; for several runs side by side set 1", ge=0)
 
 
 @dataclass(frozen=True)
