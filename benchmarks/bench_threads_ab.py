@@ -28,8 +28,6 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from _common import build_loading, record  # noqa: E402
-from sdec_cli.governor import PROBE_SECONDS, Governor  # noqa: E402
-from sdec_cli.loop import MAX_CALL_SECONDS  # noqa: E402
 
 
 @numba.njit(parallel=True, cache=True)
@@ -41,18 +39,17 @@ def _independent(iters, team, out):
         out[t] = x
 
 
-def capacity(threads: int, iters: int = 20_000_000) -> float:
+def capacity(threads: int, iters: int = 10_000_000) -> float:
     """How many cores' worth the machine gives ``threads`` threads now: the same independent
     work on each thread (no sharing, no barrier), threads x (1-thread time) / (time)."""
     out = np.zeros(threads)
-    numba.set_num_threads(1)
-    t0 = time.perf_counter()
-    _independent(iters, 1, out)
-    one = time.perf_counter() - t0
-    numba.set_num_threads(threads)
-    t0 = time.perf_counter()
-    _independent(iters, threads, out)
-    return threads * one / (time.perf_counter() - t0)
+    best = {}
+    for k in (1, threads, 1, threads):  # the faster of two of each
+        numba.set_num_threads(k)
+        t0 = time.perf_counter()
+        _independent(iters, k, out)
+        best[k] = min(best.get(k, np.inf), time.perf_counter() - t0)
+    return threads * best[1] / best[threads]
 
 
 def burn(stop):
@@ -87,7 +84,11 @@ def main() -> None:
         time.sleep(1.0)
     m = sim.state.links.m
     capacity(args.threads, 1000)  # compiled
-    gov = Governor(args.threads, sim.set_threads, lambda: sim.alone_steps) if args.auto else None
+    gov = None
+    if args.auto:  # (trees without a governor can run the rest)
+        from sdec_cli.governor import PROBE_SECONDS, Governor
+        from sdec_cli.loop import MAX_CALL_SECONDS
+        gov = Governor(args.threads, sim.set_threads, lambda: sim.alone_steps)
 
     def governed(steps: int) -> None:
         """``steps`` steps as the run loop makes them with run.threads = 0."""
