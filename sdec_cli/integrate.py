@@ -446,8 +446,7 @@ def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shar
 def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    One parallel loop for the whole call: one iteration per thread (``parts``, at most the
-    thread count), the threads meeting at a barrier (:func:`sdec_cli.team.barrier`) between
+    One parallel loop for the whole call: one iteration per thread, the threads meeting at a barrier (:func:`sdec_cli.team.barrier`) between
     the phases of each step.  Per step: (1) each thread takes an even range of elements
     (:func:`step_elements`): their pair force completed (``leaf_force`` holds what their leaf
     added; the cut pairs of other leaves ending on them are added, :func:`add_cut`), then each
@@ -465,6 +464,10 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     same ranges in the same order (the same bits); ``info`` counts those steps.  Before returning, one more
     parallel loop completes ``force`` (:func:`pair_sum`), the group forces and the work of the
     last step.
+
+    ``parts`` must be ``numba.get_num_threads()`` (or less): every iteration of the team must
+    run at the same time, or the first meeting waits forever.  (The kernel cannot ask numba
+    itself: a compiled call of ``get_num_threads`` cannot be cached.)
 
     The time of step k is ``k dt`` exactly (not a running sum), so the result does not depend on
     how a run is cut into calls (outputs, checkpoints, resume).  ``acc`` accumulates the
