@@ -37,8 +37,8 @@ DONE, REBUILD, NONFINITE = 0, 1, 2
 
 # thread 0 makes the rest of a call alone once the team has spent more than this share of its
 # time waiting at the meetings (the team is then slower than one thread would be; on a quiet
-# machine the share is a few per cent), counted after this many time-stamp cycles of the call
-# on each thread (5-20 ms)
+# machine the share is a few per cent), counted over windows of this many time-stamp cycles on
+# each thread (5-20 ms)
 SOLO_WAIT_SHARE = 0.5
 SOLO_AFTER_CYCLES = 20_000_000
 
@@ -134,7 +134,7 @@ class Law(NamedTuple):
     beta: float     # beta of every link when not per_link
     g_shear: float  # J/m^2, shear rupture after this sliding dissipation per surface; 0 never
     # thread 0 goes on alone once the team has waited more than this share of its time in a
-    # call, counted after solo_after time-stamp cycles per thread (see advance)
+    # window of solo_after time-stamp cycles per thread (see advance)
     solo_share: float = SOLO_WAIT_SHARE
     solo_after: int = SOLO_AFTER_CYCLES
 
@@ -459,10 +459,12 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.partition`, ``A``:
     :class:`Leaves`); meeting.  No element is written by two threads and every sum has one
     order, so the bits do not depend on the number of threads.  When the team has spent more
-    than ``law.solo_share`` of its time in the call waiting at the meetings (a thread not
-    running: a busy machine; x86-64 only, :func:`sdec_cli.team.cycles`), the others leave and thread 0 makes the rest of the call alone, through the
-    same ranges in the same order (the same bits); ``info`` counts those steps.  Before returning, one more
-    parallel loop completes ``force`` (:func:`pair_sum`), the group forces and the work of the
+    than ``law.solo_share`` of its time waiting at the meetings over a window of
+    ``law.solo_after`` cycles (a thread not running: a busy machine; x86-64 only,
+    :func:`sdec_cli.team.cycles`), the others leave and thread 0 makes the rest of the call
+    alone, through the same ranges in the same order (the same bits); ``info`` counts those
+    steps.  Before returning, one more parallel loop completes ``force`` (:func:`pair_sum`), the
+    group forces and the work of the
     last step.
 
     ``parts`` must be ``numba.get_num_threads()`` (or less): every iteration of the team must
@@ -549,12 +551,16 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 for r in range(team):
                     w_all += waited[r]
                     e_all += elapsed[r]
-                if e_all > law.solo_after * team and w_all > law.solo_share * e_all:
-                    if q != 0:
-                        break
-                    solo = True
-                    made[2] = s + 1
-                    r0, r1 = 0, team
+                if e_all > law.solo_after * team:
+                    if w_all > law.solo_share * e_all:
+                        if q != 0:
+                            break
+                        solo = True
+                        made[2] = s + 1
+                        r0, r1 = 0, team
+                    else:  # a new window: a machine that turns busy is seen as soon
+                        mine = 0
+                        start = cycles()
             if q == 0:
                 step_groups(s, t, dt, early, team, B, bc, law, acc, power, vg, top, shared,
                             elems)
