@@ -464,8 +464,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     :func:`sdec_cli.team.cycles`), the others leave and thread 0 makes the rest of the call
     alone, through the same ranges in the same order (the same bits); ``info`` counts those
     steps.  Before returning, one more parallel loop completes ``force`` (:func:`pair_sum`), the
-    group forces and the work of the
-    last step.
+    group forces and the work of the last step.
 
     ``parts`` must be ``numba.get_num_threads()`` (or less): every iteration of the team must
     run at the same time, or the first meeting waits forever.  (The kernel cannot ask numba
