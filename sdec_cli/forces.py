@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
 from sdec_cli.laws import (BROKEN, cohesive_energy, limit_shear, link_update, pair_geometry,
                            shear_trial)
@@ -34,8 +36,9 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     kappa = law.kappa
     xi = law.xi
     tan_i = law.tan_i
-    a = li[l]
-    b = lj[l]
+    # unsigned: no test for a negative index (wraparound) at each access of an element
+    a = np.uint64(li[l])
+    b = np.uint64(lj[l])
     de = d_eq[l]
     ar = area[l]
     kn = kappa * ar / de
@@ -74,8 +77,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     fvec[l, 0] = f_n * nx + f0
     fvec[l, 1] = f_n * ny + f1
     fvec[l, 2] = f_n * nz + f2
-    if dmin != d_min[l]:
-        d_min[l] = dmin
+    d_min[l] = dmin  # a test first would mispredict: d_min changes at most compressed links
     if s != soft[l]:
         soft[l] = s
     if slip != 0.0:

@@ -92,6 +92,33 @@ def cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s):
     return -kn / beta * (x_max - x), d_min, x, False
 
 
+@njit_inline
+def elastic_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s):
+    """:func:`cohesive_normal` in its common branches, without a jump between them.
+
+    Compression (virgin or on the unloading line) and tension on the elastic line of a link
+    that never softened are all computed, and the one that applies is selected, so that the
+    link loop does not mispredict on the sign of the load (the links alternate between
+    tension and compression along their order).  Returns ``(f_n, d_min, ok)``: the same
+    numbers as :func:`cohesive_normal` when ``ok``; otherwise (softening, rupture, the secant
+    of a damaged link in tension, NaN) the caller evaluates :func:`cohesive_normal`.  Bitwise
+    ``&`` and ``|`` on purpose: ``and`` / ``or`` would branch."""
+    dm = d if d < d_min else d_min
+    d_z = zero_force_distance(d_eq, dm, alpha)
+    x = d - d_z
+    f_virgin = kn * (d_eq - d)
+    f_unload = kn * (d_eq - dm) - alpha * kn * (d - dm)
+    x_p = fmax / kn
+    x_max = (beta + 1.0) * x_p
+    reached = s if s > x_p else x_p
+    f_tension = -kn * x
+    comp = x <= 0.0
+    f_comp = f_virgin if d <= dm else f_unload
+    f = f_comp if comp else f_tension
+    ok = comp | ((x < x_max) & (x <= reached) & (s <= 0.0))
+    return f, dm, ok
+
+
 @njit
 def contact_normal(d, d0, kn):
     """Normal force of a frictional contact: pushes only below d0, never pulls (eq. 16 setting)."""
@@ -216,15 +243,20 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     if not breakable:  # glued platen link: elastic whatever the distance, no slip
         return kn * (d_eq - d), nx, ny, nz, f0, f1, f2, state, d_min, s, 0.0, 0.0
     if state != BROKEN:
-        d_min0 = d_min
-        s0 = s
-        fn, d_min, s, broke = cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
-        if broke:
-            # what the link held at the previous step (stored and already dissipated) leaves
-            # the books as rupture energy, so the balance closes whatever the step size
-            stored, diss = cohesive_energy(d_old, d_eq, kn, fmax, beta, alpha, d_min0, s0)
-            released = stored + diss + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
-            return 0.0, nx, ny, nz, 0.0, 0.0, 0.0, BROKEN, d_min, s, 0.0, released
+        fn, d_min1, ok = elastic_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
+        if ok:
+            d_min = d_min1
+        else:
+            d_min0 = d_min
+            s0 = s
+            fn, d_min, s, broke = cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s)
+            if broke:
+                # what the link held at the previous step (stored and already dissipated)
+                # leaves the books as rupture energy, so the balance closes whatever the step
+                # size
+                stored, diss = cohesive_energy(d_old, d_eq, kn, fmax, beta, alpha, d_min0, s0)
+                released = stored + diss + 0.5 * (fs0 * fs0 + fs1 * fs1 + fs2 * fs2) / ks
+                return 0.0, nx, ny, nz, 0.0, 0.0, 0.0, BROKEN, d_min, s, 0.0, released
         if s > 0.0:
             state = SOFTENING
         fs_max = coh + fn * tan_i  # eq. 13

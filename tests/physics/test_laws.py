@@ -257,3 +257,30 @@ def test_rigid_rotation_keeps_shear_magnitude_and_tangency():
         fs = np.array(rotate_shear(*fs, *n, *n_new))
         n = n_new
     np.testing.assert_allclose(fs, _rot_z(math.pi / 2) @ np.array([0, 0.3, 0.4]), atol=1e-12)
+
+
+def test_fast_normal_path_selects_the_branch_and_declines_the_rare_ones():
+    # elastic_normal computes every common branch and selects one: the same bits as
+    # cohesive_normal where it accepts (ok), and it declines softening, rupture, the secant of
+    # a damaged link in tension and NaN (the link loop then calls cohesive_normal).
+    # alpha = 2, D_min = D_eq - 2 um: D_z = D_eq - (1 - 1/2) 2 um = D_eq - 1 um.
+    from sdec_cli.laws import cohesive_normal, elastic_normal
+
+    d_min = D_EQ - 2e-6
+    cases = [  # (D, s, ok, F_n by hand)
+        (D_EQ - 3e-6, 0.0, True, 3.0),    # virgin compression below D_min: K_n (D_eq - D)
+        (D_EQ - 1.5e-6, 0.0, True, 1.0),  # unloading line: K_n 2 um - 2 K_n 0.5 um = 1 N
+        (D_EQ + 0.5e-6, 0.0, True, -1.5),  # tension, x = 1.5 um < x_p: -K_n x = -1.5 N
+        (D_EQ + 2e-6, 0.0, False, None),  # x = 3 um: softening envelope
+        (D_EQ + 4e-6, 0.0, False, None),  # x = 5 um >= x_max = 4 um: rupture
+        (D_EQ + 1e-6, 3e-6, False, None),  # damaged link in tension: secant
+        (D_EQ - 1.5e-6, 3e-6, True, 1.0),  # damaged link in compression: full stiffness
+        (float("nan"), 0.0, False, None),
+    ]
+    for d, s, ok, f_hand in cases:
+        f, dm, accepted = elastic_normal(d, D_EQ, KN, FMAX, 1.0, 2.0, d_min, s)
+        assert bool(accepted) == ok, (d, s)
+        if ok:
+            ref = cohesive_normal(d, D_EQ, KN, FMAX, 1.0, 2.0, d_min, s)
+            assert (f, dm) == (ref[0], ref[1]) and not ref[3], (d, s)
+            assert f == pytest.approx(f_hand, rel=1e-9), (d, s)
