@@ -18,9 +18,54 @@ import math
 
 import numpy as np
 
+import numba
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
+
 from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
-from sdec_cli.laws import (BROKEN, cohesive_energy, limit_shear, link_update, pair_geometry,
-                           shear_trial)
+from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
+                           limit_shear, link_update, pair_geometry, shear_trial)
+
+# The links go through the loop in blocks of BLOCK: first the common case of every link of the
+# block (cohesive, breakable, on an elastic or compression branch, below its shear limit) in
+# one pass that writes only into a buffer on the stack (link_block), which LLVM vectorises
+# (several links per instruction, the same operations on each: the same bits), then each link
+# in order (_link_loop): its results stored from the buffer, or, when its case is not the
+# common one, the whole law again (link_one), and its force added onto its elements.
+BLOCK = 64
+# rows of the block buffer: shear force, normal force, force vector, D_min, common case?
+_F0, _F1, _F2, _FN, _V0, _V1, _V2, _DM, _OK, _ROWS = range(10)
+
+
+@intrinsic
+def _stack_block(typingctx):
+    """block_buffer() compiled: an array of BLOCK * _ROWS float64 on the stack of the calling
+    function (no allocation: the pair loops run without NRT, which np.empty needs)."""
+    arr = types.Array(types.float64, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        size = BLOCK * _ROWS
+        ptr = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
+        ary = make_array(arr)(context, builder)
+        itemsize = context.get_constant(types.intp, 8)
+        populate_array(ary, data=ptr,
+                       shape=cgutils.pack_array(builder, [context.get_constant(types.intp, size)]),
+                       strides=cgutils.pack_array(builder, [itemsize]), itemsize=itemsize,
+                       meminfo=None)
+        return ary._getvalue()
+
+    return arr(), codegen
+
+
+def block_buffer():
+    """The buffer of a block of links (plain Python: NUMBA_DISABLE_JIT)."""
+    return np.zeros(BLOCK * _ROWS)
+
+
+if not numba.config.DISABLE_JIT:
+    block_buffer = _stack_block  # noqa: F811
+
 
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
@@ -216,29 +261,97 @@ def react_one(p, pi, pfvec, force):
 
 
 @njit_inline
+def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, soft, breakable,
+               tensile, cohesion, beta, law):
+    """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
+
+    The arithmetic of :func:`link_one` (through :func:`sdec_cli.laws.shear_trial` and
+    :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
+    on the compression or elastic tension line, whose trial shear force is within its
+    Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
+    change; row ``_OK`` is 1 where that holds, else 0 (and the other rows are meaningless).
+    No jump and no store outside ``buf``: the loop vectorises."""
+    kappa = law.kappa
+    xi = law.xi
+    tan_i = law.tan_i
+    alpha = law.alpha
+    per_link = law.per_link
+    # flat: a row stride LLVM knows (3), else it vectorises only for a row stride of 1
+    fsf = fs.reshape(fs.shape[0] * 3)
+    for k in range(n):
+        l = np.uint64(l0 + k)
+        a = np.uint64(li[l])
+        b = np.uint64(lj[l])
+        de = d_eq[l]
+        ar = area[l]
+        kn = kappa * ar / de
+        t_l = tensile[l] if per_link else law.tensile
+        c_l = cohesion[l] if per_link else law.cohesion
+        b_l = beta[l] if per_link else law.beta
+        was = state[l]
+        s = soft[l]
+        d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
+            pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
+            vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, xi * kn,
+            fsf[3 * l], fsf[3 * l + 1], fsf[3 * l + 2])
+        f_n, dm, ok = elastic_normal(d, de, kn, t_l * ar, b_l, alpha, d_min[l], s)
+        fs_max = c_l * ar + f_n * tan_i
+        mag2 = f0 * f0 + f1 * f1 + f2 * f2
+        ok = ok & (fs_max > 0.0) & (mag2 <= fs_max * fs_max) & breakable[l] & (
+            (was == SOFTENING) | ((was == INTACT) & (s <= 0.0)))
+        uk = np.uint64(k)
+        buf[_F0 * BLOCK + uk] = f0
+        buf[_F1 * BLOCK + uk] = f1
+        buf[_F2 * BLOCK + uk] = f2
+        buf[_FN * BLOCK + uk] = f_n
+        buf[_V0 * BLOCK + uk] = f_n * nx + f0
+        buf[_V1 * BLOCK + uk] = f_n * ny + f1
+        buf[_V2 * BLOCK + uk] = f_n * nz + f2
+        buf[_DM * BLOCK + uk] = dm
+        buf[_OK * BLOCK + uk] = 1.0 if ok else 0.0
+
+
+@njit_inline
 def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
                rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-               rupture_mode, law, step, force, scatter):
+               rupture_mode, law, step, force, scatter, buf):
     nb = 0
-    for l in range(li.shape[0]):
-        nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-                       slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                       broken_step, rupture_mode, law, step)
-        if scatter:
-            scatter_one(l, li, lj, fvec, force)
-        else:
-            react_one(l, li, fvec, force)
+    m = li.shape[0]
+    for l0 in range(0, m, BLOCK):
+        n = min(BLOCK, m - l0)
+        link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+                   breakable, tensile, cohesion, beta, law)
+        for k in range(n):
+            l = l0 + k
+            uk = np.uint64(k)
+            if buf[_OK * BLOCK + uk] != 0.0:
+                fs[l, 0] = buf[_F0 * BLOCK + uk]
+                fs[l, 1] = buf[_F1 * BLOCK + uk]
+                fs[l, 2] = buf[_F2 * BLOCK + uk]
+                fn[l] = buf[_FN * BLOCK + uk]
+                fvec[l, 0] = buf[_V0 * BLOCK + uk]
+                fvec[l, 1] = buf[_V1 * BLOCK + uk]
+                fvec[l, 2] = buf[_V2 * BLOCK + uk]
+                d_min[l] = buf[_DM * BLOCK + uk]
+            else:
+                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
+                               soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
+                               cohesion, beta, broken_step, rupture_mode, law, step)
+            if scatter:
+                scatter_one(l, li, lj, fvec, force)
+            else:
+                react_one(l, li, fvec, force)
     return nb
 
 
 @njit_inline
-def _link_part(l0, l1, B, L, dt, law, step, scatter):
+def _link_part(l0, l1, B, L, dt, law, step, scatter, buf):
     return _link_loop(B.pos, B.vel, B.radius, dt, L.i[l0:l1], L.j[l0:l1], L.d_eq[l0:l1],
                       L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
                       L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
                       L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
                       L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law, step,
-                      B.leaf_force, scatter)
+                      B.leaf_force, scatter, buf)
 
 
 @njit_loop
@@ -253,9 +366,10 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     then known to be non-negative: no wraparound test at each access).
     """
     nb = 0
+    buf = block_buffer()
     for c in range(c0, c1):
-        nb += _link_part(ptr[2 * c], ptr[2 * c + 1], B, L, dt, law, step, True)
-        nb += _link_part(ptr[2 * c + 1], ptr[2 * c + 2], B, L, dt, law, step, False)
+        nb += _link_part(ptr[2 * c], ptr[2 * c + 1], B, L, dt, law, step, True, buf)
+        nb += _link_part(ptr[2 * c + 1], ptr[2 * c + 2], B, L, dt, law, step, False, buf)
     return nb
 
 

@@ -94,29 +94,33 @@ def cohesive_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s):
 
 @njit_inline
 def elastic_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s):
-    """:func:`cohesive_normal` in its common branches, without a jump between them.
+    """:func:`cohesive_normal` in its common branches, without a jump between them and
+    without a division.
 
     Compression (virgin or on the unloading line) and tension on the elastic line of a link
     that never softened are all computed, and the one that applies is selected, so that the
     link loop does not mispredict on the sign of the load (the links alternate between
     tension and compression along their order).  Returns ``(f_n, d_min, ok)``: the same
     numbers as :func:`cohesive_normal` when ``ok``; otherwise (softening, rupture, the secant
-    of a damaged link in tension, NaN) the caller evaluates :func:`cohesive_normal`.  Bitwise
-    ``&`` and ``|`` on purpose: ``and`` / ``or`` would branch."""
+    of a damaged link in tension, an extension within 1e-12 of the peak, NaN) the caller
+    evaluates :func:`cohesive_normal`.
+
+    The elastic tension line applies when ``x < x_p = F_max / K_n`` (then also ``x < x_max``
+    for beta >= 0); ``K_n x < F_max (1 - 1e-12)`` in floating point implies it for the
+    rounded ``x_p`` (each of the three roundings is within 1.1e-16 relative), so the
+    division is left to :func:`cohesive_normal` near the peak.  Bitwise ``&`` and ``|`` on
+    purpose: ``and`` / ``or`` would branch."""
     dm = d if d < d_min else d_min
     d_z = zero_force_distance(d_eq, dm, alpha)
     x = d - d_z
     f_virgin = kn * (d_eq - d)
     f_unload = kn * (d_eq - dm) - alpha * kn * (d - dm)
-    x_p = fmax / kn
-    x_max = (beta + 1.0) * x_p
-    reached = s if s > x_p else x_p
     f_tension = -kn * x
     comp = x <= 0.0
     f_comp = f_virgin if d <= dm else f_unload
     f = f_comp if comp else f_tension
-    ok = comp | ((x < x_max) & (x <= reached) & (s <= 0.0))
-    return f, dm, ok
+    elastic = (kn * x < fmax * (1.0 - 1e-12)) & (beta >= 0.0) & (s <= 0.0)
+    return f, dm, comp | elastic
 
 
 @njit
@@ -141,12 +145,16 @@ def rotate_core(fs0, fs1, fs2, ux, uy, uz, wx, wy, wz, du, dw):
     """
     p = du * dw
     den = p + (ux * wx + uy * wy + uz * wz)  # du dw (1 + c)
-    if den > 1e-6 * p:
-        inv = 1.0 / (dw * den)
-        q = (wx * fs0 + wy * fs1 + wz * fs2) * inv
-        return (fs0 - q * (ux * dw + wx * du), fs1 - q * (uy * dw + wy * du),
-                fs2 - q * (uz * dw + wz * du), den * inv)
-    return fs0, fs1, fs2, 1.0 / dw
+    # both cases computed and one selected (no jump: the link loop vectorises); one division
+    turn = den > 1e-6 * p
+    inv = 1.0 / (dw * den if turn else dw)
+    q = (wx * fs0 + wy * fs1 + wz * fs2) * inv
+    r0 = fs0 - q * (ux * dw + wx * du)
+    r1 = fs1 - q * (uy * dw + wy * du)
+    r2 = fs2 - q * (uz * dw + wz * du)
+    if turn:
+        return r0, r1, r2, den * inv
+    return fs0, fs1, fs2, inv
 
 
 @njit_inline
