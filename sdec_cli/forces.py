@@ -261,7 +261,7 @@ def react_one(p, pi, pfvec, force):
 
 
 @njit_inline
-def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, soft, breakable,
+def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, breakable,
                tensile, cohesion, beta, law):
     """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
 
@@ -270,14 +270,14 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, s
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
     change; row ``_OK`` is 1 where that holds, else 0 (and the other rows are meaningless).
-    No jump and no store outside ``buf``: the loop vectorises."""
+    No jump and no store outside ``buf``: the loop vectorises.  ``fsf``: the shear forces
+    flat (3 m,), a row stride LLVM knows (with ``fs[l, k]`` it vectorises only for a stride
+    of 1, which it tests at run time)."""
     kappa = law.kappa
     xi = law.xi
     tan_i = law.tan_i
     alpha = law.alpha
     per_link = law.per_link
-    # flat: a row stride LLVM knows (3), else it vectorises only for a row stride of 1
-    fsf = fs.reshape(fs.shape[0] * 3)
     for k in range(n):
         l = np.uint64(l0 + k)
         a = np.uint64(li[l])
@@ -312,46 +312,51 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, s
 
 
 @njit_inline
-def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
-               rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-               rupture_mode, law, step, force, scatter, buf):
+def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step):
+    """Links l_start .. l_end-1 block by block: the common case of the block
+    (:func:`link_block`), each link's results stored from the buffer, or the whole law
+    (:func:`link_one`) for a link not in its common case, then the forces onto the elements
+    in link order (``ff``: the leaf's forces, flat; ``scatter``: both elements, else a only).
+    Unsigned indices: no wraparound test at each access."""
+    pos, vel, radius = B.pos, B.vel, B.radius
+    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
+     tensile, cohesion, beta, broken_step, rupture_mode) = L
     nb = 0
-    m = li.shape[0]
-    for l0 in range(0, m, BLOCK):
-        n = min(BLOCK, m - l0)
-        link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+    for l0 in range(l_start, l_end, BLOCK):
+        n = min(BLOCK, l_end - l0)
+        link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft,
                    breakable, tensile, cohesion, beta, law)
         for k in range(n):
-            l = l0 + k
+            l = np.uint64(l0 + k)
             uk = np.uint64(k)
             if buf[_OK * BLOCK + uk] != 0.0:
-                fs[l, 0] = buf[_F0 * BLOCK + uk]
-                fs[l, 1] = buf[_F1 * BLOCK + uk]
-                fs[l, 2] = buf[_F2 * BLOCK + uk]
+                fsf[3 * l] = buf[_F0 * BLOCK + uk]
+                fsf[3 * l + 1] = buf[_F1 * BLOCK + uk]
+                fsf[3 * l + 2] = buf[_F2 * BLOCK + uk]
                 fn[l] = buf[_FN * BLOCK + uk]
-                fvec[l, 0] = buf[_V0 * BLOCK + uk]
-                fvec[l, 1] = buf[_V1 * BLOCK + uk]
-                fvec[l, 2] = buf[_V2 * BLOCK + uk]
+                fvf[3 * l] = buf[_V0 * BLOCK + uk]
+                fvf[3 * l + 1] = buf[_V1 * BLOCK + uk]
+                fvf[3 * l + 2] = buf[_V2 * BLOCK + uk]
                 d_min[l] = buf[_DM * BLOCK + uk]
             else:
                 nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
                                soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
                                cohesion, beta, broken_step, rupture_mode, law, step)
+        for k in range(n):
+            l = np.uint64(l0 + k)
+            a = np.uint64(3 * li[l])
+            f0 = fvf[3 * l]
+            f1 = fvf[3 * l + 1]
+            f2 = fvf[3 * l + 2]
             if scatter:
-                scatter_one(l, li, lj, fvec, force)
-            else:
-                react_one(l, li, fvec, force)
+                b = np.uint64(3 * lj[l])
+                ff[b] += f0
+                ff[b + 1] += f1
+                ff[b + 2] += f2
+            ff[a] -= f0
+            ff[a + 1] -= f1
+            ff[a + 2] -= f2
     return nb
-
-
-@njit_inline
-def _link_part(l0, l1, B, L, dt, law, step, scatter, buf):
-    return _link_loop(B.pos, B.vel, B.radius, dt, L.i[l0:l1], L.j[l0:l1], L.d_eq[l0:l1],
-                      L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
-                      L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
-                      L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
-                      L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law, step,
-                      B.leaf_force, scatter, buf)
 
 
 @njit_loop
@@ -360,16 +365,19 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     each force into its ``fvec`` and onto its elements in the leaf (both for an interior link,
     its i for a cut one); returns how many broke.
 
-    A function of its own, called once per thread from the step kernel's parallel loop; each
-    part of a leaf is a loop over ``range(len)`` of views of the link arrays, which compiles to
-    code about 10 % faster than over ``range(l0, l1)`` or in a parallel loop (the indices are
-    then known to be non-negative: no wraparound test at each access).
+    A function of its own, called once per thread from the step kernel's parallel loop; the
+    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`).
     """
-    nb = 0
+    fsf = L.fs.reshape(L.fs.shape[0] * 3)
+    fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
+    ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)
     buf = block_buffer()
+    nb = 0
     for c in range(c0, c1):
-        nb += _link_part(ptr[2 * c], ptr[2 * c + 1], B, L, dt, law, step, True, buf)
-        nb += _link_part(ptr[2 * c + 1], ptr[2 * c + 2], B, L, dt, law, step, False, buf)
+        nb += _link_range(ptr[2 * c], ptr[2 * c + 1], True, buf, B, L, fsf, fvf, ff, dt, law,
+                          step)
+        nb += _link_range(ptr[2 * c + 1], ptr[2 * c + 2], False, buf, B, L, fsf, fvf, ff, dt,
+                          law, step)
     return nb
 
 
