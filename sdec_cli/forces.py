@@ -23,7 +23,7 @@ from numba.core import cgutils, types
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
+from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
                            limit_shear, link_update, pair_geometry, shear_trial)
 
@@ -174,16 +174,18 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
     rupture_mode[l] = 2
 
 
-@pjit
+@njit
 def link_forces(B, L, dt, law, step):
-    """One parallel pass over all links; returns the number that broke (tests and benchmarks)."""
-    # plain arrays in the parallel loop: numba's parfor loses writes made through the fields
-    # of a named tuple inside it
+    """The whole law (:func:`link_one`) on every link, one after the other, no scatter;
+    returns the number that broke: the reference of the step's link pass
+    (:func:`link_leaves`) in tests, and a benchmark.  Serial: as a parallel loop (prange)
+    numba 0.68 lost some of the writes to ``state`` (links that began softening or broke
+    kept their old state)."""
     pos, vel, radius = B.pos, B.vel, B.radius
     (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
      tensile, cohesion, beta, broken_step, rupture_mode) = L
     nbroke = 0
-    for l in prange(li.shape[0]):
+    for l in range(li.shape[0]):
         nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                            fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
                            broken_step, rupture_mode, law, step)
@@ -269,8 +271,8 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
     :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
-    change; row ``_OK`` is 1 where that holds, else 0 (and the other rows are meaningless).
-    No jump and no store outside ``buf``: the loop vectorises.  ``fsf``: the shear forces
+    change, or a glued platen link; row ``_OK`` is 1 where that holds, else 0 (and the other
+    rows are meaningless).  No jump and no store outside ``buf``: the loop vectorises.  ``fsf``: the shear forces
     flat (3 m,), a row stride LLVM knows (with ``fs[l, k]`` it vectorises only for a stride
     of 1, which it tests at run time)."""
     kappa = law.kappa
@@ -294,11 +296,17 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
             pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
             vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, xi * kn,
             fsf[3 * l], fsf[3 * l + 1], fsf[3 * l + 2])
-        f_n, dm, ok = elastic_normal(d, de, kn, t_l * ar, b_l, alpha, d_min[l], s)
+        dm0 = d_min[l]
+        f_n, dm, ok = elastic_normal(d, de, kn, t_l * ar, b_l, alpha, dm0, s)
         fs_max = c_l * ar + f_n * tan_i
         mag2 = f0 * f0 + f1 * f1 + f2 * f2
-        ok = ok & (fs_max > 0.0) & (mag2 <= fs_max * fs_max) & breakable[l] & (
+        ok = ok & (fs_max > 0.0) & (mag2 <= fs_max * fs_max) & (
             (was == SOFTENING) | ((was == INTACT) & (s <= 0.0)))
+        # a glued platen link: elastic whatever the distance, the trial shear force kept
+        glued = not breakable[l]
+        f_n = kn * (de - d) if glued else f_n
+        dm = dm0 if glued else dm
+        ok = ok | glued
         uk = np.uint64(k)
         buf[_F0 * BLOCK + uk] = f0
         buf[_F1 * BLOCK + uk] = f1

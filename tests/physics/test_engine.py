@@ -166,3 +166,48 @@ def test_verlet_list_catches_every_contact_as_elements_move():
         listed = set(zip(c.i.tolist(), c.j.tolist()))
         assert touching <= listed
     assert sim.rebuilds > 3  # the list really was rebuilt as elements moved
+
+
+@pytest.mark.parametrize("softening_law", ["paper", "fracture_energy"])
+def test_link_blocks_give_the_bits_of_the_scalar_law(softening_law):
+    """The step's link pass (forces.link_leaves: blocks of links in their common case, the
+    whole law for the others) gives, link for link, the bits of forces.link_forces (the whole
+    law, link_one, on every link), on links in every state: intact in tension and compression,
+    unloading (alpha = 2), softening, near the peak, rupturing, broken, sliding, glued."""
+    from sdec_cli import partition
+    from sdec_cli.laws import BROKEN, INTACT, SOFTENING
+
+    r = 1e-3
+    pos = cubic_lattice(6, 6, 6, r)
+    n = len(pos)
+    sim = make_sim(pos, np.full(n, r), np.zeros(n),
+                   material=dict(interaction_range=1.5, unloading_factor=2.0,
+                                 softening_law=softening_law))
+    e, lk = sim.state.elements, sim.state.links
+    rng = np.random.default_rng(7)
+    m = lk.m
+    kn = sim.law.kappa * lk.area / lk.d_eq
+    x_p = lk.tensile * lk.area / kn
+    e.pos += rng.normal(scale=0.3 * x_p.mean(), size=e.pos.shape)
+    e.vel[:] = rng.normal(scale=0.05 * x_p.mean() / sim.dt, size=e.vel.shape)
+    lk.state[:] = rng.choice([INTACT, INTACT, INTACT, SOFTENING, BROKEN], size=m)
+    soft = lk.state == SOFTENING
+    lk.soft[soft] = x_p[soft] * rng.uniform(1.0, 1.5, size=soft.sum())
+    lk.d_min[:] = lk.d_eq - x_p * rng.uniform(0.0, 1.0, size=m) * (rng.random(m) < 0.5)
+    lk.fs[:] = rng.normal(scale=lk.cohesion[:, None] * lk.area[:, None]
+                          * rng.choice([0.01, 0.01, 0.01, 2.0], size=m)[:, None], size=(m, 3))
+    lk.breakable[:] = rng.random(m) < 0.9
+    b, links, _, g = sim.kernel_args()
+    ref = links._make(x.copy() for x in links)
+    forces.link_forces(b, ref, sim.dt, sim.law, 5)
+    got = links._make(x.copy() for x in links)
+    fast = b._replace(leaf_force=np.zeros_like(b.leaf_force))
+    forces.link_leaves(0, partition.LEAVES, g.links, fast, got, sim.dt, sim.law, 5)
+    for name in links._fields:
+        assert np.array_equal(getattr(got, name), getattr(ref, name)), name
+    # every case was there
+    assert {INTACT, SOFTENING, BROKEN} <= set(np.unique(ref.state))
+    assert np.any(ref.broken_step == 5) or softening_law != "paper"  # longer softening
+    assert np.any(ref.slip_work > links.slip_work)
+    assert np.any(ref.d_min < links.d_min) and np.any(~ref.breakable)
+    assert np.any(ref.fn > 0) and np.any(ref.fn < 0)
