@@ -2,9 +2,10 @@
 
     python benchmarks/bench_kernels.py [--specimens 2000,6200] [--threads 1]
 
-- link forces: one pass of forces.link_forces (M link-updates/s), and of forces.link_leaves,
-  which also adds the force of each link inside a leaf onto its two elements (what the step
-  does);
+- link forces: one pass of forces.link_forces (the whole law link after link, the scalar
+  reference; M link-updates/s), and of forces.link_leaves, what the step does: blocks of
+  links, their common case vectorised, and the force of each link inside a leaf added onto its
+  two elements;
 - integration: the step kernel with no pair at all, i.e. kick, drift, damping and platens
   only (us per step, M element-steps/s);
 - contact detection: a Verlet-list rebuild (cell-list search within R_a + R_b + skin, links

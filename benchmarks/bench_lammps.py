@@ -195,18 +195,23 @@ def ladder_kernels():
 
 
 def sdec_ladder(sim) -> dict:
-    """CPU ns per link of: a central spring, + sdec's shear trial, sdec's whole link law."""
-    from sdec_cli import forces
+    """CPU ns per link of: a central spring, + sdec's shear trial, sdec's whole link law one
+    link after the other (forces.link_forces, no scatter), and the step's link pass
+    (forces.link_leaves: blocks of links, vectorised, with the scatter)."""
+    from sdec_cli import forces, partition
 
     central, central_shear = ladder_kernels()
     e, lk = sim.state.elements, sim.state.links
     kn = sim.law.kappa * lk.area / lk.d_eq
     fvec, fs, fn = np.zeros((lk.m, 3)), lk.fs.copy(), lk.fn.copy()
-    kb, kl, _, _ = sim.kernel_args()
+    kb, kl, _, kg = sim.kernel_args()
+    kf = kb._replace(leaf_force=kb.leaf_force.copy())
     runs = {"central spring": lambda: central(e.pos, lk.i, lk.j, lk.d_eq, kn, fvec),
             "+ shear (eq. 5)": lambda: central_shear(e.pos, e.vel, lk.i, lk.j, lk.d_eq, kn,
                                                      sim.law.xi, sim.dt, fs, fn, fvec),
-            "sdec link law": lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0)}
+            "sdec link law": lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0),
+            "sdec link pass": lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl,
+                                                         sim.dt, sim.law, 0)}
     out = {}
     for name, fn_ in runs.items():
         fn_()
@@ -219,15 +224,15 @@ def sdec_breakdown(sim, steps: int) -> dict:
     """CPU seconds per step of bench_kernels.py's passes on this simulation (1 thread; CPU
     time, since on a shared machine a long measurement is preempted more than a short one)."""
     from bench_kernels import integration_only
-    from sdec_cli import forces
+    from sdec_cli import forces, partition
 
-    kb, kl, _, _ = sim.kernel_args()
-    lk = sim.state.links
-    _, law = timed(lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0), repeat=50, best=True)
-    _, scatter = timed(lambda: forces.link_range(0, lk.m, kb, kl, sim.dt, sim.law, 0),
-                       repeat=50, best=True)
+    kb, kl, _, kg = sim.kernel_args()
+    kf = kb._replace(leaf_force=kb.leaf_force.copy())
+    # the step's link pass: the law and the scatter in one (blocks of links)
+    _, links = timed(lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl, sim.dt,
+                                                sim.law, 0), repeat=50, best=True)
     _, integ = timed(lambda: integration_only(sim, steps), repeat=5, best=True)
-    return {"law": law, "law+scatter": scatter, "integration": integ / steps}
+    return {"links": links, "integration": integ / steps}
 
 
 def main() -> None:
@@ -297,13 +302,13 @@ def main() -> None:
             step = min(c for _, c in (sdec_steps() for _ in range(5))) / args.steps
             b = sdec_breakdown(sim, 100)
             yard = bare_spring_rate(sim, args.steps)
-            law, scat, integ = b["law"], b["law+scatter"] - b["law"], b["integration"]
+            links, integ = b["links"], b["integration"]
             lad = sdec_ladder(sim)
             lmp_ns = min(1e3 / r[9] for r in rows if r[0] == name)  # LAMMPS CPU ns per bond
-            parts.append([name, lk.m, step * 1e6, 100 * law / step, 100 * scat / step,
-                          100 * integ / step, 100 * (step - law - scat - integ) / step,
-                          step / lk.m * 1e9, lmp_ns, lad["central spring"],
-                          lad["+ shear (eq. 5)"], lad["sdec link law"], yard])
+            parts.append([name, lk.m, step * 1e6, 100 * links / step, 100 * integ / step,
+                          100 * (step - links - integ) / step, step / lk.m * 1e9, lmp_ns,
+                          lad["central spring"], lad["+ shear (eq. 5)"], lad["sdec link law"],
+                          lad["sdec link pass"], yard])
     fix = "nve" if args.bond == "spring" else "nve/bpm/sphere"
     note = (f"LAMMPS {version} bpm/{args.bond} (break {args.brk}), pair_style {args.pair}, "
             f"fix {fix}, "
@@ -314,12 +319,13 @@ def main() -> None:
             "sdec / LAMMPS (CPU)", "LAMMPS neighbour builds",
             "LAMMPS Bond %", "LAMMPS Pair %", "LAMMPS Modify %"], rows, note=note)
     record("Where sdec's step goes (bench_lammps.py)",
-           ["specimen", "links", "step us", "link law %", "scatter %", "integration %",
-            "rest % (contacts, levels, calls)", "sdec step ns/link", "LAMMPS step ns/bond",
+           ["specimen", "links", "step us", "link pass (law + scatter) %", "integration %",
+            "rest % (contacts, calls)", "sdec step ns/link", "LAMMPS step ns/bond",
             "pass: central spring ns/link", "pass: + shear (eq. 5) ns/link",
-            "pass: sdec link law ns/link", "bare spring step M/s (wall)"], parts,
+            "pass: sdec link law, scalar ns/link", "the step's link pass ns/link",
+            "bare spring step M/s (wall)"], parts,
            note="1 thread, CPU time; the passes of bench_kernels.py and a ladder of link passes "
-                "(no scatter) timed on the same state")
+                "(no scatter but the last) timed on the same state")
 
 
 if __name__ == "__main__":

@@ -5,10 +5,13 @@ onto its elements in its leaf (their ``leaf_force``), which only its leaf's thre
 both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
 (:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
 pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
-thread.  The ``link_forces`` wrapper (one parallel pass over the links, no scatter) serves
-tests and benchmarks.  The arrays come grouped in the
+thread.  The links go by blocks of ``BLOCK`` (:func:`link_block`, :func:`_link_range`: their
+common case vectorised, the whole law :func:`link_one` for the others, the same bits).  The
+``link_forces`` wrapper (:func:`link_one` on every link, no scatter) is the scalar reference
+of tests and benchmarks.  The arrays come grouped in the
 named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
-and are unpacked here, so the compiled loops see plain arrays.  Imports numba (via ``_jit``),
+and are unpacked here, so the compiled loops see plain arrays.  Imports numba (flags via ``_jit``;
+its extension API for the stack buffer of a block),
 numpy and :mod:`sdec_cli.laws`.
 """
 
