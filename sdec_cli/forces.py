@@ -177,7 +177,7 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
     rupture_mode[l] = 2
 
 
-@njit
+@njit_loop
 def link_forces(B, L, dt, law, step):
     """The whole law (:func:`link_one`) on every link, one after the other, no scatter;
     returns the number that broke: the reference of the step's link pass
