@@ -6,6 +6,8 @@
   reference; M link-updates/s), and of forces.link_leaves, what the step does: blocks of
   links, their common case vectorised, and the force of each link inside a leaf added onto its
   two elements;
+- the vectorised part of link_leaves alone (forces.link_block over every link, into its stack
+  buffer), and the share of links in the common case it computes;
 - integration: the step kernel with no pair at all, i.e. kick, drift, damping and platens
   only (us per step, M element-steps/s);
 - contact detection: a Verlet-list rebuild (cell-list search within R_a + R_b + skin, links
@@ -23,6 +25,30 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from _common import build_loading, peak_memory_mib, record, timed  # noqa: E402
+
+
+def common_case_pass():
+    """The vectorised part of the step's link pass alone: forces.link_block over every link,
+    into its stack buffer (no store into the link arrays, no scatter)."""
+    from sdec_cli import forces
+    from sdec_cli._jit import njit_loop
+
+    @njit_loop
+    def run(B, L, dt, law):
+        buf = forces.block_buffer()
+        fsf = L.fs.reshape(L.fs.shape[0] * 3)
+        m = L.i.shape[0]
+        ok = 0.0
+        for l0 in range(0, m, forces.BLOCK):
+            n = min(forces.BLOCK, m - l0)
+            forces.link_block(l0, n, buf, B.pos, B.vel, dt, L.i, L.j, L.d_eq, L.area, L.state,
+                              fsf, L.d_min, L.soft, L.breakable, L.tensile, L.cohesion, L.beta,
+                              law)
+            for k in range(n):
+                ok += buf[forces._OK * forces.BLOCK + k]
+        return ok / m  # the share of links in their common case
+
+    return run
 
 
 def integration_only(sim, nsteps):
@@ -65,6 +91,9 @@ def main():
         kf = kb._replace(force=kb.force.copy())
         sw, _ = timed(lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl, sim.dt,
                                                  sim.law, 0), repeat=50, best=True)
+        common = common_case_pass()
+        share = common(kb, kl, sim.dt, sim.law)
+        bw, _ = timed(lambda: common(kb, kl, sim.dt, sim.law), repeat=50, best=True)
         # integration alone: the step kernel on copies of the elements with no pair at all
         # (kick, drift, damping, platens, the leaf loop over empty leaves)
         iw, _ = timed(lambda: integration_only(sim, 100), repeat=5, best=True)
@@ -73,11 +102,13 @@ def main():
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,
                                                           kn, sim.law.xi * kn), repeat=1)
         rows.append([name, args.threads, e.n, lk.m, lk.m / lw / 1e6, lk.m / sw / 1e6,
+                     lk.m / bw / 1e6, share,
                      iw / 100 * 1e6, e.n * 100 / iw / 1e6, rw * 1e3, sim.state.contacts.k,
                      tw * 1e3, peak_memory_mib()])
     record("Kernels (bench_kernels.py)",
            ["specimen", "threads", "elements", "links", "link forces M/s",
-            "link forces + scatter M/s", "integration us/step", "integration M elem-steps/s",
+            "link forces + scatter M/s", "common case alone M/s", "links in common case",
+            "integration us/step", "integration M elem-steps/s",
             "Verlet rebuild ms", "listed contacts", "dt_crit ms", "peak MiB"], rows)
 
 
