@@ -5,10 +5,13 @@ onto its elements in its leaf (their ``leaf_force``), which only its leaf's thre
 both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
 (:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
 pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
-thread.  The ``link_forces`` wrapper (one parallel pass over the links, no scatter) serves
-tests and benchmarks.  The arrays come grouped in the
+thread.  The links go by blocks of ``BLOCK`` (:func:`link_block`, :func:`_link_range`: their
+common case vectorised, the whole law :func:`link_one` for the others, the same bits).  The
+``link_forces`` wrapper (:func:`link_one` on every link, no scatter) is the scalar reference
+of tests and benchmarks.  The arrays come grouped in the
 named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
-and are unpacked here, so the compiled loops see plain arrays.  Imports numba (via ``_jit``),
+and are unpacked here, so the compiled loops see plain arrays.  Imports numba (flags via ``_jit``;
+its extension API for the stack buffer of a block),
 numpy and :mod:`sdec_cli.laws`.
 """
 
@@ -16,9 +19,56 @@ from __future__ import annotations
 
 import math
 
-from sdec_cli._jit import njit, njit_inline, njit_loop, pjit, prange
-from sdec_cli.laws import (BROKEN, cohesive_energy, limit_shear, link_update, pair_geometry,
-                           shear_trial)
+import numpy as np
+
+import numba
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
+
+from sdec_cli._jit import njit, njit_inline, njit_loop
+from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
+                           limit_shear, link_update, pair_geometry, shear_trial)
+
+# The links go through the loop in blocks of BLOCK: first the common case of every link of the
+# block (cohesive, breakable, on an elastic or compression branch, below its shear limit) in
+# one pass that writes only into a buffer on the stack (link_block), which LLVM vectorises
+# (several links per instruction, the same operations on each: the same bits), then each link
+# in order (_link_loop): its results stored from the buffer, or, when its case is not the
+# common one, the whole law again (link_one), and its force added onto its elements.
+BLOCK = 64
+# rows of the block buffer: shear force, normal force, force vector, D_min, common case?
+_F0, _F1, _F2, _FN, _V0, _V1, _V2, _DM, _OK, _ROWS = range(10)
+
+
+@intrinsic
+def _stack_block(typingctx):
+    """block_buffer() compiled: an array of BLOCK * _ROWS float64 on the stack of the calling
+    function (no allocation: the pair loops run without NRT, which np.empty needs)."""
+    arr = types.Array(types.float64, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        size = BLOCK * _ROWS
+        ptr = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
+        ary = make_array(arr)(context, builder)
+        itemsize = context.get_constant(types.intp, 8)
+        populate_array(ary, data=ptr,
+                       shape=cgutils.pack_array(builder, [context.get_constant(types.intp, size)]),
+                       strides=cgutils.pack_array(builder, [itemsize]), itemsize=itemsize,
+                       meminfo=None)
+        return ary._getvalue()
+
+    return arr(), codegen
+
+
+def block_buffer():
+    """The buffer of a block of links (plain Python: NUMBA_DISABLE_JIT)."""
+    return np.zeros(BLOCK * _ROWS)
+
+
+if not numba.config.DISABLE_JIT:
+    block_buffer = _stack_block  # noqa: F811
+
 
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
@@ -34,8 +84,9 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     kappa = law.kappa
     xi = law.xi
     tan_i = law.tan_i
-    a = li[l]
-    b = lj[l]
+    # unsigned: no test for a negative index (wraparound) at each access of an element
+    a = np.uint64(li[l])
+    b = np.uint64(lj[l])
     de = d_eq[l]
     ar = area[l]
     kn = kappa * ar / de
@@ -74,8 +125,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     fvec[l, 0] = f_n * nx + f0
     fvec[l, 1] = f_n * ny + f1
     fvec[l, 2] = f_n * nz + f2
-    if dmin != d_min[l]:
-        d_min[l] = dmin
+    d_min[l] = dmin  # a test first would mispredict: d_min changes at most compressed links
     if s != soft[l]:
         soft[l] = s
     if slip != 0.0:
@@ -127,16 +177,18 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
     rupture_mode[l] = 2
 
 
-@pjit
+@njit_loop
 def link_forces(B, L, dt, law, step):
-    """One parallel pass over all links; returns the number that broke (tests and benchmarks)."""
-    # plain arrays in the parallel loop: numba's parfor loses writes made through the fields
-    # of a named tuple inside it
+    """The whole law (:func:`link_one`) on every link, one after the other, no scatter;
+    returns the number that broke: the reference of the step's link pass
+    (:func:`link_leaves`) in tests, and a benchmark.  Serial: as a parallel loop (prange)
+    numba 0.68 lost some of the writes to ``state`` (links that began softening or broke
+    kept their old state)."""
     pos, vel, radius = B.pos, B.vel, B.radius
     (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
      tensile, cohesion, beta, broken_step, rupture_mode) = L
     nbroke = 0
-    for l in prange(li.shape[0]):
+    for l in range(li.shape[0]):
         nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                            fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
                            broken_step, rupture_mode, law, step)
@@ -214,29 +266,108 @@ def react_one(p, pi, pfvec, force):
 
 
 @njit_inline
-def _link_loop(pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work,
-               rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-               rupture_mode, law, step, force, scatter):
-    nb = 0
-    for l in range(li.shape[0]):
-        nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
-                       slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                       broken_step, rupture_mode, law, step)
-        if scatter:
-            scatter_one(l, li, lj, fvec, force)
-        else:
-            react_one(l, li, fvec, force)
-    return nb
+def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, breakable,
+               tensile, cohesion, beta, law):
+    """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
+
+    The arithmetic of :func:`link_one` (through :func:`sdec_cli.laws.shear_trial` and
+    :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
+    on the compression or elastic tension line, whose trial shear force is within its
+    Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
+    change, or a glued platen link; row ``_OK`` is 1 where that holds, else 0 (and the other
+    rows are meaningless).  No jump and no store outside ``buf``: the loop vectorises.  ``fsf``: the shear forces
+    flat (3 m,), a row stride LLVM knows (with ``fs[l, k]`` it vectorises only for a stride
+    of 1, which it tests at run time)."""
+    kappa = law.kappa
+    xi = law.xi
+    tan_i = law.tan_i
+    alpha = law.alpha
+    per_link = law.per_link
+    for k in range(n):
+        l = np.uint64(l0 + k)
+        a = np.uint64(li[l])
+        b = np.uint64(lj[l])
+        de = d_eq[l]
+        ar = area[l]
+        kn = kappa * ar / de
+        t_l = tensile[l] if per_link else law.tensile
+        c_l = cohesion[l] if per_link else law.cohesion
+        b_l = beta[l] if per_link else law.beta
+        was = state[l]
+        s = soft[l]
+        d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
+            pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
+            vel[a, 0], vel[a, 1], vel[a, 2], vel[b, 0], vel[b, 1], vel[b, 2], dt, xi * kn,
+            fsf[3 * l], fsf[3 * l + 1], fsf[3 * l + 2])
+        dm0 = d_min[l]
+        f_n, dm, ok = elastic_normal(d, de, kn, t_l * ar, b_l, alpha, dm0, s)
+        fs_max = c_l * ar + f_n * tan_i
+        mag2 = f0 * f0 + f1 * f1 + f2 * f2
+        ok = ok & (fs_max > 0.0) & (mag2 <= fs_max * fs_max) & (
+            (was == SOFTENING) | ((was == INTACT) & (s <= 0.0)))
+        # a glued platen link: elastic whatever the distance, the trial shear force kept
+        glued = not breakable[l]
+        f_n = kn * (de - d) if glued else f_n
+        dm = dm0 if glued else dm
+        ok = ok | glued
+        uk = np.uint64(k)
+        buf[_F0 * BLOCK + uk] = f0
+        buf[_F1 * BLOCK + uk] = f1
+        buf[_F2 * BLOCK + uk] = f2
+        buf[_FN * BLOCK + uk] = f_n
+        buf[_V0 * BLOCK + uk] = f_n * nx + f0
+        buf[_V1 * BLOCK + uk] = f_n * ny + f1
+        buf[_V2 * BLOCK + uk] = f_n * nz + f2
+        buf[_DM * BLOCK + uk] = dm
+        buf[_OK * BLOCK + uk] = 1.0 if ok else 0.0
 
 
 @njit_inline
-def _link_part(l0, l1, B, L, dt, law, step, scatter):
-    return _link_loop(B.pos, B.vel, B.radius, dt, L.i[l0:l1], L.j[l0:l1], L.d_eq[l0:l1],
-                      L.area[l0:l1], L.state[l0:l1], L.fs[l0:l1], L.d_min[l0:l1],
-                      L.soft[l0:l1], L.fn[l0:l1], L.slip_work[l0:l1], L.rupture_work[l0:l1],
-                      L.fvec[l0:l1], L.breakable[l0:l1], L.tensile[l0:l1], L.cohesion[l0:l1],
-                      L.beta[l0:l1], L.broken_step[l0:l1], L.rupture_mode[l0:l1], law, step,
-                      B.leaf_force, scatter)
+def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step):
+    """Links l_start .. l_end-1 block by block: the common case of the block
+    (:func:`link_block`), each link's results stored from the buffer, or the whole law
+    (:func:`link_one`) for a link not in its common case, then the forces onto the elements
+    in link order (``ff``: the leaf's forces, flat; ``scatter``: both elements, else a only).
+    Unsigned indices: no wraparound test at each access."""
+    pos, vel, radius = B.pos, B.vel, B.radius
+    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
+     tensile, cohesion, beta, broken_step, rupture_mode) = L
+    nb = 0
+    for l0 in range(l_start, l_end, BLOCK):
+        n = min(BLOCK, l_end - l0)
+        link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft,
+                   breakable, tensile, cohesion, beta, law)
+        for k in range(n):
+            l = np.uint64(l0 + k)
+            uk = np.uint64(k)
+            if buf[_OK * BLOCK + uk] != 0.0:
+                fsf[3 * l] = buf[_F0 * BLOCK + uk]
+                fsf[3 * l + 1] = buf[_F1 * BLOCK + uk]
+                fsf[3 * l + 2] = buf[_F2 * BLOCK + uk]
+                fn[l] = buf[_FN * BLOCK + uk]
+                fvf[3 * l] = buf[_V0 * BLOCK + uk]
+                fvf[3 * l + 1] = buf[_V1 * BLOCK + uk]
+                fvf[3 * l + 2] = buf[_V2 * BLOCK + uk]
+                d_min[l] = buf[_DM * BLOCK + uk]
+            else:
+                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
+                               soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
+                               cohesion, beta, broken_step, rupture_mode, law, step)
+        for k in range(n):
+            l = np.uint64(l0 + k)
+            a = np.uint64(3 * li[l])
+            f0 = fvf[3 * l]
+            f1 = fvf[3 * l + 1]
+            f2 = fvf[3 * l + 2]
+            if scatter:
+                b = np.uint64(3 * lj[l])
+                ff[b] += f0
+                ff[b + 1] += f1
+                ff[b + 2] += f2
+            ff[a] -= f0
+            ff[a + 1] -= f1
+            ff[a + 2] -= f2
+    return nb
 
 
 @njit_loop
@@ -245,15 +376,19 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     each force into its ``fvec`` and onto its elements in the leaf (both for an interior link,
     its i for a cut one); returns how many broke.
 
-    A function of its own, called once per thread from the step kernel's parallel loop; each
-    part of a leaf is a loop over ``range(len)`` of views of the link arrays, which compiles to
-    code about 10 % faster than over ``range(l0, l1)`` or in a parallel loop (the indices are
-    then known to be non-negative: no wraparound test at each access).
+    A function of its own, called once per thread from the step kernel's parallel loop; the
+    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`).
     """
+    fsf = L.fs.reshape(L.fs.shape[0] * 3)
+    fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
+    ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)
+    buf = block_buffer()
     nb = 0
     for c in range(c0, c1):
-        nb += _link_part(ptr[2 * c], ptr[2 * c + 1], B, L, dt, law, step, True)
-        nb += _link_part(ptr[2 * c + 1], ptr[2 * c + 2], B, L, dt, law, step, False)
+        nb += _link_range(ptr[2 * c], ptr[2 * c + 1], True, buf, B, L, fsf, fvf, ff, dt, law,
+                          step)
+        nb += _link_range(ptr[2 * c + 1], ptr[2 * c + 2], False, buf, B, L, fsf, fvf, ff, dt,
+                          law, step)
     return nb
 
 
