@@ -415,7 +415,8 @@ def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shar
     groups (of this step's positions) and the power on their last velocities close the
     previous step's work (trapezoid over the step); their speeds at mid-step (elastic bars:
     from these forces), the power of these forces on them and (elastic bars) their move; the
-    Verlet trigger.  ``shared``: [power of the previous step, 1 if the list must be rebuilt]."""
+    Verlet trigger: returns 1 if the list must be rebuilt, else 0.  ``shared``: [power of the
+    previous step]."""
     p_new = group_forces(B, bc, power, early)
     if s > 0:
         acc[EXT_WORK] += 0.5 * (shared[0] + p_new) * dt
@@ -439,7 +440,7 @@ def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shar
                              law.has_ext)
             d1, d2 = top_two(d1, d2, r2)
     # the two largest displacements (a max: the same whatever the split among threads)
-    shared[1] = 1.0 if math.sqrt(d1) + math.sqrt(d2) > law.trigger else 0.0
+    return 1 if math.sqrt(d1) + math.sqrt(d2) > law.trigger else 0
 
 
 @pjit
@@ -504,10 +505,13 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     bad = np.zeros(team, np.int64)
     broken = np.zeros(team, np.int64)
     touching = np.zeros(team, np.int64)
-    shared = np.zeros(2)  # written by thread 0 only: see step_groups
+    shared = np.zeros(1)  # written by thread 0 only: see step_groups
     # [steps made, 1 if a velocity became non-finite, 1 + the step from which thread 0 went on
-    # alone (0: never)]
-    made = np.zeros(3, np.int64)
+    # alone (0: never), 1 if the contact list must be rebuilt (step_groups)].  Every flag the
+    # parallel loop reads is in an array that its body writes itself: numba's parfor hoists out
+    # of the loop a read of an array written only inside a called function (shared[1] > 0 was
+    # read once, before the first step, and the call went past the rebuild trigger)
+    made = np.zeros(4, np.int64)
     counter = np.zeros(1, np.int64)
     # each thread's time waited at the meetings and time in the call, written before meeting 1
     waited = np.zeros(team, np.int64)
@@ -556,8 +560,8 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                     made[2] = s + 1
                     r0, r1 = 0, team
             if q == 0:
-                step_groups(s, t, dt, early, team, B, bc, law, acc, power, vg, top, shared,
-                            elems)
+                made[3] = step_groups(s, t, dt, early, team, B, bc, law, acc, power, vg, top,
+                                      shared, elems)
             if not early and not solo:
                 meeting += 1
                 mine += barrier(counter, meeting, team)
@@ -572,7 +576,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 mine += barrier(counter, meeting, team)
             if q == 0:
                 made[0] = s + 1
-            if shared[1] > 0.0:
+            if made[3] > 0:
                 break
     steps = made[0]
     alone = steps - (made[2] - 1) if made[2] > 0 else 0
@@ -600,7 +604,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 force[e, 2] = fz
         p_new = group_forces(B, bc, power, False)
         acc[EXT_WORK] += 0.5 * (shared[0] + p_new) * dt
-        if shared[1] > 0.0:
+        if made[3] > 0:
             return REBUILD, steps, alone
     return DONE, nsteps, alone
 

@@ -166,3 +166,34 @@ def test_verlet_list_catches_every_contact_as_elements_move():
         listed = set(zip(c.i.tolist(), c.j.tolist()))
         assert touching <= listed
     assert sim.rebuilds > 3  # the list really was rebuilt as elements moved
+
+
+def test_kernel_call_stops_for_a_rebuild_as_soon_as_the_trigger_is_crossed():
+    """One free element at 50 m/s, the other at rest: the call returns REBUILD after the first
+    step k with k v dt > trigger (hand: k = floor(trigger / (v dt)) + 1), not at its end; and an
+    element flying at another from beyond the skin within one long call hits it (a rebuild
+    in the call put the pair in the contact list: the one at rest moves off)."""
+    import numba
+
+    r = 1e-3
+    v = 50.0
+    threads = numba.get_num_threads()
+    try:
+        for k in sorted({1, threads}):
+            numba.set_num_threads(k)
+            sim = make_sim([[0, 0, 0], [0.1, 0, 0]], [r, r], [0, 0])
+            sim.state.elements.vel[0] = [v, 0.0, 0.0]
+            expected = math.floor(sim.law.trigger / (v * sim.dt)) + 1
+            assert 10 < expected < 1000
+            b, lk, c, g = sim.kernel_args()
+            status, made, _ = integrate.advance(1000, sim.dt, 0, b, lk, c, g, sim.law, sim.bc,
+                                                sim.acc, k)
+            assert (status, made) == (integrate.REBUILD, expected), f"{k} thread(s)"
+            # 3 mm apart (gap 1 mm, beyond the skin), 100 m/s: touches after about 100 steps
+            sim = make_sim([[0, 0, 0], [3 * r, 0, 0]], [r, r], [0, 0])
+            assert sim.state.contacts.i.size == 0
+            sim.state.elements.vel[0] = [100.0, 0.0, 0.0]
+            sim.advance(int(4 * r / (100.0 * sim.dt)))
+            assert sim.state.elements.vel[1, 0] > 1.0, f"{k} thread(s): passed through"
+    finally:
+        numba.set_num_threads(threads)
