@@ -46,6 +46,12 @@ def _kernel_cache_dir() -> Path:
 # "Threads"); GOMP_SPINCOUNT=1000 lets them sleep at once.  A user's own setting wins.
 if not (os.environ.get("GOMP_SPINCOUNT") or os.environ.get("OMP_WAIT_POLICY")):
     os.environ["GOMP_SPINCOUNT"] = "1000"
+# The step kernel's team (sdec_cli.team) needs every thread it asks for running at once: an
+# OpenMP runtime that hands out fewer leaves its first meeting waiting forever (measured: a hang
+# with OMP_DYNAMIC=true, which libgomp applies from the load average, and with
+# OMP_THREAD_LIMIT=1 on 2 threads).  So dynamic adjustment is off, whatever the user set, and
+# use_threads never asks for more than OMP_THREAD_LIMIT.
+os.environ["OMP_DYNAMIC"] = "false"
 # TBB is never chosen (slower and hangs at exit on some machines): OpenMP, else workqueue.
 if not os.environ.get("NUMBA_THREADING_LAYER"):
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # tbb: never reached
@@ -71,6 +77,9 @@ njit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="al
 def use_threads(requested: int) -> int:
     """Set the numba thread count for the kernels (0: every core); returns the count used."""
     available = numba.config.NUMBA_NUM_THREADS
+    limit = os.environ.get("OMP_THREAD_LIMIT", "").strip()
+    if limit.isdigit() and int(limit) > 0:
+        available = min(available, int(limit))
     k = available if requested <= 0 else max(1, min(int(requested), available))
     numba.set_num_threads(k)
     return k
