@@ -86,23 +86,26 @@ def main() -> None:
     capacity(args.threads, 1000)  # compiled
     gov = None
     if args.auto:  # (trees without a governor can run the rest)
-        from sdec_cli.governor import PROBE_SECONDS, Governor
+        from sdec_cli.governor import Governor
         from sdec_cli.loop import MAX_CALL_SECONDS
         gov = Governor(args.threads, sim.set_threads, lambda: sim.alone_steps)
 
+    plan = {"per_step": 0.0}  # the loop's speed estimate, kept from segment to segment
+
     def governed(steps: int) -> None:
-        """``steps`` steps as the run loop makes them with run.threads = 0."""
-        per_step = 0.0
+        """``steps`` steps as the run loop makes them with run.threads = 0 (loop.Run._loop:
+        one step first, then calls of MAX_CALL_SECONDS, probes of PROBE_SECONDS)."""
         while steps > 0:
+            per_step = plan["per_step"]
             probe = gov.plan()
-            n = steps if per_step == 0 else min(steps, max(1, int(MAX_CALL_SECONDS / per_step)))
+            n = 1 if per_step == 0 else min(steps, max(1, int(MAX_CALL_SECONDS / per_step)))
             if probe and per_step > 0:
-                n = min(n, max(1, int(PROBE_SECONDS / per_step)))
+                n = min(n, gov.probe_steps(per_step))
             t0 = time.perf_counter()
             sim.advance(n)
             w = time.perf_counter() - t0
             gov.done(n, w)
-            per_step = max(w / n, 0.5 * per_step)
+            plan["per_step"] = max(w / n, 0.5 * per_step)
             steps -= n
 
     ratios, r1, rn, cap = [], [], [], []

@@ -65,6 +65,13 @@ class Governor:
             self.count = count
         return self.probing
 
+    def probe_steps(self, per_step: float) -> int:
+        """Steps of a probe call, from the wall seconds per step of the calls so far: about
+        ``PROBE_SECONDS`` at the probed count (on 1 thread a step takes up to ``cores`` times
+        longer than on all)."""
+        slower = self.cores if self.count == 1 else 1
+        return max(1, int(PROBE_SECONDS / (per_step * slower)))
+
     def done(self, steps: int, seconds: float) -> None:
         """The call just made: ``steps`` steps in ``seconds`` of wall time."""
         self.seconds[self.count] += seconds

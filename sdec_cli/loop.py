@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from sdec_cli.errors import SdecError, UnstableError
-from sdec_cli.governor import PROBE_SECONDS, Governor
+from sdec_cli.governor import Governor
 from sdec_cli.runlog import RunLog, Signals, prov_text
 
 # longest stretch of stepping between two returns to Python, in wall seconds: SIGINT/SIGTERM
@@ -248,7 +248,7 @@ class Run:
                 probe = gov.plan() if gov is not None else False
                 n = self._chunk(sim.step, per_step)
                 if probe and per_step > 0:
-                    n = min(n, max(1, int(PROBE_SECONDS / per_step)))
+                    n = min(n, gov.probe_steps(per_step))
                 t0 = time.perf_counter()
                 sim.advance(n)
                 dt_wall = time.perf_counter() - t0
