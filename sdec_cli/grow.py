@@ -123,9 +123,11 @@ def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, p
         fmin = _wall_clearance(xi, yi, zi, ri, shape, half_x, half_y, height)
         # Branch-free over the pairs (whether a listed pair overlaps is a coin toss for the
         # branch predictor): a pair that does not overlap adds w = 0, which leaves the push's
-        # bits unchanged (its components never hold -0.0); min() is exact.
-        for k in range(start[i], stop[i]):
-            j = idx[k]
+        # bits unchanged (its components never hold -0.0); min() is exact.  Unsigned
+        # indices: no negative-index wrap-around on every access.
+        ui = np.uint64(i)
+        for k in range(np.uint64(start[i]), np.uint64(stop[i])):
+            j = np.uint64(idx[k])
             rj = radius[j]
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
@@ -141,7 +143,7 @@ def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, p
                 uz -= w * dz
             elif ov > 0.0:
                 # Coincident centres: a fixed direction, opposite for the two members.
-                ux -= 0.5 * ov if j > i else -0.5 * ov
+                ux -= 0.5 * ov if j > ui else -0.5 * ov
         # A push into a wall is blocked: keep only the part of it the wall lets through.
         x, y, z = _project(xi + ux, yi + uy, zi + uz, f_out * ri, shape, half_x, half_y, height)
         push[i, 0] = x - xi
@@ -189,6 +191,23 @@ def _advance(pos, vel, push, dt, mix, radius, f_out, max_step, shape, half_x, ha
         e1 = y - pos_ref[i, 1]
         e2 = z - pos_ref[i, 2]
         drift[i] = e0 * e0 + e1 * e1 + e2 * e2
+
+
+@njit
+def _two_largest_sum(drift):
+    """Sum of the two largest displacements, from their squares ``drift``: no two spheres
+    have come closer than this since the list was built."""
+    a = 0.0
+    b = 0.0
+    for i in range(drift.shape[0]):
+        v = drift[i]
+        if v > b:
+            if v > a:
+                b = a
+                a = v
+            else:
+                b = v
+    return np.sqrt(a) + np.sqrt(b)
 
 
 # FIRE constants (Bitzek et al. 2006), in units where a push is a length and dt is a number.
@@ -266,7 +285,7 @@ def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half
         f_out = f_floor + (f_out - f_floor) * (1.0 - contraction)
         if f_out - f_floor < 1e-9 * f_floor:
             f_out = f_floor
-        if drift.max() > limit:
+        if drift.max() > limit and _two_largest_sum(drift) > skin * (1.0 - 1e-12):
             fire[0] = dt
             fire[1] = alpha
             fire[2] = calm

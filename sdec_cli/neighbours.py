@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdec_cli._jit import njit, pjit, prange
+from sdec_cli._jit import njit, njit_inline, pjit, prange
 
 # Cells are capped at this many per sphere (plus a constant) so that sparse inputs stay cheap.
 _MAX_CELLS_PER_ELEMENT = 4
@@ -323,6 +323,10 @@ def _gap(x, lo, hi, margin):
     return g if g > 0.0 else 0.0
 
 
+# Spheres per task of the row scan: each task owns a scratch row for the sort.
+_ROW_BLOCK = 256
+
+
 @pjit
 def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count):
     """Every sphere finds *all* its partners (the full, symmetric list): the sphere in sorted
@@ -334,54 +338,75 @@ def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, fi
     h[2]``; a row of cells along x whose (y, z) distance exceeds the reach is skipped, the
     others are scanned over the x extent of the reach's circle at that distance."""
     n = spos.shape[0]
-    for q in prange(n):
-        i = order[q]
-        ri = srad[q]
-        xi = spos[q, 0]
-        yi = spos[q, 1]
-        zi = spos[q, 2]
-        e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
-        e2 = e * e
-        y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
-        z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
-        # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
-        my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
-        mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
-        k = first[i]
-        end = k + cap[i]
-        # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
-        # mispredicted often); every candidate is written at the row's next free slot, which
-        # advances only past a pair and is never written beyond the row's end.
-        for cz in range(z0, z1 + 1):
-            gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
-            for cy in range(y0, y1 + 1):
-                gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
-                r2 = gy * gy + gz * gz
-                if r2 > e2:
-                    continue
-                w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
-                x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
-                row = (cz * dims[1] + cy) * dims[0]
-                for p in range(start[row + x0], start[row + x1 + 1]):
-                    dx = spos[p, 0] - xi
-                    dy = spos[p, 1] - yi
-                    dz = spos[p, 2] - zi
-                    d2 = dx * dx + dy * dy + dz * dz
-                    cut = factor * (ri + srad[p]) + skin
-                    hit = (d2 <= cut * cut) & (p != q)
-                    if k < end:
-                        nbr[k] = order[p]
-                    k += hit
-        s = first[i]
-        count[i] = k - s
-        if k <= end:
-            for p in range(s + 1, k):
-                v = nbr[p]
-                m = p - 1
-                while m >= s and nbr[m] > v:
-                    nbr[m + 1] = nbr[m]
-                    m -= 1
-                nbr[m + 1] = v
+    nblock = (n + _ROW_BLOCK - 1) // _ROW_BLOCK
+    for blk in prange(nblock):
+        q0 = blk * _ROW_BLOCK
+        q1 = min(n, q0 + _ROW_BLOCK)
+        width = 1
+        for q in range(q0, q1):
+            width = max(width, cap[order[q]])
+        scratch = np.empty(width, dtype=nbr.dtype)
+        for q in range(q0, q1):
+            _scan_row(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap,
+                      nbr, count, q, scratch)
+
+
+@njit_inline
+def _scan_row(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count, q, scratch):
+    """The row of the sphere in sorted slot q (see :func:`_scan_rows`)."""
+    i = order[q]
+    ri = srad[q]
+    xi = spos[q, 0]
+    yi = spos[q, 1]
+    zi = spos[q, 2]
+    e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
+    e2 = e * e
+    y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
+    z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
+    # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
+    my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
+    mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
+    s = first[i]
+    k = s
+    end = k + cap[i]
+    self_slot = np.uint64(q)
+    # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
+    # mispredicted often); every candidate's slot is written at the row's next free place,
+    # which advances only past a pair and is never written beyond the row's end.  Unsigned
+    # indices: no negative-index wrap-around on every access of this innermost loop.
+    for cz in range(z0, z1 + 1):
+        gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
+        for cy in range(y0, y1 + 1):
+            gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
+            r2 = gy * gy + gz * gz
+            if r2 > e2:
+                continue
+            w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
+            x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
+            row = (cz * dims[1] + cy) * dims[0]
+            for p in range(np.uint64(start[row + x0]), np.uint64(start[row + x1 + 1])):
+                dx = spos[p, 0] - xi
+                dy = spos[p, 1] - yi
+                dz = spos[p, 2] - zi
+                d2 = dx * dx + dy * dy + dz * dz
+                cut = factor * (ri + srad[p]) + skin
+                hit = (d2 <= cut * cut) & (p != self_slot)
+                if k < end:
+                    nbr[np.uint64(k)] = p
+                k += hit
+    c = k - s
+    count[i] = c
+    if k <= end:
+        # Slots to indices, then sorted by rank (the partners are distinct): a branch-free
+        # count per entry instead of an insertion sort's unpredictable branches.
+        for m in range(c):
+            scratch[m] = order[nbr[s + m]]
+        for m in range(c):
+            v = scratch[m]
+            rank = 0
+            for l in range(c):
+                rank += scratch[l] < v
+            nbr[s + rank] = v
 
 
 @pjit
