@@ -51,19 +51,27 @@ def _cell_index(pos, origin, inv_h, dims):
 @njit
 def _bin_cells(cell, ncell):
     """Counting sort of the spheres by cell (stable: index order within a cell)."""
+    start = np.empty(ncell + 1, dtype=np.int64)
+    order = np.empty(cell.shape[0], dtype=np.int64)
+    _bin_cells_into(cell, start, order, np.empty(ncell, dtype=np.int64))
+    return start, order
+
+
+@njit
+def _bin_cells_into(cell, start, order, fill):
+    """:func:`_bin_cells` into given arrays (``start`` ncell + 1, ``order`` n, ``fill`` ncell)."""
     n = cell.shape[0]
-    start = np.zeros(ncell + 1, dtype=np.int64)
+    ncell = fill.shape[0]
+    start[:] = 0
     for i in range(n):
         start[cell[i] + 1] += 1
     for c in range(ncell):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
+        fill[c] = start[c]
     for i in range(n):
         c = cell[i]
         order[fill[c]] = i
         fill[c] += 1
-    return start, order
 
 
 @njit
@@ -454,11 +462,13 @@ class RowBuilder:
     factor, skin)`` returns ``(begin, end, nbr)``: the partners of sphere a are
     ``nbr[begin[a]:end[a]]``, in increasing order (int32 below 2**31 - 1 spheres).  Each row
     gets room for the partners it had at the last build and a margin, so one scan usually
-    fills them; rows that overflow make a second, exact scan."""
+    fills them; rows that overflow make a second scan.  The arrays returned are work arrays of
+    the builder: the next build overwrites them."""
 
     def __init__(self, cell_fractions=(0.25, 1.0, 1.0)):
         self.cell_fractions = cell_fractions
         self.count = None
+        self._buffers = {}
 
     def build(self, pos, radius, factor: float, skin: float):
         pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -479,27 +489,76 @@ class RowBuilder:
         while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
             h *= 1.5
         dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
-        cell = np.empty(n, dtype=np.int64)
+        ncell = int(np.prod(dims))
+        # The work arrays are kept from build to build: a fresh array of this size costs a
+        # page fault per 4 KiB on its first writes.
+        cell = self._buffer("cell", n, np.int64)
         _cell_index_par(pos, lo, h, dims, cell)
-        start, order = _bin_cells(cell, int(np.prod(dims)))
-        spos = np.empty_like(pos)
-        srad = np.empty_like(radius)
+        start = self._buffer("start", ncell + 1, np.int64)
+        order = self._buffer("order", n, np.int64)
+        _bin_cells_into(cell, start, order, self._buffer("fill", ncell, np.int64))
+        spos = self._buffer("spos", 3 * n, np.float64).reshape(n, 3)
+        srad = self._buffer("srad", n, np.float64)
         _gather(pos, radius, order, spos, srad)
-        count = np.empty(n, dtype=np.int64)
-        if self.count is None or len(self.count) != n:
-            cap = np.zeros(n, dtype=np.int64)  # a counting pass first
-        else:
-            cap = self.count + (4 + self.count // 4)
+        count = self._buffer("count", n, np.int64)
+        cap = self._buffer("cap", n, np.int64)
+        first = self._buffer("first", n, np.int64)
+        # The room of each row: none (a counting pass) the first time, then the partners of
+        # the last build and a margin; rows that outgrow it make a second scan with the
+        # exact room (the rows are then contiguous, as neighbour_rows needs).
+        mode = _ROOM_NONE if self.count is None or len(self.count) != n else _ROOM_MARGIN
         for _ in range(2):
-            first = np.zeros(n, dtype=np.int64)
-            np.cumsum(cap[:-1], out=first[1:])
-            nbr = np.empty(int(first[-1] + cap[-1]), dtype=itype)
+            total = _room(cap if mode == _ROOM_NONE else self.count, mode, cap, first)
+            nbr = self._buffer("nbr", total, itype, spare=0.1)
             _scan_rows(spos, srad, order, rmax, factor, skin, lo, h, dims, start, first, cap, nbr, count)
-            if np.all(count <= cap):
+            if _fits(count, cap):
                 break
-            cap = count.copy()
-        self.count = count
-        return first, first + count, nbr
+            mode = _ROOM_EXACT
+            self.count = count
+        self.count = count.copy()
+        end = self._buffer("end", n, np.int64)
+        np.add(first, count, out=end)
+        return first, end, nbr
+
+    def _buffer(self, name, size, dtype, spare=0.0):
+        """A work array of ``size`` elements, the one of the last build when it is large
+        enough (``spare``: the share of room added when it is allocated anew)."""
+        a = self._buffers.get(name)
+        if a is None or a.dtype != dtype or a.size < size:
+            a = np.empty(int(size * (1.0 + spare)) + 1, dtype=dtype)
+            self._buffers[name] = a
+        return a[:size]
+
+
+_ROOM_NONE = 0
+_ROOM_MARGIN = 1
+_ROOM_EXACT = 2
+
+
+@njit
+def _room(last, mode, cap, first):
+    """Each row's room ``cap`` (none, the partners of ``last`` and a margin, or exactly them)
+    and where it starts (``first``); returns the total."""
+    n = cap.shape[0]
+    total = 0
+    for i in range(n):
+        c = 0
+        if mode == _ROOM_MARGIN:
+            c = last[i] + (4 + last[i] // 4)
+        elif mode == _ROOM_EXACT:
+            c = last[i]
+        cap[i] = c
+        first[i] = total
+        total += c
+    return total
+
+
+@njit
+def _fits(count, cap):
+    for i in range(count.shape[0]):
+        if count[i] > cap[i]:
+            return False
+    return True
 
 
 def neighbour_rows(pos, radius, factor: float, skin: float):
