@@ -47,11 +47,6 @@ def threads_for(n):
     finally:
         numba.set_num_threads(old)
 
-def thread_count() -> int:
-    """The number of threads the parallel kernels run on now."""
-    return numba.get_num_threads()
-
-
 SHAPE_CYLINDER = 0
 SHAPE_BOX = 1
 

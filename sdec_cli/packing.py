@@ -14,7 +14,6 @@ spans x in [-width/2, width/2] and y in [-depth/2, depth/2].
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
 from dataclasses import dataclass, field
 
@@ -529,15 +528,13 @@ def radius_histogram(radius, bins: int = HISTOGRAM_BINS) -> np.ndarray:
     return np.column_stack([edges[:-1], edges[1:], counts.astype(np.float64)])
 
 
-def _ylm_sums(n, l, workers=1):
-    """|sum_a Y_lm(n_a)|^2 summed over m = -l..l, for unit vectors n (k, 3).  The terms of
-    the m are independent: ``workers`` threads compute them (numpy releases the GIL), the
-    total adds them in the order of m, so the result does not depend on ``workers``."""
+def _ylm_sums(n, l):
+    """|sum_a Y_lm(n_a)|^2 summed over m = -l..l, for unit vectors n (k, 3)."""
     z = np.clip(n[:, 2], -1.0, 1.0)
     s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
     phi = np.arctan2(n[:, 1], n[:, 0])
-
-    def term(m):
+    total = 0.0
+    for m in range(0, l + 1):
         # Associated Legendre P_l^m(z) by the standard upward recurrence.
         pmm = np.ones_like(z)
         if m > 0:
@@ -560,28 +557,18 @@ def _ylm_sums(n, l, workers=1):
         norm = math.sqrt((2 * l + 1) / (4 * math.pi) * math.factorial(l - m) / math.factorial(l + m))
         re = float(np.sum(norm * plm * np.cos(m * phi)))
         im = float(np.sum(norm * plm * np.sin(m * phi)))
-        return (re * re + im * im) * (1.0 if m == 0 else 2.0)
-
-    if workers > 1 and len(z) > 100_000:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
-            terms = list(pool.map(term, range(l + 1)))
-    else:
-        terms = [term(m) for m in range(l + 1)]
-    total = 0.0
-    for t in terms:
-        total += t
+        total += (re * re + im * im) * (1.0 if m == 0 else 2.0)
     return total
 
 
-def bond_order(normals, l: int = 6, workers: int = 1) -> float:
+def bond_order(normals, l: int = 6) -> float:
     """Global bond-orientational order Q_l of a set of bond directions (Steinhardt et al. 1983):
-    Q_l = sqrt(4 pi / (2l + 1) sum_m |<Y_lm>|^2), the average over all bonds (``workers``
-    threads, the same result)."""
+    Q_l = sqrt(4 pi / (2l + 1) sum_m |<Y_lm>|^2), the average over all bonds."""
     normals = np.asarray(normals, dtype=np.float64)
     k = len(normals)
     if k == 0:
         return 0.0
-    return math.sqrt(4.0 * math.pi / (2 * l + 1) * _ylm_sums(normals, l, workers)) / k
+    return math.sqrt(4.0 * math.pi / (2 * l + 1) * _ylm_sums(normals, l)) / k
 
 
 def _fabric(branch, dist):
@@ -679,7 +666,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
         both = bonds & inner[si] & inner[sj]
         q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric(br[both], d[both])
     q["q6_tolerance"] = Q6_TOLERANCE
-    q["q6"] = float(bond_order(br[bonds] / d[bonds, None], 6, grow.thread_count()))
+    q["q6"] = float(bond_order(br[bonds] / d[bonds, None], 6))
 
     q["radius_min"] = float(rs.min())
     q["radius_max"] = rmax
