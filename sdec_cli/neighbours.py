@@ -109,8 +109,9 @@ def _scan(spos, srad, order, factor, skin, origin, inv_h, dims, start, offsets, 
         for cz in range(z0, z1 + 1):
             for cy in range(y0, y1 + 1):
                 row = (cz * dims[1] + cy) * dims[0]
-                # The cells x0..x1 of one row are contiguous in cell order.
-                for p in range(start[row + x0], start[row + x1 + 1]):
+                # The cells x0..x1 of one row are contiguous in cell order; unsigned indices:
+                # no negative-index wrap-around on every access.
+                for p in range(np.uint64(start[row + x0]), np.uint64(start[row + x1 + 1])):
                     rj = srad[p]
                     j = order[p]
                     # j must rank below i: smaller radius, or equal radius and lower index.
