@@ -312,6 +312,45 @@ def wall_clearance_min(pos, radius, shape, half_x, half_y, height):
     return c
 
 
+@pjit
+def pair_geometry(pos, radius, pi, pj, branch, dist, rel):
+    """For the pairs (pi[k], pj[k]): ``branch[k]`` = x_j - x_i, ``dist[k]`` its length and
+    ``rel[k]`` = dist / (r_i + r_j), in one parallel pass; the same bits as the numpy
+    expressions ``pos[pj] - pos[pi]``, ``np.linalg.norm(branch, axis=1)`` (which adds the
+    squares from the first component on) and ``dist / (radius[pi] + radius[pj])``."""
+    for k in prange(pi.shape[0]):
+        a = pi[k]
+        b = pj[k]
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        branch[k, 0] = dx
+        branch[k, 1] = dy
+        branch[k, 2] = dz
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        dist[k] = d
+        rel[k] = d / (radius[a] + radius[b])
+
+
+@njit
+def unit_rows(branch, dist, mask):
+    """``branch[mask] / dist[mask, None]`` (the rows where mask holds, each divided by its
+    length), the same bits, without numpy's slow boolean indexing of rows."""
+    m = 0
+    for k in range(mask.shape[0]):
+        m += mask[k]
+    out = np.empty((m, 3))
+    m = 0
+    for k in range(mask.shape[0]):
+        if mask[k]:
+            d = dist[k]
+            out[m, 0] = branch[k, 0] / d
+            out[m, 1] = branch[k, 1] / d
+            out[m, 2] = branch[k, 2] / d
+            m += 1
+    return out
+
+
 @njit
 def _chord_inside(x, yc, c, shape, half_x, half_y):
     """Length of the segment {x} x [yc - c, yc + c] inside the region's cross-section."""

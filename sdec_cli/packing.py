@@ -571,11 +571,10 @@ def bond_order(normals, l: int = 6) -> float:
     return math.sqrt(4.0 * math.pi / (2 * l + 1) * _ylm_sums(normals, l)) / k
 
 
-def _fabric(branch, dist):
-    """Eigenvalues (descending) of the fabric tensor <n n> of the given branch vectors."""
-    if len(branch) == 0:
+def _fabric_of(nrm):
+    """Eigenvalues (descending) of the fabric tensor <n n> of the unit vectors ``nrm``."""
+    if len(nrm) == 0:
         return float("nan"), float("nan"), float("nan")
-    nrm = branch / dist[:, None]
     ev = np.sort(np.linalg.eigvalsh(nrm.T @ nrm / len(nrm)))[::-1]
     return float(ev[0]), float(ev[1]), float(ev[2])
 
@@ -638,9 +637,10 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     # Specimen-specimen pairs up to the widest distance needed below.
     widest = max(1.0 + Q6_TOLERANCE, float(gamma), 1.0 + CONTACT_TOLERANCE)
     si, sj = find_pairs(ps, rs, widest, 0.0)
-    br = ps[sj] - ps[si]
-    d = np.linalg.norm(br, axis=1)
-    rel = d / (rs[si] + rs[sj])
+    br = np.empty((len(si), 3))
+    d = np.empty(len(si))
+    rel = np.empty(len(si))
+    grow.pair_geometry(ps, rs, si, sj, br, d, rel)
     contact = rel <= 1.0 + CONTACT_TOLERANCE
     q["contact_tolerance"] = CONTACT_TOLERANCE
     q["coordination_contact"] = float(2.0 * contact.sum() / n)
@@ -660,13 +660,17 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
             deg = np.bincount(si[contact], minlength=n) + np.bincount(sj[contact], minlength=n)
             q["coordination_contact_interior"] = float(deg[inner].mean())
     bonds = rel <= 1.0 + Q6_TOLERANCE
-    q["fabric_1"], q["fabric_2"], q["fabric_3"] = _fabric(br[bonds], d[bonds])
-    q["fabric_contact_1"], q["fabric_contact_2"], q["fabric_contact_3"] = _fabric(br[contact], d[contact])
+    # The bond directions serve the fabric and Q6 (the same array both computed before).
+    normals = grow.unit_rows(br, d, bonds)
+    q["fabric_1"], q["fabric_2"], q["fabric_3"] = _fabric_of(normals)
+    contacts = grow.unit_rows(br, d, contact)
+    q["fabric_contact_1"], q["fabric_contact_2"], q["fabric_contact_3"] = _fabric_of(contacts)
     if region is not None:
         both = bonds & inner[si] & inner[sj]
-        q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric(br[both], d[both])
+        q["fabric_interior_1"], q["fabric_interior_2"], q["fabric_interior_3"] = _fabric_of(
+            grow.unit_rows(br, d, both))
     q["q6_tolerance"] = Q6_TOLERANCE
-    q["q6"] = float(bond_order(br[bonds] / d[bonds, None], 6))
+    q["q6"] = float(bond_order(normals, 6))
 
     q["radius_min"] = float(rs.min())
     q["radius_max"] = rmax
