@@ -332,6 +332,33 @@ def pair_geometry(pos, radius, pi, pj, branch, dist, rel):
         rel[k] = d / (radius[a] + radius[b])
 
 
+@pjit
+def legendre(z, s, l, m, out):
+    """``out[i]`` = the associated Legendre function P_l^m(z[i]) (``s`` = sqrt(1 - z^2)) by
+    the upward recurrence, the same floating-point operations in the same order as the numpy
+    expressions of ``packing._ylm_sums`` (so the same bits), without their temporaries."""
+    c_mm = float(2 * m + 1)
+    for i in prange(z.shape[0]):
+        zi = z[i]
+        si = s[i]
+        pmm = 1.0
+        fact = 1.0
+        for _ in range(m):
+            pmm = -pmm * fact * si
+            fact += 2.0
+        if l == m:
+            out[i] = pmm
+            continue
+        pm1 = zi * c_mm * pmm
+        p_prev = pmm
+        p_cur = pm1
+        for ll in range(m + 2, l + 1):
+            p_next = (float(2 * ll - 1) * zi * p_cur - float(ll + m - 1) * p_prev) / float(ll - m)
+            p_prev = p_cur
+            p_cur = p_next
+        out[i] = p_cur
+
+
 @njit
 def unit_rows(branch, dist, mask):
     """``branch[mask] / dist[mask, None]`` (the rows where mask holds, each divided by its

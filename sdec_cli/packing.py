@@ -534,26 +534,10 @@ def _ylm_sums(n, l):
     s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
     phi = np.arctan2(n[:, 1], n[:, 0])
     total = 0.0
+    plm = np.empty_like(z)
     for m in range(0, l + 1):
-        # Associated Legendre P_l^m(z) by the standard upward recurrence.
-        pmm = np.ones_like(z)
-        if m > 0:
-            fact = 1.0
-            for _ in range(m):
-                pmm = -pmm * fact * s
-                fact += 2.0
-        if l == m:
-            plm = pmm
-        else:
-            pm1 = z * (2 * m + 1) * pmm
-            if l == m + 1:
-                plm = pm1
-            else:
-                p_prev, p_cur = pmm, pm1
-                for ll in range(m + 2, l + 1):
-                    p_next = ((2 * ll - 1) * z * p_cur - (ll + m - 1) * p_prev) / (ll - m)
-                    p_prev, p_cur = p_cur, p_next
-                plm = p_cur
+        # Associated Legendre P_l^m(z) by the standard upward recurrence (one parallel pass).
+        grow.legendre(z, s, l, m, plm)
         norm = math.sqrt((2 * l + 1) / (4 * math.pi) * math.factorial(l - m) / math.factorial(l + m))
         re = float(np.sum(norm * plm * np.cos(m * phi)))
         im = float(np.sum(norm * plm * np.sin(m * phi)))
