@@ -19,7 +19,8 @@ accelerated by the FIRE rule (Bitzek et al. 2006) -- an iteration memory, not dy
 mass, no contact law, no time.  A sphere gathers its pushes from a full neighbour list in a
 fixed order and FIRE's sums are serial, so the sweep is parallel and bit-reproducible.
 
-Also the measuring kernels of the quality report (wall clearance, volume inside a region).
+Also the measuring kernels of the quality report (wall clearance, volume inside a region,
+pair geometry, unit bond vectors, Legendre functions).
 """
 
 from __future__ import annotations
@@ -225,8 +226,9 @@ FIRE_F_ALPHA = 0.99
 def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half_y, height,
           f_out, f_floor, f_done, contraction, skin, max_iter, push_tol, max_step):
     """Sweeps until the target radii fit with the outer factor down to ``f_done``
-    (``STATUS_DONE``), a sphere drifted half the skin
-    from ``pos_ref`` where the neighbour list was built (``STATUS_REBUILD``), ``max_iter``
+    (``STATUS_DONE``), the two largest displacements from ``pos_ref``, where the neighbour
+    list was built, add up to more than the skin (``STATUS_REBUILD``: two spheres may then have
+    come closer than the list's cut-off less the skin), ``max_iter``
     sweeps were made (``STATUS_BUDGET``) or the outer factor reached ``f_floor`` and every push
     fell below ``push_tol`` [m] while the target radii still overlap (``STATUS_JAMMED``: a
     jammed state, the target compacity is beyond this packing's reach).
