@@ -19,7 +19,8 @@ accelerated by the FIRE rule (Bitzek et al. 2006) -- an iteration memory, not dy
 mass, no contact law, no time.  A sphere gathers its pushes from a full neighbour list in a
 fixed order and FIRE's sums are serial, so the sweep is parallel and bit-reproducible.
 
-Also the measuring kernels of the quality report (wall clearance, volume inside a region).
+Also the measuring kernels of the quality report (wall clearance, volume inside a region,
+pair geometry, unit bond vectors, Legendre functions).
 """
 
 from __future__ import annotations
@@ -123,9 +124,11 @@ def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, p
         fmin = _wall_clearance(xi, yi, zi, ri, shape, half_x, half_y, height)
         # Branch-free over the pairs (whether a listed pair overlaps is a coin toss for the
         # branch predictor): a pair that does not overlap adds w = 0, which leaves the push's
-        # bits unchanged (its components never hold -0.0); min() is exact.
-        for k in range(start[i], stop[i]):
-            j = idx[k]
+        # bits unchanged (its components never hold -0.0); min() is exact.  Unsigned
+        # indices: no negative-index wrap-around on every access.
+        ui = np.uint64(i)
+        for k in range(np.uint64(start[i]), np.uint64(stop[i])):
+            j = np.uint64(idx[k])
             rj = radius[j]
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
@@ -141,7 +144,7 @@ def sweep(pos, radius, f_out, start, stop, idx, shape, half_x, half_y, height, p
                 uz -= w * dz
             elif ov > 0.0:
                 # Coincident centres: a fixed direction, opposite for the two members.
-                ux -= 0.5 * ov if j > i else -0.5 * ov
+                ux -= 0.5 * ov if j > ui else -0.5 * ov
         # A push into a wall is blocked: keep only the part of it the wall lets through.
         x, y, z = _project(xi + ux, yi + uy, zi + uz, f_out * ri, shape, half_x, half_y, height)
         push[i, 0] = x - xi
@@ -191,6 +194,23 @@ def _advance(pos, vel, push, dt, mix, radius, f_out, max_step, shape, half_x, ha
         drift[i] = e0 * e0 + e1 * e1 + e2 * e2
 
 
+@njit
+def _two_largest_sum(drift):
+    """Sum of the two largest displacements, from their squares ``drift``: no two spheres
+    have come closer than this since the list was built."""
+    a = 0.0
+    b = 0.0
+    for i in range(drift.shape[0]):
+        v = drift[i]
+        if v > b:
+            if v > a:
+                b = a
+                a = v
+            else:
+                b = v
+    return np.sqrt(a) + np.sqrt(b)
+
+
 # FIRE constants (Bitzek et al. 2006), in units where a push is a length and dt is a number.
 FIRE_DT_MAX = 0.5
 FIRE_DT_START = 0.1
@@ -206,8 +226,9 @@ FIRE_F_ALPHA = 0.99
 def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half_y, height,
           f_out, f_floor, f_done, contraction, skin, max_iter, push_tol, max_step):
     """Sweeps until the target radii fit with the outer factor down to ``f_done``
-    (``STATUS_DONE``), a sphere drifted half the skin
-    from ``pos_ref`` where the neighbour list was built (``STATUS_REBUILD``), ``max_iter``
+    (``STATUS_DONE``), the two largest displacements from ``pos_ref``, where the neighbour
+    list was built, add up to more than the skin (``STATUS_REBUILD``: two spheres may then have
+    come closer than the list's cut-off less the skin), ``max_iter``
     sweeps were made (``STATUS_BUDGET``) or the outer factor reached ``f_floor`` and every push
     fell below ``push_tol`` [m] while the target radii still overlap (``STATUS_JAMMED``: a
     jammed state, the target compacity is beyond this packing's reach).
@@ -266,7 +287,7 @@ def relax(pos, vel, fire, radius, pos_ref, start, stop, idx, shape, half_x, half
         f_out = f_floor + (f_out - f_floor) * (1.0 - contraction)
         if f_out - f_floor < 1e-9 * f_floor:
             f_out = f_floor
-        if drift.max() > limit:
+        if drift.max() > limit and _two_largest_sum(drift) > skin * (1.0 - 1e-12):
             fire[0] = dt
             fire[1] = alpha
             fire[2] = calm
@@ -291,6 +312,72 @@ def wall_clearance_min(pos, radius, shape, half_x, half_y, height):
         if v < c:
             c = v
     return c
+
+
+@pjit
+def pair_geometry(pos, radius, pi, pj, branch, dist, rel):
+    """For the pairs (pi[k], pj[k]): ``branch[k]`` = x_j - x_i, ``dist[k]`` its length and
+    ``rel[k]`` = dist / (r_i + r_j), in one parallel pass; the same bits as the numpy
+    expressions ``pos[pj] - pos[pi]``, ``np.linalg.norm(branch, axis=1)`` (which adds the
+    squares from the first component on) and ``dist / (radius[pi] + radius[pj])``."""
+    for k in prange(pi.shape[0]):
+        a = pi[k]
+        b = pj[k]
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        branch[k, 0] = dx
+        branch[k, 1] = dy
+        branch[k, 2] = dz
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        dist[k] = d
+        rel[k] = d / (radius[a] + radius[b])
+
+
+@pjit
+def legendre(z, s, l, m, out):
+    """``out[i]`` = the associated Legendre function P_l^m(z[i]) (``s`` = sqrt(1 - z^2)) by
+    the upward recurrence, the same floating-point operations in the same order as the numpy
+    expressions of ``packing._ylm_sums`` (so the same bits), without their temporaries."""
+    c_mm = float(2 * m + 1)
+    for i in prange(z.shape[0]):
+        zi = z[i]
+        si = s[i]
+        pmm = 1.0
+        fact = 1.0
+        for _ in range(m):
+            pmm = -pmm * fact * si
+            fact += 2.0
+        if l == m:
+            out[i] = pmm
+            continue
+        pm1 = zi * c_mm * pmm
+        p_prev = pmm
+        p_cur = pm1
+        for ll in range(m + 2, l + 1):
+            p_next = (float(2 * ll - 1) * zi * p_cur - float(ll + m - 1) * p_prev) / float(ll - m)
+            p_prev = p_cur
+            p_cur = p_next
+        out[i] = p_cur
+
+
+@njit
+def unit_rows(branch, dist, mask):
+    """``branch[mask] / dist[mask, None]`` (the rows where mask holds, each divided by its
+    length), the same bits, without numpy's slow boolean indexing of rows."""
+    m = 0
+    for k in range(mask.shape[0]):
+        m += mask[k]
+    out = np.empty((m, 3))
+    m = 0
+    for k in range(mask.shape[0]):
+        if mask[k]:
+            d = dist[k]
+            out[m, 0] = branch[k, 0] / d
+            out[m, 1] = branch[k, 1] / d
+            out[m, 2] = branch[k, 2] / d
+            m += 1
+    return out
 
 
 @njit

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdec_cli._jit import njit, pjit, prange
+from sdec_cli._jit import njit, njit_inline, pjit, prange
 
 # Cells are capped at this many per sphere (plus a constant) so that sparse inputs stay cheap.
 _MAX_CELLS_PER_ELEMENT = 4
@@ -51,19 +51,27 @@ def _cell_index(pos, origin, inv_h, dims):
 @njit
 def _bin_cells(cell, ncell):
     """Counting sort of the spheres by cell (stable: index order within a cell)."""
+    start = np.empty(ncell + 1, dtype=np.int64)
+    order = np.empty(cell.shape[0], dtype=np.int64)
+    _bin_cells_into(cell, start, order, np.empty(ncell, dtype=np.int64))
+    return start, order
+
+
+@njit
+def _bin_cells_into(cell, start, order, fill):
+    """:func:`_bin_cells` into given arrays (``start`` ncell + 1, ``order`` n, ``fill`` ncell)."""
     n = cell.shape[0]
-    start = np.zeros(ncell + 1, dtype=np.int64)
+    ncell = fill.shape[0]
+    start[:] = 0
     for i in range(n):
         start[cell[i] + 1] += 1
     for c in range(ncell):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
+        fill[c] = start[c]
     for i in range(n):
         c = cell[i]
         order[fill[c]] = i
         fill[c] += 1
-    return start, order
 
 
 @njit
@@ -101,8 +109,9 @@ def _scan(spos, srad, order, factor, skin, origin, inv_h, dims, start, offsets, 
         for cz in range(z0, z1 + 1):
             for cy in range(y0, y1 + 1):
                 row = (cz * dims[1] + cy) * dims[0]
-                # The cells x0..x1 of one row are contiguous in cell order.
-                for p in range(start[row + x0], start[row + x1 + 1]):
+                # The cells x0..x1 of one row are contiguous in cell order; unsigned indices:
+                # no negative-index wrap-around on every access.
+                for p in range(np.uint64(start[row + x0]), np.uint64(start[row + x1 + 1])):
                     rj = srad[p]
                     j = order[p]
                     # j must rank below i: smaller radius, or equal radius and lower index.
@@ -323,6 +332,10 @@ def _gap(x, lo, hi, margin):
     return g if g > 0.0 else 0.0
 
 
+# Spheres per task of the row scan: each task owns a scratch row for the sort.
+_ROW_BLOCK = 256
+
+
 @pjit
 def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count):
     """Every sphere finds *all* its partners (the full, symmetric list): the sphere in sorted
@@ -334,54 +347,75 @@ def _scan_rows(spos, srad, order, rmax, factor, skin, origin, h, dims, start, fi
     h[2]``; a row of cells along x whose (y, z) distance exceeds the reach is skipped, the
     others are scanned over the x extent of the reach's circle at that distance."""
     n = spos.shape[0]
-    for q in prange(n):
-        i = order[q]
-        ri = srad[q]
-        xi = spos[q, 0]
-        yi = spos[q, 1]
-        zi = spos[q, 2]
-        e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
-        e2 = e * e
-        y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
-        z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
-        # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
-        my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
-        mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
-        k = first[i]
-        end = k + cap[i]
-        # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
-        # mispredicted often); every candidate is written at the row's next free slot, which
-        # advances only past a pair and is never written beyond the row's end.
-        for cz in range(z0, z1 + 1):
-            gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
-            for cy in range(y0, y1 + 1):
-                gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
-                r2 = gy * gy + gz * gz
-                if r2 > e2:
-                    continue
-                w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
-                x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
-                row = (cz * dims[1] + cy) * dims[0]
-                for p in range(start[row + x0], start[row + x1 + 1]):
-                    dx = spos[p, 0] - xi
-                    dy = spos[p, 1] - yi
-                    dz = spos[p, 2] - zi
-                    d2 = dx * dx + dy * dy + dz * dz
-                    cut = factor * (ri + srad[p]) + skin
-                    hit = (d2 <= cut * cut) & (p != q)
-                    if k < end:
-                        nbr[k] = order[p]
-                    k += hit
-        s = first[i]
-        count[i] = k - s
-        if k <= end:
-            for p in range(s + 1, k):
-                v = nbr[p]
-                m = p - 1
-                while m >= s and nbr[m] > v:
-                    nbr[m + 1] = nbr[m]
-                    m -= 1
-                nbr[m + 1] = v
+    nblock = (n + _ROW_BLOCK - 1) // _ROW_BLOCK
+    for blk in prange(nblock):
+        q0 = blk * _ROW_BLOCK
+        q1 = min(n, q0 + _ROW_BLOCK)
+        width = 1
+        for q in range(q0, q1):
+            width = max(width, cap[order[q]])
+        scratch = np.empty(width, dtype=nbr.dtype)
+        for q in range(q0, q1):
+            _scan_row(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap,
+                      nbr, count, q, scratch)
+
+
+@njit_inline
+def _scan_row(spos, srad, order, rmax, factor, skin, origin, h, dims, start, first, cap, nbr, count, q, scratch):
+    """The row of the sphere in sorted slot q (see :func:`_scan_rows`)."""
+    i = order[q]
+    ri = srad[q]
+    xi = spos[q, 0]
+    yi = spos[q, 1]
+    zi = spos[q, 2]
+    e = (factor * (ri + rmax) + skin) * (1.0 + 1e-9) + 1e-300
+    e2 = e * e
+    y0, y1 = _scan_range(yi, e, origin[1], 1.0 / h[1], dims[1])
+    z0, z1 = _scan_range(zi, e, origin[2], 1.0 / h[2], dims[2])
+    # A point's cell is floor((x - origin) / h), a few ulps from the exact one: margins.
+    my = 1e-9 * h[1] + 1e-15 * (abs(yi) + abs(origin[1]) + e)
+    mz = 1e-9 * h[2] + 1e-15 * (abs(zi) + abs(origin[2]) + e)
+    s = first[i]
+    k = s
+    end = k + cap[i]
+    self_slot = np.uint64(q)
+    # Branch-free tests (a candidate is a pair about one time in five: a branch on it is
+    # mispredicted often); every candidate's slot is written at the row's next free place,
+    # which advances only past a pair and is never written beyond the row's end.  Unsigned
+    # indices: no negative-index wrap-around on every access of this innermost loop.
+    for cz in range(z0, z1 + 1):
+        gz = _gap(zi, origin[2] + cz * h[2], origin[2] + (cz + 1) * h[2], mz)
+        for cy in range(y0, y1 + 1):
+            gy = _gap(yi, origin[1] + cy * h[1], origin[1] + (cy + 1) * h[1], my)
+            r2 = gy * gy + gz * gz
+            if r2 > e2:
+                continue
+            w = np.sqrt(e2 - r2) * (1.0 + 1e-9) + 1e-9 * h[0]
+            x0, x1 = _scan_range(xi, w, origin[0], 1.0 / h[0], dims[0])
+            row = (cz * dims[1] + cy) * dims[0]
+            for p in range(np.uint64(start[row + x0]), np.uint64(start[row + x1 + 1])):
+                dx = spos[p, 0] - xi
+                dy = spos[p, 1] - yi
+                dz = spos[p, 2] - zi
+                d2 = dx * dx + dy * dy + dz * dz
+                cut = factor * (ri + srad[p]) + skin
+                hit = (d2 <= cut * cut) & (p != self_slot)
+                if k < end:
+                    nbr[np.uint64(k)] = p
+                k += hit
+    c = k - s
+    count[i] = c
+    if k <= end:
+        # Slots to indices, then sorted by rank (the partners are distinct): a branch-free
+        # count per entry instead of an insertion sort's unpredictable branches.
+        for m in range(c):
+            scratch[m] = order[nbr[s + m]]
+        for m in range(c):
+            v = scratch[m]
+            rank = 0
+            for l in range(c):
+                rank += scratch[l] < v
+            nbr[s + rank] = v
 
 
 @pjit
@@ -429,11 +463,13 @@ class RowBuilder:
     factor, skin)`` returns ``(begin, end, nbr)``: the partners of sphere a are
     ``nbr[begin[a]:end[a]]``, in increasing order (int32 below 2**31 - 1 spheres).  Each row
     gets room for the partners it had at the last build and a margin, so one scan usually
-    fills them; rows that overflow make a second, exact scan."""
+    fills them; rows that overflow make a second scan.  The arrays returned are work arrays of
+    the builder: the next build overwrites them."""
 
     def __init__(self, cell_fractions=(0.25, 1.0, 1.0)):
         self.cell_fractions = cell_fractions
         self.count = None
+        self._buffers = {}
 
     def build(self, pos, radius, factor: float, skin: float):
         pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -454,27 +490,76 @@ class RowBuilder:
         while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
             h *= 1.5
         dims = np.maximum((np.floor((hi - lo) / h) + 1.0).astype(np.int64), 1)
-        cell = np.empty(n, dtype=np.int64)
+        ncell = int(np.prod(dims))
+        # The work arrays are kept from build to build: a fresh array of this size costs a
+        # page fault per 4 KiB on its first writes.
+        cell = self._buffer("cell", n, np.int64)
         _cell_index_par(pos, lo, h, dims, cell)
-        start, order = _bin_cells(cell, int(np.prod(dims)))
-        spos = np.empty_like(pos)
-        srad = np.empty_like(radius)
+        start = self._buffer("start", ncell + 1, np.int64)
+        order = self._buffer("order", n, np.int64)
+        _bin_cells_into(cell, start, order, self._buffer("fill", ncell, np.int64))
+        spos = self._buffer("spos", 3 * n, np.float64).reshape(n, 3)
+        srad = self._buffer("srad", n, np.float64)
         _gather(pos, radius, order, spos, srad)
-        count = np.empty(n, dtype=np.int64)
-        if self.count is None or len(self.count) != n:
-            cap = np.zeros(n, dtype=np.int64)  # a counting pass first
-        else:
-            cap = self.count + (4 + self.count // 4)
+        count = self._buffer("count", n, np.int64)
+        cap = self._buffer("cap", n, np.int64)
+        first = self._buffer("first", n, np.int64)
+        # The room of each row: none (a counting pass) the first time, then the partners of
+        # the last build and a margin; rows that outgrow it make a second scan with the
+        # exact room (the rows are then contiguous, as neighbour_rows needs).
+        mode = _ROOM_NONE if self.count is None or len(self.count) != n else _ROOM_MARGIN
         for _ in range(2):
-            first = np.zeros(n, dtype=np.int64)
-            np.cumsum(cap[:-1], out=first[1:])
-            nbr = np.empty(int(first[-1] + cap[-1]), dtype=itype)
+            total = _room(cap if mode == _ROOM_NONE else self.count, mode, cap, first)
+            nbr = self._buffer("nbr", total, itype, spare=0.1)
             _scan_rows(spos, srad, order, rmax, factor, skin, lo, h, dims, start, first, cap, nbr, count)
-            if np.all(count <= cap):
+            if _fits(count, cap):
                 break
-            cap = count.copy()
-        self.count = count
-        return first, first + count, nbr
+            mode = _ROOM_EXACT
+            self.count = count
+        self.count = count.copy()
+        end = self._buffer("end", n, np.int64)
+        np.add(first, count, out=end)
+        return first, end, nbr
+
+    def _buffer(self, name, size, dtype, spare=0.0):
+        """A work array of ``size`` elements, the one of the last build when it is large
+        enough (``spare``: the share of room added when it is allocated anew)."""
+        a = self._buffers.get(name)
+        if a is None or a.dtype != dtype or a.size < size:
+            a = np.empty(int(size * (1.0 + spare)) + 1, dtype=dtype)
+            self._buffers[name] = a
+        return a[:size]
+
+
+_ROOM_NONE = 0
+_ROOM_MARGIN = 1
+_ROOM_EXACT = 2
+
+
+@njit
+def _room(last, mode, cap, first):
+    """Each row's room ``cap`` (none, the partners of ``last`` and a margin, or exactly them)
+    and where it starts (``first``); returns the total."""
+    n = cap.shape[0]
+    total = 0
+    for i in range(n):
+        c = 0
+        if mode == _ROOM_MARGIN:
+            c = last[i] + (4 + last[i] // 4)
+        elif mode == _ROOM_EXACT:
+            c = last[i]
+        cap[i] = c
+        first[i] = total
+        total += c
+    return total
+
+
+@njit
+def _fits(count, cap):
+    for i in range(count.shape[0]):
+        if count[i] > cap[i]:
+            return False
+    return True
 
 
 def neighbour_rows(pos, radius, factor: float, skin: float):
