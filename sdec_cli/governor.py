@@ -11,7 +11,7 @@ bits for every thread count, so the count may change between any two kernel call
 :class:`Governor` does so.  It starts on every core; from time to time it makes one short call
 (``PROBE_SECONDS`` of stepping) on the other count (1 thread if on all cores, all cores if on
 1), compares its speed with that of the call just before, and keeps the faster count when it is
-at least ``MARGIN`` faster.  A call in which the kernel found a thread missing its meetings
+at least ``MARGIN`` faster (``MARGIN_TO_ONE`` for one thread).  A call in which the kernel found a thread missing its meetings
 (:func:`sdec_cli.integrate.advance` then goes on with one thread) moves to one thread at once.  A probe that loses doubles the time to the next one (from
 ``PROBE_INTERVAL`` up to ``MAX_PROBE_INTERVAL``), so a machine whose state does not change
 costs a few per cent of one probe every half minute; a probe that wins starts again from the
@@ -31,8 +31,11 @@ FIRST_PROBE_SECONDS = 0.0
 PROBE_INTERVAL = 0.5
 MAX_PROBE_INTERVAL = 30.0
 # a count replaces the other only when this much faster (two calls' speeds differ by a few %
-# on a quiet machine)
+# on a quiet machine, more when the host of a virtual machine throttles it for a moment); one
+# thread must win by more (wrongly on one thread, a quiet run loses half its speed until the
+# next probe; wrongly on every core, a busy one loses little: the kernel goes on with thread 0)
 MARGIN = 1.05
+MARGIN_TO_ONE = 1.15
 # calls shorter than this (the first call, one step) say nothing about the speed
 MIN_CALL_SECONDS = 0.005
 
@@ -96,7 +99,7 @@ class Governor:
             self.next_probe = self.clock() + self.interval
         if not self.probing:
             return
-        if rate > MARGIN * self.rate[self.current]:
+        if rate > (MARGIN_TO_ONE if self.count == 1 else MARGIN) * self.rate[self.current]:
             self.current = self.count
             self.switches += 1
             self.interval = PROBE_INTERVAL
