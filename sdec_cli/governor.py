@@ -85,8 +85,7 @@ class Governor:
             if self.current != 1:
                 self.switches += 1
             self.current = 1
-            self.interval = (PROBE_INTERVAL if not self.probing else
-                             min(max(2.0 * self.interval, PROBE_INTERVAL), MAX_PROBE_INTERVAL))
+            self.interval = self._backed_off() if self.probing else PROBE_INTERVAL
             self.next_probe = self.clock() + self.interval
             return
         if seconds < MIN_CALL_SECONDS or steps <= 0:
@@ -104,8 +103,12 @@ class Governor:
             self.switches += 1
             self.interval = PROBE_INTERVAL
         else:
-            self.interval = min(max(2.0 * self.interval, PROBE_INTERVAL), MAX_PROBE_INTERVAL)
+            self.interval = self._backed_off()
         self.next_probe = self.clock() + self.interval
+
+    def _backed_off(self) -> float:
+        """The interval after a probe that lost: twice the last, within the bounds."""
+        return min(max(2.0 * self.interval, PROBE_INTERVAL), MAX_PROBE_INTERVAL)
 
     def summary(self) -> dict:
         """Stepping seconds on each count and the number of switches."""

@@ -447,8 +447,8 @@ def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shar
 def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
-    One parallel loop for the whole call: one iteration per thread, the threads meeting at a barrier (:func:`sdec_cli.team.barrier`) between
-    the phases of each step.  Per step: (1) each thread takes an even range of elements
+    One parallel loop for the whole call: one iteration per thread, the threads meeting at a
+    barrier (:func:`sdec_cli.team.barrier`) between the phases of each step.  Per step: (1) each thread takes an even range of elements
     (:func:`step_elements`): their pair force completed (``leaf_force`` holds what their leaf
     added; the cut pairs of other leaves ending on them are added, :func:`add_cut`), then each
     free element kicked under it, the applied and the damping forces, and drifted, and each
@@ -539,8 +539,12 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 meeting += 1
                 mine += barrier(counter, meeting, team)
             nonfinite = 0
+            w_all = 0
+            e_all = 0
             for r in range(team):
                 nonfinite += bad[r]
+                w_all += waited[r]
+                e_all += elapsed[r]
             if nonfinite > 0:
                 if q == 0:
                     made[0] = s
@@ -549,11 +553,6 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             if not solo:
                 # the team waits more than it works (a thread's core given to another
                 # process): thread 0 goes on alone, through the same ranges in their order
-                w_all = 0
-                e_all = 0
-                for r in range(team):
-                    w_all += waited[r]
-                    e_all += elapsed[r]
                 if e_all > law.solo_after * team:
                     if w_all > law.solo_share * e_all:
                         if q != 0:
