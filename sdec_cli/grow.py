@@ -315,7 +315,7 @@ def wall_clearance_min(pos, radius, shape, half_x, half_y, height):
 
 
 @pjit
-def pair_geometry(pos, radius, pi, pj, branch, dist, rel):
+def pair_branches(pos, radius, pi, pj, branch, dist, rel):
     """For the pairs (pi[k], pj[k]): ``branch[k]`` = x_j - x_i, ``dist[k]`` its length and
     ``rel[k]`` = dist / (r_i + r_j), in one parallel pass; the same bits as the numpy
     expressions ``pos[pj] - pos[pi]``, ``np.linalg.norm(branch, axis=1)`` (which adds the

@@ -32,23 +32,6 @@ _MAX_CELLS_MIN = 4096
 
 
 @njit
-def _cell_index(pos, origin, inv_h, dims):
-    n = pos.shape[0]
-    cell = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = np.empty(3, dtype=np.int64)
-        for a in range(3):
-            k = int(np.floor((pos[i, a] - origin[a]) * inv_h))
-            if k < 0:
-                k = 0
-            elif k >= dims[a]:
-                k = dims[a] - 1
-            c[a] = k
-        cell[i] = (c[2] * dims[1] + c[1]) * dims[0] + c[0]
-    return cell
-
-
-@njit
 def _bin_cells(cell, ncell):
     """Counting sort of the spheres by cell (stable: index order within a cell)."""
     start = np.empty(ncell + 1, dtype=np.int64)
@@ -255,7 +238,8 @@ def find_pairs(pos, radius, factor: float = 1.0, skin: float = 0.0, cell: float 
     dims = (np.floor((hi - lo) / h) + 1.0).astype(np.int64)
     dims = np.maximum(dims, 1)
     inv_h = 1.0 / h
-    cell = _cell_index(pos, lo, inv_h, dims)
+    cell = np.empty(n, dtype=np.int64)
+    _cell_index_par(pos, lo, np.full(3, h), dims, cell)
     start, order = _bin_cells(cell, int(np.prod(dims)))
     spos = pos[order]
     srad = radius[order]
@@ -457,6 +441,10 @@ def _gather(pos, radius, order, spos, srad):
         srad[q] = radius[i]
 
 
+# the rows' cells, as fractions of the widest reach along x, y, z
+_ROW_CELL_FRACTIONS = (0.25, 1.0, 1.0)
+
+
 class RowBuilder:
     """Builds the full neighbour rows of :func:`find_pairs`' pairs again and again for spheres
     that move a little between builds (the growth's Verlet list).  ``build(pos, radius,
@@ -466,8 +454,7 @@ class RowBuilder:
     fills them; rows that overflow make a second scan.  The arrays returned are work arrays of
     the builder: the next build overwrites them."""
 
-    def __init__(self, cell_fractions=(0.25, 1.0, 1.0)):
-        self.cell_fractions = cell_fractions
+    def __init__(self):
         self.count = None
         self._buffers = {}
 
@@ -485,7 +472,7 @@ class RowBuilder:
         rmax = float(radius.max())
         reach = 2.0 * factor * rmax + skin
         tiny = max(float((hi - lo).max()) * 1e-9, 1e-300)
-        h = np.maximum(np.array(self.cell_fractions) * reach, tiny)
+        h = np.maximum(np.array(_ROW_CELL_FRACTIONS) * reach, tiny)
         max_cells = _MAX_CELLS_PER_ELEMENT * n + _MAX_CELLS_MIN
         while float(np.prod(np.floor((hi - lo) / h) + 1.0)) > max_cells:
             h *= 1.5

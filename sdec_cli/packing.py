@@ -577,6 +577,15 @@ def packing_quality(pos, radius, group, spec, gamma: float) -> dict:
         return _quality(pos, radius, group, spec, gamma)
 
 
+def _branches(pos, radius, pi, pj):
+    """(branch vectors, lengths, lengths / radius sums) of the pairs (grow.pair_branches)."""
+    br = np.empty((len(pi), 3))
+    d = np.empty(len(pi))
+    rel = np.empty(len(pi))
+    grow.pair_branches(pos, radius, pi, pj, br, d, rel)
+    return br, d, rel
+
+
 def _quality(pos, radius, group, spec, gamma: float) -> dict:
     code, hx, hy, height = _geometry(spec)
     pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -609,7 +618,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     pi, pj = find_pairs(pos, radius, 1.0, 0.0)
     keep = sel[pi] | sel[pj]
     pi, pj = pi[keep], pj[keep]
-    d = np.linalg.norm(pos[pj] - pos[pi], axis=1)
+    _, d, _ = _branches(pos, radius, pi, pj)
     ov = radius[pi] + radius[pj] - d
     ov = ov[ov > 0.0]
     q["overlap_max_rel"] = float(ov.max() / rmean) if ov.size else 0.0
@@ -621,10 +630,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     # Specimen-specimen pairs up to the widest distance needed below.
     widest = max(1.0 + Q6_TOLERANCE, float(gamma), 1.0 + CONTACT_TOLERANCE)
     si, sj = find_pairs(ps, rs, widest, 0.0)
-    br = np.empty((len(si), 3))
-    d = np.empty(len(si))
-    rel = np.empty(len(si))
-    grow.pair_geometry(ps, rs, si, sj, br, d, rel)
+    br, d, rel = _branches(ps, rs, si, sj)
     contact = rel <= 1.0 + CONTACT_TOLERANCE
     q["contact_tolerance"] = CONTACT_TOLERANCE
     q["coordination_contact"] = float(2.0 * contact.sum() / n)

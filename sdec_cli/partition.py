@@ -30,14 +30,14 @@ from sdec_cli.neighbours import morton_order
 LEAVES = 64  # fixed, so that the pair order (hence the bits) is the same on every machine
 
 
-def element_leaves(pos: np.ndarray, weight=None) -> np.ndarray:
+def element_leaves(pos: np.ndarray, weight) -> np.ndarray:
     """Leaf (0 .. LEAVES-1) of each element: consecutive stretches of the Morton order of
-    ``pos`` of equal total ``weight`` (integers, one per element by default)."""
+    ``pos`` of equal total ``weight`` (integers, one per element)."""
     n = len(pos)
     leaf = np.zeros(n, dtype=np.int32)
     if n:
         order = morton_order(pos)
-        w = np.ones(n, np.int64) if weight is None else np.asarray(weight, np.int64)[order]
+        w = np.asarray(weight, np.int64)[order]
         before = np.cumsum(w) - w
         leaf[order] = (before * LEAVES // max(int(w.sum()), 1)).astype(np.int32)
     return leaf
@@ -82,13 +82,12 @@ def _incidence(j, keep, n):
     return ptr, elem, pair
 
 
-def incidence(j: np.ndarray, n: int, keep=None):
-    """``(ptr, elem, pair)``: the pairs flagged ``keep`` (all by default) by their element j,
+def incidence(j: np.ndarray, n: int, keep):
+    """``(ptr, elem, pair)``: the pairs flagged ``keep`` by their element j,
     each element's by increasing pair index: element e's are ``pair[ptr[e]:ptr[e+1]]`` (and
     ``elem`` holds e there); ``ptr`` (n + 1,) int64, ``elem`` and ``pair`` int32 (a counting
     sort)."""
-    keep = np.ones(len(j), bool) if keep is None else np.asarray(keep, bool)
-    return _incidence(np.ascontiguousarray(j, np.int64), keep, int(n))
+    return _incidence(np.ascontiguousarray(j, np.int64), np.asarray(keep, bool), int(n))
 
 
 def leaf_split(i: np.ndarray, j: np.ndarray, leaf: np.ndarray, n: int):
