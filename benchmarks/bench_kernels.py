@@ -51,32 +51,12 @@ def common_case_pass():
     return run
 
 
-def integration_only(sim, nsteps):
-    """nsteps of the step kernel on copies of the elements, with no links and no contacts."""
-    from sdec_cli import integrate
-
-    b, lk, c, g = sim.kernel_args()
-    no = slice(0, 0)
-    b = b._replace(pos=b.pos.copy(), vel=b.vel.copy(), force=b.force.copy(),
-                   damp_work=b.damp_work.copy(), ref_pos=b.pos.copy())
-    lk = lk._make(x[no] for x in lk)
-    c = c._make(x[no] for x in c)
-    law = sim.law._replace(trigger=1e9)
-    bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())
-    ranges = np.zeros_like(g.links)
-    ptr = np.zeros_like(g.link_ptr)
-    none = g.link_elem[:0]
-    g = integrate.Leaves(ranges, ranges, ptr, none, none, ptr, none, none)
-    integrate.advance(nsteps, sim.dt, 0, b, lk, c, g, law, bc, sim.acc.copy(),
-                      numba.get_num_threads())
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--specimens", default="2000,6200")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
-    from sdec_cli import forces, integrate, partition
+    from sdec_cli import forces, integrate, kernel_shares, partition
 
     rows = []
     for name in args.specimens.split(","):
@@ -87,8 +67,8 @@ def main():
         lw, _ = timed(lambda: forces.link_forces(kb, kl, sim.dt, sim.law, 0), repeat=50,
                       best=True)
         # the links as the step runs them: leaf by leaf, interior ones added onto the elements
-        # (here onto a copy of their force)
-        kf = kb._replace(force=kb.force.copy())
+        # (here onto a copy of what their leaf adds)
+        kf = kb._replace(leaf_force=kb.leaf_force.copy())
         sw, _ = timed(lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl, sim.dt,
                                                  sim.law, 0), repeat=50, best=True)
         common = common_case_pass()
@@ -96,7 +76,8 @@ def main():
         bw, _ = timed(lambda: common(kb, kl, sim.dt, sim.law), repeat=50, best=True)
         # integration alone: the step kernel on copies of the elements with no pair at all
         # (kick, drift, damping, platens, the leaf loop over empty leaves)
-        iw, _ = timed(lambda: integration_only(sim, 100), repeat=5, best=True)
+        iw, _ = timed(lambda: kernel_shares.seconds_alone(sim, 100, False, False), repeat=5,
+                      best=True)
         rw, _ = timed(sim.rebuild_contacts, repeat=5)
         kn = sim.law.kappa * lk.area / lk.d_eq
         tw, _ = timed(lambda: integrate.critical_timestep(e.pos0, e.mass, e.group, lk.i, lk.j,

@@ -223,15 +223,15 @@ def sdec_ladder(sim) -> dict:
 def sdec_breakdown(sim, steps: int) -> dict:
     """CPU seconds per step of bench_kernels.py's passes on this simulation (1 thread; CPU
     time, since on a shared machine a long measurement is preempted more than a short one)."""
-    from bench_kernels import integration_only
-    from sdec_cli import forces, partition
+    from sdec_cli import forces, kernel_shares, partition
 
     kb, kl, _, kg = sim.kernel_args()
     kf = kb._replace(leaf_force=kb.leaf_force.copy())
     # the step's link pass: the law and the scatter in one (blocks of links)
     _, links = timed(lambda: forces.link_leaves(0, partition.LEAVES, kg.links, kf, kl, sim.dt,
                                                 sim.law, 0), repeat=50, best=True)
-    _, integ = timed(lambda: integration_only(sim, steps), repeat=5, best=True)
+    _, integ = timed(lambda: kernel_shares.seconds_alone(sim, steps, False, False), repeat=5,
+                     best=True)
     return {"links": links, "integration": integ / steps}
 
 

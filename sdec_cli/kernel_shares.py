@@ -40,7 +40,9 @@ def _copies(sim, links: bool, contacts: bool):
     return b, lk, c, g
 
 
-def _seconds(sim, steps: int, links: bool, contacts: bool) -> float:
+def seconds_alone(sim, steps: int, links: bool, contacts: bool) -> float:
+    """Wall seconds of ``steps`` steps of the step kernel on copies of the state, with the
+    links and the contacts only if asked (no pair at all: the integration alone)."""
     b, lk, c, g = _copies(sim, links, contacts)
     law = sim.law._replace(trigger=1e300)  # never ask for a contact rebuild
     bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())
@@ -57,9 +59,9 @@ def sample(sim, stepping_seconds: float) -> dict:
         return {}
     per_step = stepping_seconds / sim.step
     steps = int(min(MAX_STEPS, max(MIN_STEPS, SAMPLE_SHARE * stepping_seconds / per_step)))
-    t_int = _seconds(sim, steps, False, False)
-    t_links = max(0.0, _seconds(sim, steps, True, False) - t_int)
-    t_contacts = max(0.0, _seconds(sim, steps, False, True) - t_int)
+    t_int = seconds_alone(sim, steps, False, False)
+    t_links = max(0.0, seconds_alone(sim, steps, True, False) - t_int)
+    t_contacts = max(0.0, seconds_alone(sim, steps, False, True) - t_int)
     total = t_int + t_links + t_contacts
     if total <= 0:
         return {}
