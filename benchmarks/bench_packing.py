@@ -28,6 +28,9 @@ from types import SimpleNamespace
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from _common import append_log, commit  # noqa: E402
 
 
 def _spec(n, diameter, height, rmin, rmax, law, compacity):
@@ -87,14 +90,6 @@ def _machine() -> str:
     return f"{platform.machine()} {platform.processor() or ''}".strip() + f", {os.cpu_count()} CPUs{mem}"
 
 
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() or "none"
-    except (OSError, subprocess.SubprocessError):
-        return "none"
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--large", action="store_true", help="also pack 1 000 000 elements")
@@ -129,11 +124,8 @@ def main() -> int:
     if not args.no_record:
         threads = os.environ.get("NUMBA_NUM_THREADS", "default")
         stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
-        block = (f"\n## bench_packing {stamp}, commit {_commit()}\n\n"
+        block = (f"\n## bench_packing {stamp}, commit {commit()}\n\n"
                  f"Machine: {_machine()}; numba threads: {threads}; seed 1.\n\n{table}\n")
-        sys.path.insert(0, str(HERE))
-        from _common import append_log
-
         append_log(__file__, block)
     return 0
 
