@@ -108,7 +108,7 @@ class Targets:
                        young_modulus=self.young_modulus or deck.material.young_modulus,
                        poisson_ratio=(deck.material.poisson_ratio if self.poisson_ratio is None
                                       else self.poisson_ratio),
-                       fracture_energy_tolerance=(ENERGY_TOLERANCE.get(law, 0.2)
+                       fracture_energy_tolerance=(ENERGY_TOLERANCE[law]
                                                   if self.fracture_energy_tolerance is None
                                                   else self.fracture_energy_tolerance))
 
@@ -259,7 +259,7 @@ class Calibration:
         self._cache: dict = {}  # one run per (kind, parameters, seed): rounds share runs
         self.affine: list[dict] = []
         m = deck.material
-        self.law = "fracture_energy" if m.softening_law == "fracture_energy" else "paper"
+        self.law = m.softening_law  # "paper" or "fracture_energy" (checked by the deck)
         self.energy_key = ENERGY_MEASURE[self.law]
         self.jacobian = np.array(PRIOR_JACOBIAN[self.law], dtype=float)
         self.stage_notes: list[str] = []

@@ -42,6 +42,9 @@ class Triaxial(Uniaxial):
         self.pressure = float(ld.confining_pressure)
         self.t_hydro = float(ld.hydrostatic_time)
         self.axial_from = 1.5 * self.t_hydro if self.pressure > 0 else 0.0
+        # E and nu from 10-40 % of the deviator added by the axial phase, so that a pressure
+        # above 40 % of the peak still leaves points to fit
+        self.fit_offset = self.pressure
         super().__init__(deck, sim, spec)
         self._surface(spec)
         c = math.sqrt(deck.material.young_modulus / deck.material.density)
@@ -122,9 +125,6 @@ class Triaxial(Uniaxial):
 
     def summary(self, rows: list[dict]) -> dict:
         axial = [r for r in rows if r["axial_phase"]]
-        # E and nu from 10-40 % of the deviator added by the axial phase, so that a pressure
-        # above 40 % of the peak still leaves points to fit
-        self.fit_offset = self.pressure
         out = super().summary(axial)
         out["programme"] = "triaxial"
         out["confining_pressure_Pa"] = self.pressure
