@@ -87,7 +87,7 @@ def main() -> None:
     gov = None
     if args.auto:  # (trees without a governor can run the rest)
         from sdec_cli.governor import Governor
-        from sdec_cli.loop import MAX_CALL_SECONDS
+        from sdec_cli.loop import call_steps, next_per_step
         gov = Governor(args.threads, sim.set_threads, lambda: sim.alone_steps)
 
     plan = {"per_step": 0.0}  # the loop's speed estimate, kept from segment to segment
@@ -98,14 +98,12 @@ def main() -> None:
         while steps > 0:
             per_step = plan["per_step"]
             probe = gov.plan()
-            n = 1 if per_step == 0 else min(steps, max(1, int(MAX_CALL_SECONDS / per_step)))
-            if probe and per_step > 0:
-                n = min(n, gov.probe_steps(per_step))
+            n = call_steps(steps, per_step, gov if probe else None)
             t0 = time.perf_counter()
             sim.advance(n)
             w = time.perf_counter() - t0
             gov.done(n, w)
-            plan["per_step"] = max(w / n, 0.5 * per_step)
+            plan["per_step"] = next_per_step(w, n, per_step)
             steps -= n
 
     ratios, r1, rn, cap = [], [], [], []

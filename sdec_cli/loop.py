@@ -48,6 +48,23 @@ MAX_CALL_SECONDS = 0.5
 FIRST_CALL_STEPS = 1
 
 
+def call_steps(limit: float, per_step: float, probing=None) -> int:
+    """Steps of the next kernel call, at most ``limit`` (the next trigger): the first call
+    probes the speed (``per_step``, wall seconds per step, 0 while unknown); later ones last
+    about MAX_CALL_SECONDS, a governor's probe (``probing``: the Governor) its probe length."""
+    n = min(limit, max(1, int(MAX_CALL_SECONDS / per_step)) if per_step > 0
+            else FIRST_CALL_STEPS)
+    if probing is not None and per_step > 0:
+        n = min(n, probing.probe_steps(per_step))
+    return max(1, int(n))
+
+
+def next_per_step(seconds: float, steps: int, per_step: float) -> float:
+    """The speed to plan the next call with: a slower call counts at once, a faster one (a
+    lucky slice of a busy machine) only halfway per call."""
+    return max(seconds / steps, 0.5 * per_step)
+
+
 @dataclass(frozen=True)
 class Every:
     """Fires at every multiple of ``n`` steps (never when n = 0)."""
@@ -198,14 +215,11 @@ class Run:
                                   len(self.rows), self.wall, finished=finished)
 
     # ---- the loop ---------------------------------------------------------------------------
-    def _chunk(self, step: int, per_step: float) -> int:
+    def _chunk(self, step: int, per_step: float, probe: bool = False) -> int:
         nxt = min(self.history.steps_to_next(step), self.snapshots.steps_to_next(step),
                   self.checkpoints.steps_to_next(step), self.servo.steps_to_next(step),
                   self.max_steps - step)
-        # the first call probes the speed; later ones last about MAX_CALL_SECONDS
-        nxt = min(nxt, max(1, int(MAX_CALL_SECONDS / per_step)) if per_step > 0
-                  else FIRST_CALL_STEPS)
-        return max(1, int(nxt))
+        return call_steps(nxt, per_step, self.governor if probe else None)
 
     def run(self) -> tuple[list[dict], float, str]:
         """Step to the end; returns (history rows, stepping wall seconds, stop reason)."""
@@ -246,18 +260,14 @@ class Run:
             gov = self.governor
             while not self.reason:
                 probe = gov.plan() if gov is not None else False
-                n = self._chunk(sim.step, per_step)
-                if probe and per_step > 0:
-                    n = min(n, gov.probe_steps(per_step))
+                n = self._chunk(sim.step, per_step, probe)
                 t0 = time.perf_counter()
                 sim.advance(n)
                 dt_wall = time.perf_counter() - t0
                 if gov is not None:
                     gov.done(n, dt_wall)
                 self.wall += dt_wall
-                # the speed to plan the next call with: a slower call counts at once, a
-                # faster one (a lucky slice of a busy machine) only halfway per call
-                per_step = max(dt_wall / n, 0.5 * per_step)
+                per_step = next_per_step(dt_wall, n, per_step)
                 step = sim.step
                 if self.servo.fires(step):
                     self.programme.control()
