@@ -32,8 +32,8 @@ def _kernel_cache_dir() -> Path:
     here = Path(__file__).resolve()
     for f in sorted(here.parent.rglob("*.py")):
         text = f.read_bytes()
-        # modules that define kernels, and this one (the flags)
-        if f == here or b"\n@njit" in text or b"\n@pjit" in text:
+        # modules that define kernels or whose functions kernels compile, and this one (the flags)
+        if f == here or b"\n@njit" in text or b"\n@pjit" in text or b"\nNUMBA_SOURCE = True" in text:
             h.update(f.name.encode() + b"\0" + text)
     return cache_base() / "numba" / h.hexdigest()[:16]
 
@@ -55,6 +55,23 @@ os.environ["OMP_DYNAMIC"] = "false"
 # TBB is never chosen (slower and hangs at exit on some machines): OpenMP, else workqueue.
 if not os.environ.get("NUMBA_THREADING_LAYER"):
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # tbb: never reached
+
+# The same bits on every x86-64 CPU: the kernels are compiled for a fixed target, not for the
+# host.  ``fastmath`` is off, so LLVM never reassociates, contracts into FMA or approximates;
+# a fixed target removes what is left to the host (vector width, AVX-512 code paths); numba's
+# Intel SVML vector maths (CPU-dispatched) is kept off by sdec_cli/__init__.py.  x86-64-v3 (AVX2) where the host has all of it, else baseline x86-64: the golden tier
+# gives the same bits with either, and with the host's own name (tests/regression,
+# docs/architecture.md "Determinism").  A user's NUMBA_CPU_NAME wins (for that A/B test).
+PORTABLE_TARGET = ("bmi", "bmi2", "avx", "avx2", "fma", "f16c", "lzcnt", "movbe")
+if not os.environ.get("NUMBA_CPU_NAME"):
+    try:
+        import llvmlite.binding as _ll
+        _host = _ll.get_host_cpu_features()
+        _v3 = all(_host.get(f, False) for f in PORTABLE_TARGET)
+    except Exception:  # no feature query on this platform: the baseline is safe
+        _v3 = False
+    numba.config.CPU_NAME = "x86-64-v3" if _v3 else "x86-64"
+    numba.config.CPU_FEATURES = ""
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_kernel_cache_dir())

@@ -115,7 +115,7 @@ def _outside_specimen(deck: Deck, packing) -> str:
     tol = 1e-9 * size
     z_ok = (q[:, 2] >= -tol) & (q[:, 2] <= s.height + tol)
     if s.shape == "cylinder":
-        xy_ok = np.hypot(q[:, 0], q[:, 1]) <= s.diameter / 2 + tol
+        xy_ok = np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]) <= s.diameter / 2 + tol
     else:
         xy_ok = (np.abs(q[:, 0]) <= s.width / 2 + tol) & (np.abs(q[:, 1]) <= s.depth / 2 + tol)
     n_out = int((~(z_ok & xy_ok)).sum())
@@ -131,7 +131,7 @@ def _interior_mask(deck: Deck, packing) -> np.ndarray:
     margin = 2.0 * float(r.max())
     inside = (p[:, 2] > margin) & (p[:, 2] < s.height - margin)
     if s.shape == "cylinder":
-        inside &= np.hypot(p[:, 0], p[:, 1]) < s.diameter / 2 - margin
+        inside &= np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1]) < s.diameter / 2 - margin
     else:
         inside &= (np.abs(p[:, 0]) < s.width / 2 - margin) & (np.abs(p[:, 1]) < s.depth / 2 - margin)
     return inside

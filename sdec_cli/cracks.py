@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sdec_cli import portable
+
 TENSION, SHEAR = 1, 2
 MODE_NAMES = {TENSION: "tension", SHEAR: "shear"}
 ANGLE_BINS = (0, 15, 30, 45, 60, 75, 90)  # degrees between the crack normal and the load axis
@@ -48,13 +50,15 @@ def crack_table(sim, axis=Z_AXIS) -> dict:
     d = e.pos0[b] - e.pos0[a]
     n = d / np.linalg.norm(d, axis=1)[:, None] if len(idx) else np.zeros((0, 3))
     where = e.pos0[a] + e.radius[a][:, None] * n
-    ax = np.asarray(axis, float) / np.linalg.norm(axis)
-    cosang = np.clip(np.abs(n @ ax), 0.0, 1.0)
+    ax = np.asarray(axis, float)
+    ax = ax / portable.norm3(ax)
+    cosang = np.clip(np.abs(n[:, 0] * ax[0] + n[:, 1] * ax[1] + n[:, 2] * ax[2]), 0.0, 1.0)
     return {"step": lk.broken_step[idx], "time_s": lk.broken_step[idx] * sim.dt,
             "position": where, "normal": n, "disc_radius_m": np.sqrt(lk.area[idx] / math.pi),
             "mode": lk.rupture_mode[idx].astype(np.int32), "element_a": a.astype(np.int32),
             "element_b": b.astype(np.int32),
-            "angle_to_axis_deg": np.degrees(np.arccos(cosang))}
+            "angle_to_axis_deg": np.array([math.degrees(portable.acos_(c)) for c in cosang.tolist()],
+                                          dtype=np.float64)}
 
 
 def crack_summary(sim, axis=Z_AXIS) -> dict:

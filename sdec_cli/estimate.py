@@ -14,6 +14,7 @@ import math
 import os
 from dataclasses import dataclass
 
+from sdec_cli import portable
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.programmes.registry import REGISTRY
 
@@ -56,12 +57,12 @@ def estimate(deck) -> Estimate:
         s.size_law, s.radius_min, s.radius_max)))
     # the growth scales the drawn radii to the compacity; the platens are one hexagonal
     # layer each of the mean radius
-    scale = (s.compacity * volume / (n_spec * mean_element_volume(
-        s.size_law, s.radius_min, s.radius_max))) ** (1.0 / 3.0)
-    r_mean = (s.compacity * volume / (n_spec * 4.0 / 3.0 * math.pi)) ** (1.0 / 3.0)
-    n_platen = 2 * math.ceil(specimen_section(s) / (2.0 * math.sqrt(3.0) * r_mean ** 2))
+    scale = portable.cbrt_(s.compacity * volume / (n_spec * mean_element_volume(
+        s.size_law, s.radius_min, s.radius_max)))
+    r_mean = portable.cbrt_(s.compacity * volume / (n_spec * 4.0 / 3.0 * math.pi))
+    n_platen = 2 * math.ceil(specimen_section(s) / (2.0 * math.sqrt(3.0) * r_mean * r_mean))
     n = int(n_spec + n_platen)
-    per_element = LINKS_PER_ELEMENT * (m.interaction_range / GAMMA_REF) ** 3
+    per_element = LINKS_PER_ELEMENT * portable.pow_(m.interaction_range / GAMMA_REF, 3.0)
     links = int(round(n * per_element))
     memory = n * (BYTES_PER_ELEMENT + BYTES_PER_LINK * per_element)
     dt = deck.run.timestep or (deck.run.timestep_safety * DT_FACTOR * s.radius_min * scale

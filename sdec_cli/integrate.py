@@ -722,7 +722,7 @@ def critical_timestep(pos, mass, group, li, lj, kn, ks, alpha=1.0, iters=200, se
     ks = np.asarray(ks, float)
     free = group == 0
     rng = np.random.default_rng(seed)
-    start = rng.standard_normal((len(mass), 3))
+    start = rng.random((len(mass), 3)) - 0.5  # uniform: no libm call in the draw
     lam = _power_iteration(li, lj, kn_eff, ks, nrm, mass, free, iters, start)
     lam_bound = _gershgorin(li, lj, kn_eff, ks, mass, free)
     dt = 2.0 / math.sqrt(lam) if lam > 0 else math.inf

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdec_cli import portable, portable_kernels
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.neighbours import find_pairs
 from sdec_cli.state import SPECIMEN, LawParams, Links
@@ -53,17 +54,18 @@ def affine_stiffness_tensor(normals: np.ndarray, d_eq: np.ndarray, kn: np.ndarra
     stress ``sum D (K_n d_n n + K_s d_t) (x) n / V``, symmetrised.
     """
     c = np.zeros((6, 6))
-    w = weight * d_eq ** 2 / volume
+    w = weight * (d_eq * d_eq) / volume
     for col, (p, q) in enumerate(_VOIGT):
         eps = np.zeros((3, 3))
         if p == q:
             eps[p, p] = 1.0
         else:  # engineering shear strain 1
             eps[p, q] = eps[q, p] = 0.5
-        en = normals @ eps  # (m, 3) = eps n (eps symmetric)
-        nen = np.einsum("mi,mi->m", en, normals)
+        en = portable.matvec3(normals, eps)  # (m, 3) = eps n
+        nen = portable.rowdot(en, normals)
         t = (kn * nen)[:, None] * normals + ks[:, None] * (en - nen[:, None] * normals)
-        sig = np.einsum("m,mi,mj->ij", w, t, normals)
+        sig = np.array([[float(np.sum(w * t[:, r] * normals[:, s])) for s in range(3)]
+                        for r in range(3)])
         sig = 0.5 * (sig + sig.T)
         for row, (r, s) in enumerate(_VOIGT):
             c[row, col] = sig[r, s]
@@ -73,9 +75,9 @@ def affine_stiffness_tensor(normals: np.ndarray, d_eq: np.ndarray, kn: np.ndarra
 def axial_moduli(c: np.ndarray) -> tuple[float, float]:
     """(E_z, nu_z) of a uniaxial stress along z from a 6x6 stiffness (NaN if it is singular,
     e.g. a chain or no links at all)."""
-    if not np.all(np.isfinite(c)) or np.linalg.cond(c) > 1e12:
+    if not np.all(np.isfinite(c)) or portable.cond(c) > 1e12:
         return math.nan, math.nan
-    s = np.linalg.inv(c)
+    s = portable.inv(c)
     e_z = 1.0 / s[2, 2]
     nu = -0.5 * (s[0, 2] + s[1, 2]) / s[2, 2]
     return float(e_z), float(nu)
@@ -111,18 +113,18 @@ def strength_factors(m: int, distribution: str, spread: float, rng) -> np.ndarra
     if distribution == "none" or spread == 0.0 or m == 0:
         return np.ones(m)
     if distribution == "lognormal":
-        s2 = math.log1p(spread * spread)
-        return rng.lognormal(-0.5 * s2, math.sqrt(s2), m)
+        s2 = portable.log1p_(spread * spread)
+        return portable_kernels.exp(-0.5 * s2 + math.sqrt(s2) * portable_kernels.standard_normal(rng, m))
     # Weibull of modulus k: CoV^2 = Gamma(1 + 2/k) / Gamma(1 + 1/k)^2 - 1, solved for k
     def cov2(k):
-        return math.exp(math.lgamma(1 + 2 / k) - 2 * math.lgamma(1 + 1 / k)) - 1
+        return portable.exp_(portable.lgamma_(1 + 2 / k) - 2 * portable.lgamma_(1 + 1 / k)) - 1
 
     lo, hi = 0.05, 1000.0  # cov2 decreases with k
     for _ in range(200):
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if cov2(mid) > spread * spread else (lo, mid)
     k = math.sqrt(lo * hi)
-    return rng.weibull(k, m) / math.gamma(1 + 1 / k)
+    return portable_kernels.weibull(rng, k, m) / portable.gamma_(1 + 1 / k)
 
 
 def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakable=None):
@@ -159,7 +161,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
     d_eq = np.linalg.norm(d, axis=1)
     normals = d / d_eq[:, None]
     rmin = np.minimum(radius[i], radius[j])
-    area = material.energy_factor * math.pi * rmin ** 2
+    area = material.energy_factor * math.pi * (rmin * rmin)
     platen = (group[i] != SPECIMEN) | (group[j] != SPECIMEN)
     weight = np.where(platen, 0.5, 1.0)  # a specimen-platen link is half inside the specimen
 
@@ -183,7 +185,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
                                 "3-D stress); use stiffness_law = \"paper\""))
     c, kn = voigt(xi, kappa)
     e_v, nu_v = axial_moduli(c)
-    e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * d_eq ** 2)) / volume, xi)
+    e_iso, nu_iso = isotropic_voigt(float(np.sum(weight * kn * (d_eq * d_eq))) / volume, xi)
 
     m = len(i)
     breakable = np.ones(m, bool)
@@ -209,8 +211,8 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
     law = LawParams(
         xi=float(xi), kappa=float(kappa), tensile_strength=material.tensile_strength,
         cohesion=material.cohesion,
-        tan_internal=math.tan(math.radians(material.internal_friction)),
-        tan_contact=math.tan(math.radians(material.contact_friction)),
+        tan_internal=portable.tan_(math.radians(material.internal_friction)),
+        tan_contact=portable.tan_(math.radians(material.contact_friction)),
         beta=material.softening_factor, alpha=material.unloading_factor,
         energy_factor=material.energy_factor)
     return links, law, report

@@ -85,7 +85,7 @@ def check_energy(row: dict, sim) -> None:
     if held > 2.0 * work + 1e-9 and held > 10.0 * (work + 1e-12):
         e = sim.state.elements
         spec = np.flatnonzero(e.group == 0)
-        worst = int(spec[np.argmax(np.einsum("ij,ij->i", e.vel[spec], e.vel[spec]))])
+        worst = int(spec[np.argmax(np.sum(e.vel[spec] * e.vel[spec], axis=1))])
         raise UnstableError(
             f"energy blow-up at step {sim.step}, time {sim.time:.6g} s: kinetic + elastic "
             f"{held:.3g} J against {work:.3g} J of external work; fastest element {worst}; "

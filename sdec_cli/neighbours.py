@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sdec_cli import portable
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 
 # Cells are capped at this many per sphere (plus a constant) so that sparse inputs stay cheap.
@@ -172,7 +173,7 @@ def _choose_cell(lo, hi, radius, factor, skin, n):
     if rmax_reach <= tiny:
         # Only coincident points can pair: any cell size works, make cells ~ one per sphere.
         vol = float(np.prod(np.maximum(span, tiny)))
-        return max((vol / max(n, 1)) ** (1.0 / 3.0), tiny)
+        return max(portable.cbrt_(vol / max(n, 1)), tiny)
     sample = reach if n <= 20000 else reach[:: max(1, n // 20000)]
     quantiles = np.quantile(sample, [0.5, 0.75, 0.9, 0.97])
     candidates = sorted({float(q) for q in quantiles} | {rmax_reach, 0.5 * rmax_reach, rmax_reach / 3.0})

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from sdec_cli import portable, portable_kernels
 from sdec_cli._jit import njit
 from sdec_cli.forces import contact_stiffness
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
@@ -176,7 +177,7 @@ def element_stress(state: State, phi_g: float) -> np.ndarray:
     sig = np.zeros((e.n, 3, 3))
     _stress_sums(e.pos, e.radius, lk.i, lk.j, lk.fvec, sig)
     _stress_sums(e.pos, e.radius, c.i, c.j, c.fvec, sig)
-    vol = 4.0 / 3.0 * math.pi * e.radius ** 3 / phi_g
+    vol = 4.0 / 3.0 * math.pi * portable.cube(e.radius) / phi_g
     sig /= vol[:, None, None]
     return 0.5 * (sig + np.transpose(sig, (0, 2, 1)))
 
@@ -211,11 +212,9 @@ def element_strain(state: State) -> np.ndarray:
     b = np.zeros((e.n, 3, 3))
     _strain_sums(e.pos, e.pos0, lk.i, lk.j, a, b)
     inv = np.zeros_like(b)
-    scale = np.trace(b, axis1=1, axis2=2)
-    good = np.abs(np.linalg.det(b)) > 1e-9 * scale ** 3
-    inv[good] = np.linalg.inv(b[good])
-    inv[~good] = np.linalg.pinv(b[~good])
-    eps = a @ inv
+    portable_kernels.sym3_pinv(b, inv, 1e-9)
+    eps = np.empty_like(a)
+    portable_kernels.matmul3(a, inv, eps)
     return 0.5 * (eps + np.transpose(eps, (0, 2, 1)))
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sdec_cli import grow
+from sdec_cli import grow, portable, portable_kernels
 from sdec_cli.errors import DeckError, PackingError, Problem
 from sdec_cli.neighbours import RowBuilder, find_pairs, morton_order
 
@@ -167,7 +167,7 @@ def _check_sizes(spec):
     if not problems:
         # compared without dividing: a radius of 1e-300 m has a volume of 0 in floating point
         vol = specimen_volume(spec) * float(phi)
-        if vol > MAX_ELEMENTS * 4.0 / 3.0 * math.pi * float(rmax) ** 3:
+        if vol > MAX_ELEMENTS * 4.0 / 3.0 * math.pi * float(rmax) * float(rmax) * float(rmax):
             problems.append(Problem(
                 "specimen.radius_max", f"{rmax:g} m is too small for the specimen "
                 f"({_dimension_text(spec)}): it would take more than {MAX_ELEMENTS} elements; "
@@ -194,20 +194,20 @@ def _inverse_cdf(law, rmin, rmax, u):
         return rmin + u * (rmax - rmin)
     # fuller: volume passing ~ sqrt(r) -> volume density ~ r^-1/2 -> number density ~ r^-7/2.
     t = rmin / rmax
-    a = t ** -2.5
-    return rmax * (a - u * (a - 1.0)) ** (-0.4)
+    a = portable.pow_(t, -2.5)
+    return rmax * portable_kernels.power(a - u * (a - 1.0), -0.4)
 
 
 def mean_element_volume(law, rmin, rmax) -> float:
     """E[4/3 pi r^3] over the number distribution of the law [m^3]."""
     rmin, rmax = float(rmin), float(rmax)
     if rmax <= rmin:
-        m3 = rmin ** 3
+        m3 = rmin * rmin * rmin
     elif law == "uniform":
-        m3 = (rmax ** 4 - rmin ** 4) / (4.0 * (rmax - rmin))
+        m3 = (portable.pow_(rmax, 4.0) - portable.pow_(rmin, 4.0)) / (4.0 * (rmax - rmin))
     else:
         t = rmin / rmax
-        m3 = rmax ** 3 * 5.0 * (1.0 - math.sqrt(t)) / (t ** -2.5 - 1.0)
+        m3 = rmax * rmax * rmax * 5.0 * (1.0 - math.sqrt(t)) / (portable.pow_(t, -2.5) - 1.0)
     return 4.0 / 3.0 * math.pi * m3
 
 
@@ -236,7 +236,7 @@ def _fcc_axes(code, hx, hy, height, a):
     ix = np.arange(-nx, nx + 1, dtype=np.float64)
     iy = np.arange(-ny, ny + 1, dtype=np.float64)
     iz = np.arange(-nz, nz + 1, dtype=np.float64)
-    lim = (hx - r) ** 2 if code == grow.SHAPE_CYLINDER else None
+    lim = (hx - r) * (hx - r) if code == grow.SHAPE_CYLINDER else None
     for b in _FCC_BASIS:
         x = (ix + b[0]) * a
         y = (iy + b[1]) * a
@@ -257,7 +257,7 @@ def _fcc_count(code, hx, hy, height, a) -> int:
             total += x.size * y.size * z.size
         else:
             gy, gx = np.meshgrid(y, x, indexing="ij")
-            total += int(np.count_nonzero(gx ** 2 + gy ** 2 <= lim)) * z.size
+            total += int(np.count_nonzero(gx * gx + gy * gy <= lim)) * z.size
     return total
 
 
@@ -268,7 +268,7 @@ def _fcc_sites(code, hx, hy, height, a):
         gz, gy, gx = np.meshgrid(z, y, x, indexing="ij")
         p = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
         if lim is not None:
-            p = p[p[:, 0] ** 2 + p[:, 1] ** 2 <= lim]
+            p = p[p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1] <= lim]
         out.append(p)
     if not out:
         return np.zeros((0, 3))
@@ -280,7 +280,7 @@ def _fcc_sites(code, hx, hy, height, a):
 def _fcc_lattice(code, hx, hy, height, n):
     """The largest FCC spacing holding at least n sites, and those sites."""
     vol = (math.pi * hx * hx if code == grow.SHAPE_CYLINDER else 4.0 * hx * hy) * height
-    a_ok = (4.0 * vol / n) ** (1.0 / 3.0)
+    a_ok = portable.cbrt_(4.0 * vol / n)
     for _ in range(200):
         if _fcc_count(code, hx, hy, height, a_ok) >= n:
             break
@@ -366,7 +366,7 @@ def _grow(pos, radius, code, hx, hy, height, compacity, log=None):
     Returns (done, sweeps, f_in)."""
     rmean = float(radius.mean())
     skin = SKIN * rmean
-    f_out = max((INITIAL_NOMINAL / compacity) ** (1.0 / 3.0), F_FLOOR)
+    f_out = max(portable.cbrt_(INITIAL_NOMINAL / compacity), F_FLOOR)
     f_done = F_DONE
     vel = np.zeros_like(pos)
     rows = RowBuilder()
@@ -425,7 +425,7 @@ def build_packing(spec, seed: int, gamma: float = 1.4, log=None) -> Packing:
 
     # Radii: the law's draw times a common factor that gives the target compacity exactly.
     drawn = _draw_radii(law, rmin, rmax, n, rng)
-    scale = (compacity * vol / float(np.sum(4.0 / 3.0 * math.pi * drawn ** 3))) ** (1.0 / 3.0)
+    scale = portable.cbrt_(compacity * vol / float(np.sum(4.0 / 3.0 * math.pi * portable.cube(drawn))))
     radius = drawn * scale
     dmin = _min_dimension(code, hx, hy, height)
     if 2.0 * float(radius.max()) >= dmin:
@@ -461,7 +461,7 @@ def _build(spec, seed, gamma, log, code, hx, hy, height, n, radius, scale, rng):
 
     ok, sweeps, f_in = _grow(pos, radius, code, hx, hy, height, compacity, log)
     if not ok:
-        reach = compacity * min(f_in, 1.0) ** 3
+        reach = compacity * portable.pow_(min(f_in, 1.0), 3.0)
         raise PackingError(Problem(
             "specimen.compacity",
             f"{compacity} is out of reach for the {law} law with radii {rmin}..{rmax} m in "
@@ -500,7 +500,7 @@ def _clamp_inside(pos, radius, code, hx, hy, height):
     """Put perturbed centres back inside the container (at least a tenth of a radius in)."""
     m = 0.1 * radius
     if code == grow.SHAPE_CYLINDER:
-        rho = np.hypot(pos[:, 0], pos[:, 1])
+        rho = np.sqrt(pos[:, 0] * pos[:, 0] + pos[:, 1] * pos[:, 1])
         lim = hx - m
         out = rho > lim
         pos[out, 0] *= lim[out] / rho[out]
@@ -532,15 +532,15 @@ def _ylm_sums(n, l):
     """|sum_a Y_lm(n_a)|^2 summed over m = -l..l, for unit vectors n (k, 3)."""
     z = np.clip(n[:, 2], -1.0, 1.0)
     s = np.sqrt(np.maximum(0.0, 1.0 - z * z))
-    phi = np.arctan2(n[:, 1], n[:, 0])
+    phi = portable_kernels.arctan2(n[:, 1], n[:, 0])
     total = 0.0
     plm = np.empty_like(z)
     for m in range(0, l + 1):
         # Associated Legendre P_l^m(z) by the standard upward recurrence (one parallel pass).
         grow.legendre(z, s, l, m, plm)
         norm = math.sqrt((2 * l + 1) / (4 * math.pi) * math.factorial(l - m) / math.factorial(l + m))
-        re = float(np.sum(norm * plm * np.cos(m * phi)))
-        im = float(np.sum(norm * plm * np.sin(m * phi)))
+        re = float(np.sum(norm * plm * portable_kernels.cos(m * phi)))
+        im = float(np.sum(norm * plm * portable_kernels.sin(m * phi)))
         total += (re * re + im * im) * (1.0 if m == 0 else 2.0)
     return total
 
@@ -559,7 +559,9 @@ def _fabric_of(nrm):
     """Eigenvalues (descending) of the fabric tensor <n n> of the unit vectors ``nrm``."""
     if len(nrm) == 0:
         return float("nan"), float("nan"), float("nan")
-    ev = np.sort(np.linalg.eigvalsh(nrm.T @ nrm / len(nrm)))[::-1]
+    k = len(nrm)
+    fabric = [[float(np.sum(nrm[:, a] * nrm[:, b])) / k for b in range(3)] for a in range(3)]
+    ev = portable.eigvalsh(fabric)[::-1]
     return float(ev[0]), float(ev[1]), float(ev[2])
 
 
@@ -598,7 +600,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     if n == 0:
         return q
     vol = specimen_volume(spec)
-    vols = 4.0 / 3.0 * math.pi * rs ** 3
+    vols = 4.0 / 3.0 * math.pi * portable.cube(rs)
     rmean = float(rs.mean())
     rmax = float(rs.max())
     q["compacity_global"] = float(vols.sum() / vol)
@@ -640,7 +642,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     if region is not None:
         ix, iy, z0, z1 = region
         if code == grow.SHAPE_CYLINDER:
-            inner = np.hypot(ps[:, 0], ps[:, 1]) <= ix
+            inner = np.sqrt(ps[:, 0] * ps[:, 0] + ps[:, 1] * ps[:, 1]) <= ix
         else:
             inner = (np.abs(ps[:, 0]) <= ix) & (np.abs(ps[:, 1]) <= iy)
         inner &= (ps[:, 2] >= z0) & (ps[:, 2] <= z1)
@@ -665,7 +667,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     q["radius_min"] = float(rs.min())
     q["radius_max"] = rmax
     q["radius_mean"] = rmean
-    q["radius_volume_mean"] = float(np.mean(rs ** 3) ** (1.0 / 3.0))
+    q["radius_volume_mean"] = portable.cbrt_(float(np.mean(portable.cube(rs))))
     return q
 
 
@@ -801,7 +803,7 @@ def write_histogram_csv(path, packing: Packing) -> None:
     """Radius histogram of the specimen elements: number and volume fraction per bin."""
     h = np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3)
     r = np.asarray(packing.radius)[np.asarray(packing.group) == GROUP_SPECIMEN]
-    vol = r ** 3
+    vol = portable.cube(r)
     total = float(vol.sum()) or 1.0
     lines = ["radius_lower_m,radius_upper_m,count,volume_fraction"]
     for k, (lo, hi, c) in enumerate(h):

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import get_num_threads
 
-from sdec_cli import integrate, kernel_shares, partition
+from sdec_cli import integrate, kernel_shares, partition, portable
 from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
@@ -125,7 +125,7 @@ class Simulation:
         self.bc.kind[group] = kind
         self.bc.params[group] = prm
         d = np.asarray(direction, float)
-        self.bc.dirn[group] = d / np.linalg.norm(d)
+        self.bc.dirn[group] = d / portable.norm3(d)
 
     def set_table(self, table) -> None:
         """The table read by TABLE and BAR_INPUT groups (column 0: time, increasing)."""
@@ -213,7 +213,7 @@ class Simulation:
                     f"{self.dt_crit:.3g} s")
         e = self.state.elements
         spec = e.group == SPECIMEN
-        volume = float(np.sum(4.0 / 3.0 * np.pi * e.radius[spec] ** 3)) / self.phi_g
+        volume = float(np.sum(4.0 / 3.0 * np.pi * portable.cube(e.radius[spec]))) / self.phi_g
         rho = float(e.mass[spec].sum()) / volume if volume > 0 else math.nan
         wave = math.sqrt(self.report.voigt_young_modulus / rho) if rho > 0 else math.nan
         speed = float(np.max(np.abs(self.bc.speed))) if len(self.bc.speed) else 0.0
@@ -257,7 +257,7 @@ class Simulation:
         retired = old.retired_slip + float(old.slip_work.sum())
         if old.k:
             old_keys = old.i.astype(np.int64) * n + old.j
-            srt = np.argsort(old_keys)
+            srt = np.argsort(old_keys, kind="stable")
             p = np.searchsorted(old_keys[srt], keys)
             pc = np.minimum(p, len(old_keys) - 1)
             hit = (p < len(old_keys)) & (old_keys[srt[pc]] == keys)
@@ -351,7 +351,7 @@ def uniform_strengths(links) -> dict:
 
 def element_masses(radius, density: float, phi_g: float) -> np.ndarray:
     """m = rho_p 4/3 pi R^3 with rho_p = rho / phi_g: the specimen weighs rho V exactly."""
-    return (density / phi_g) * 4.0 / 3.0 * np.pi * radius ** 3
+    return (density / phi_g) * 4.0 / 3.0 * np.pi * portable.cube(radius)
 
 
 def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulation:
@@ -367,7 +367,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
             and np.all(group[n_spec + n_bottom:] == TOP)):
         raise DeckError(Problem("specimen.packing_file", "elements must be ordered specimen, "
                                 "bottom platen, top platen"))
-    phi_g = float(np.sum(4.0 / 3.0 * np.pi * radius[spec] ** 3) / specimen_volume)
+    phi_g = float(np.sum(4.0 / 3.0 * np.pi * portable.cube(radius[spec])) / specimen_volume)
     mass = element_masses(radius, deck.material.density, phi_g) * deck.run.mass_scaling
     elements = Elements(pos=pos.copy(), vel=np.zeros((n, 3)), force=np.zeros((n, 3)),
                         pos0=pos.copy(), radius=radius, mass=mass, group=group,

@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from sdec_cli import portable
 from sdec_cli.calibrate.samples import ELASTIC_STRENGTH
 from sdec_cli.deck import Deck, resolved_dict
 from sdec_cli.errors import SdecError
@@ -128,7 +129,7 @@ def energy_factor(e_target_modulus: float, e_app: float, section: float = 1.0,
 
 def energy_ratio(young_modulus: float, strain: float, volume: float, stored: float) -> float:
     """Eq. 20 check: continuum strain energy ``E eps^2 V / 2`` over the stored discrete one."""
-    return 0.5 * young_modulus * strain ** 2 * volume / stored
+    return 0.5 * young_modulus * strain * strain * volume / stored
 
 
 def set_statistics(values) -> dict:
@@ -161,12 +162,13 @@ def secant_log(history: list[tuple[float, float]], target: float, slope: float,
     if len(history) >= 2:
         p0, y0 = history[-2]
         if p0 > 0 and p1 > 0 and y0 > 0 and y1 > 0 and p0 != p1:
-            est = (math.log(y1) - math.log(y0)) / (math.log(p1) - math.log(p0))
+            est = ((portable.log_(y1) - portable.log_(y0))
+                   / (portable.log_(p1) - portable.log_(p0)))
             if math.isfinite(est) and 0.05 < est < 5.0:
                 k = est
     if not (y1 > 0 and math.isfinite(y1)):
         return p1 * max_factor, k
-    factor = (target / y1) ** (1.0 / k)
+    factor = portable.pow_(target / y1, 1.0 / k)
     return p1 * min(max(factor, 1.0 / max_factor), max_factor), k
 
 
@@ -189,10 +191,10 @@ def broyden_update(jac: np.ndarray, dx: np.ndarray, df: np.ndarray) -> np.ndarra
     """Broyden's rank-one update: the Jacobian that maps the last step ``dx`` onto the change
     ``df`` it caused, unchanged across ``dx``.  Kept only if its diagonal stays positive
     (each parameter raises its own measure) and it stays well conditioned; else ``jac``."""
-    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(df))) or dx @ dx < 1e-12:
+    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(df))) or portable.dot(dx, dx) < 1e-12:
         return jac
-    new = jac + np.outer(df - jac @ dx, dx) / (dx @ dx)
-    if np.min(np.diag(new)) < 0.05 or np.linalg.cond(new) > 1e3:
+    new = jac + np.outer(df - portable.matvec(jac, dx), dx) / portable.dot(dx, dx)
+    if np.min(np.diag(new)) < 0.05 or portable.cond(new) > 1e3:
         return jac
     return new
 
@@ -202,10 +204,10 @@ def newton_step(jac: np.ndarray, f: np.ndarray, goal: np.ndarray,
     """The Newton step ``dx = J^-1 (goal - f)`` in log space, shortened (keeping its direction)
     so that no parameter changes by more than ``max_factor``."""
     try:
-        dx = np.linalg.solve(jac, goal - f)
+        dx = portable.solve(jac, goal - f)
     except np.linalg.LinAlgError:  # singular: each parameter for its own measure
         dx = (goal - f) / np.diag(jac)
-    lim = math.log(max_factor)
+    lim = portable.log_(max_factor)
     if np.max(np.abs(dx)) > lim:
         dx = dx * (lim / np.max(np.abs(dx)))
     return dx
@@ -474,7 +476,7 @@ class Calibration:
             hist.append((p.xi, rnd["stats"]["nu"]["mean"]))
             if abs(self._rel(hist[-1][1], t.poisson_ratio)) > t.elastic_tolerance:
                 nu_iso = (1 - p.xi) / (4 + p.xi)
-                slope = -5.0 / (4 + p.xi) ** 2 * hist[-1][1] / nu_iso
+                slope = -5.0 / ((4 + p.xi) * (4 + p.xi)) * hist[-1][1] / nu_iso
                 xi_next, _ = secant_linear(hist, t.poisson_ratio, slope, 1e-4, 10.0)
             else:
                 xi_next = p.xi
@@ -488,10 +490,10 @@ class Calibration:
     def _x(self, p: Params) -> np.ndarray:
         energy = (p.link_fracture_energy if self.law == "fracture_energy"
                   else p.softening_factor + 1.0)
-        return np.log([p.tensile_strength, p.cohesion, energy])
+        return np.array([portable.log_(v) for v in (p.tensile_strength, p.cohesion, energy)])
 
     def _with_x(self, p: Params, x: np.ndarray) -> Params:
-        t, c, energy = (float(v) for v in np.exp(x))
+        t, c, energy = (portable.exp_(float(v)) for v in x)
         if self.law == "fracture_energy":
             return replace(p, tensile_strength=t, cohesion=c, link_fracture_energy=energy)
         return replace(p, tensile_strength=t, cohesion=c,
@@ -499,7 +501,8 @@ class Calibration:
 
     def _goal(self) -> np.ndarray:
         t = self.t
-        return np.log([t.tensile_strength, t.compressive_strength, t.fracture_energy])
+        return np.array([portable.log_(v) for v in
+                         (t.tensile_strength, t.compressive_strength, t.fracture_energy)])
 
     @staticmethod
     def _f(tens: dict, comp: dict) -> np.ndarray:
@@ -517,11 +520,11 @@ class Calibration:
         relative change the step makes to a parameter."""
         x, f = self._x(p), self._f(tens, comp)
         if not np.all(np.isfinite(f)):  # no peak or no energy: a cautious step up
-            return self._with_x(p, x + math.log(1.5) * ~np.isfinite(f)), (x, f), 0.5
+            return self._with_x(p, x + portable.log_(1.5) * ~np.isfinite(f)), (x, f), 0.5
         if prev is not None:
             self.jacobian = broyden_update(self.jacobian, x - prev[0], f - prev[1])
         dx = newton_step(self.jacobian, f, self._goal())
-        return self._with_x(p, x + dx), (x, f), float(math.expm1(np.max(np.abs(dx))))
+        return self._with_x(p, x + dx), (x, f), portable.expm1_(float(np.max(np.abs(dx))))
 
     def stage_strengths(self) -> None:
         """Newton rounds on the first ``subset`` seeds until the next step would change no
@@ -613,7 +616,7 @@ class Calibration:
 
 
 def _safe_log(v: float) -> float:
-    return math.log(v) if v > 0 and math.isfinite(v) else math.nan
+    return portable.log_(v) if v > 0 and math.isfinite(v) else math.nan
 
 
 def _brief(res: dict) -> str:

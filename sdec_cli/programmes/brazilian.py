@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate
+from sdec_cli import integrate, portable
 from sdec_cli.cracks import crack_table
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row, force_imbalance, element_stress
@@ -98,7 +98,7 @@ class Brazilian:
         self.top_z0 = float(e.pos0[self.top, 2].mean())
         p, r = e.pos0[:n], e.radius[:n]
         x, zc = p[:, 0], p[:, 2] - 0.5 * self.diameter
-        rho = np.hypot(x, zc)
+        rho = np.sqrt(x * x + zc * zc)
         rim = (0.5 * self.diameter - (rho + r) < EDGE * float(r.mean()))
         mid = np.abs(zc) < self.diameter / 8
         self.right = np.flatnonzero(rim & mid & (x > 0))
@@ -235,7 +235,7 @@ class Brazilian:
         out["fit_range_of_peak"] = list(FIT_RANGE)
         out["fit_points"] = int(len(sel))
         if len(sel) >= 3 and p_max > 0:
-            out["stiffness_N_per_m"] = float(np.polyfit(disp[sel], load[sel], 1)[0])
+            out["stiffness_N_per_m"] = portable.slope(disp[sel], load[sel])
             nom = np.array([rows[k]["splitting_stress_Pa"] for k in sel])
             sx = np.array([rows[k]["centre_stress_x_Pa"] for k in sel])
             sz = np.array([rows[k]["centre_stress_z_Pa"] for k in sel])

@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate
+from sdec_cli import integrate, portable
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row
 from sdec_cli.packing import specimen_section
@@ -133,7 +133,7 @@ def bar_properties(deck) -> dict:
     """E_B, rho_B, C_B = sqrt(E_B / rho_B), S_B = pi d_B^2 / 4, Z = rho_B C_B S_B."""
     lp = deck.loading
     c = math.sqrt(lp.bar_young_modulus / lp.bar_density)
-    s = math.pi * lp.bar_diameter ** 2 / 4.0
+    s = math.pi * lp.bar_diameter * lp.bar_diameter / 4.0
     return dict(young=lp.bar_young_modulus, density=lp.bar_density, celerity=c, section=s,
                 impedance=lp.bar_density * c * s, rigidity=lp.bar_young_modulus * s)
 
@@ -320,7 +320,7 @@ def summarise(rows, height, section, deck, bar=None, stop_reason="") -> dict:
     # dynamic modulus: slope of eqs. 26-27 stress-strain over 10-40 % of the peak (Fig. 13)
     sel = rise[(stress[rise] >= 0.1 * peak) & (stress[rise] <= 0.4 * peak)]
     if len(sel) >= 3 and np.ptp(strain[sel]) > 0:
-        out["young_modulus_10_40_of_peak_Pa"] = float(np.polyfit(strain[sel], stress[sel], 1)[0])
+        out["young_modulus_10_40_of_peak_Pa"] = portable.slope(strain[sel], stress[sel])
     # damage at given stresses on the rising branch (the paper's Fig. 16 compares 50 MPa)
     levels, fracs = [], []
     for s in STRESS_LEVELS_PA:

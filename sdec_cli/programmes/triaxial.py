@@ -60,11 +60,11 @@ class Triaxial(Uniaxial):
         e = self.sim.state.elements
         n = self.sim.n_spec
         p = e.pos0[:n]
-        r = np.hypot(p[:, 0], p[:, 1])
+        r = np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
         r_mean = float(e.radius[:n].mean())
         outer = (spec.diameter / 2 - (r + e.radius[:n])) < SURFACE_DEPTH * r_mean
         self.surface = np.flatnonzero(outer & (e.group[:n] == SPECIMEN))
-        w = e.radius[self.surface] ** 2
+        w = e.radius[self.surface] * e.radius[self.surface]
         self.surface_area = w / w.sum() * math.pi * spec.diameter * spec.height
 
     def pressure_at(self, t: float) -> float:
@@ -79,7 +79,7 @@ class Triaxial(Uniaxial):
         e = sim.state.elements
         if p > 0:
             q = e.pos[self.surface]
-            rr = np.hypot(q[:, 0], q[:, 1])
+            rr = np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1])
             f = -p * self.surface_area / rr
             e.ext_force[self.surface, 0] = f * q[:, 0]
             e.ext_force[self.surface, 1] = f * q[:, 1]

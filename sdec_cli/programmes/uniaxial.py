@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate
+from sdec_cli import integrate, portable
 from sdec_cli.observables import balance_row, force_imbalance
 from sdec_cli.packing import specimen_section
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
@@ -193,7 +193,7 @@ class Uniaxial:
         p = e.pos0
         mid = np.abs(p[:, 2] - spec.height / 2) < spec.height / 8
         if spec.shape == "cylinder":
-            r = np.hypot(p[:, 0], p[:, 1])
+            r = np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
             outer = spec_el & mid & (spec.diameter / 2 - (r + e.radius) < 0.3 * r_mean)
             nrm = np.zeros_like(p)
             nrm[outer, :2] = p[outer, :2] / r[outer, None]
@@ -216,7 +216,8 @@ class Uniaxial:
             return 0.0
         e = self.sim.state.elements
         u = e.pos[self.outer] - e.pos0[self.outer]
-        ur = np.einsum("ij,ij->i", u, self.outer_normal)
+        nrm = self.outer_normal  # u . n, x + y + z in that order
+        ur = u[:, 0] * nrm[:, 0] + u[:, 1] * nrm[:, 1] + u[:, 2] * nrm[:, 2]
         return float(np.mean(ur / self.lateral_ref[self.outer]))
 
     def observe(self) -> dict:
@@ -401,8 +402,8 @@ class Uniaxial:
         out["fit_range_of_peak"] = list(FIT_RANGE)
         out["fit_points"] = int(len(sel))
         if len(sel) >= 3 and peak > 0:
-            e_fit = np.polyfit(strain[sel], load[sel], 1)[0]
-            nu_fit = -np.polyfit(s * strain[sel], radial[sel], 1)[0]
+            e_fit = portable.slope(strain[sel], load[sel])
+            nu_fit = -portable.slope(s * strain[sel], radial[sel])
             out["young_modulus_Pa"] = float(e_fit)
             out["poisson_ratio"] = float(nu_fit)
         pk = rows[ipk]

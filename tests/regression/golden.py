@@ -4,8 +4,9 @@
 change of results is intended, and say so in the commit); ``--add`` records only the cases
 that are not in it yet (a new feature's reference run).  For each case it stores the
 history (every column, full precision), a SHA-256 of its bits, and the summary values;
-:mod:`test_golden` compares a fresh in-memory run against it: to the bit on the machine that
-recorded it, within 1e-3 (so a 1 % shift fails) anywhere.
+:mod:`test_golden` compares a fresh in-memory run against it: to the bit wherever the versions
+of Python, numpy and numba are those recorded (any x86-64 CPU), within 1e-3 (so a 1 % shift
+fails) with other versions.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ CASES = [
                                           "loading.confining_pressure=5e6",
                                           "run.max_steps=8000"]),
     ("tiny-cyclic", "decks/tiny.toml", ["loading.cycle_strain=0.0005", "run.max_steps=8000"]),
+    ("brazilian", "decks/brazilian.toml", ["specimen.elements=1500", "run.max_steps=4000"]),
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
@@ -51,17 +53,14 @@ SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson
 
 
 def machine() -> str:
-    """What the bits depend on: CPU model and numpy/numba versions."""
+    """What the bits depend on: the architecture and the versions of Python, numpy and numba.
+
+    Not the CPU model: the results go through no CPU-dispatched code (docs/architecture.md,
+    "Determinism"), so every x86-64 machine with these versions gives the recorded bits."""
     import numba
 
-    cpu = numba.config.CPU_NAME or ""
-    try:
-        import llvmlite.binding as ll
-
-        cpu = cpu or ll.get_host_cpu_name()
-    except Exception:  # pragma: no cover
-        pass
-    return f"{platform.machine()} {cpu} numpy {np.__version__} numba {numba.__version__}"
+    py = ".".join(platform.python_version_tuple()[:2])
+    return f"{platform.machine()} python {py} numpy {np.__version__} numba {numba.__version__}"
 
 
 def run_case(deck_rel: str, overrides: list[str]) -> tuple[dict, dict]:

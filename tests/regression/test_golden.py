@@ -1,8 +1,9 @@
 """Golden regression tier: the reference decks give what the recorded tree gave.
 
-To the bit where the machine matches the one that recorded ``golden.json`` (CPU, numpy,
-numba); everywhere within a relative 1e-3 of each summary value and of the stress history up
-to the peak, so a 1 % shift fails.  Regenerate only deliberately: ``python
+To the bit on every x86-64 machine with the recorded versions of Python, numpy and numba
+(the CPU model does not matter: docs/architecture.md, "Determinism"); with other versions
+within a relative 1e-3 of each summary value and of the stress history up to the peak, so a
+1 % shift fails.  Regenerate only deliberately: ``python
 tests/regression/golden.py``.
 """
 
@@ -26,10 +27,10 @@ def case(request):
     return name, ref, hist, res
 
 
-def test_same_bits_on_the_recording_machine(case):
+def test_same_bits_with_the_recorded_versions(case):
     name, ref, hist, _ = case
     if machine() != DATA["machine"]:
-        pytest.skip(f"recorded on {DATA['machine']}, this is {machine()}: bits may differ")
+        pytest.skip(f"recorded with {DATA['machine']}, this is {machine()}: bits may differ")
     missing = [c for c in ref["history"] if c not in hist]
     assert not missing, f"history columns gone: {missing}"
     # columns added since the recording are not part of the golden bits
