@@ -1,8 +1,9 @@
 """The packings of existing decks do not change: SHA-256 of positions, radii and groups (and of
-the quality report), recorded from the tree before the packing was made faster (commit
-953c264).  Every golden result and every cached packing depends on these bits.  Compared to
-the bit on the machine that recorded them (the bits of numpy's and libm's functions may differ
-elsewhere); everywhere, the parallel kernels must give the bits of the serial ones."""
+the quality report), re-recorded when the packing stopped using CPU-dispatched arithmetic
+(sdec_cli/portable.py).  Every golden result and every cached packing depends on these bits.
+Compared to the bit on every x86-64 machine with the recorded versions of Python, numpy and
+numba (the CPU model does not matter); everywhere, the parallel kernels must give the bits of
+the serial ones."""
 
 import hashlib
 import json
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "regression"))
 from golden import machine  # noqa: E402
 
-RECORDED_ON = "x86_64 rocketlake numpy 2.4.6 numba 0.68.1"
+RECORDED_ON = "x86_64 python 3.11 numpy 2.4.6 numba 0.68.1"
 
 BOX = dict(shape="box", diameter=None, width=0.010, depth=0.008, height=0.010, radius_min=0.5e-3,
            radius_max=1e-3, size_law="uniform", elements=400, compacity=0.55)
@@ -30,12 +31,12 @@ FULLER = dict(shape="cylinder", diameter=0.02, width=None, depth=None, height=0.
               compacity=0.6)
 # name: (arrays, quality)
 RECORDED = {
-    "tiny": ("838b1f745d4b01978160269f430a77b4d24e99d6c87820f7f386ff8cf4ac29ad",
-             "9960d7dc59b758a9fc233e9dfc8549170576620d251f23e13f3585614379a7c9"),
-    "box": ("35d710c6244801d2b45242fb8ac6c66154dfa67257c2c7abfe1af21b0db615c1",
-            "a0ceb4ef24545a430ccdc132a478961a3362fba6aad910369e209a09426444ff"),
-    "fuller": ("92bc34470ca029c4ee0a29776ff38a667de855fab5044452d8abe3aef9c940a6",
-               "4c5894e13577210482a35eda4c2c23af38d6207e54bfd9cb71d2ba693a975926"),
+    "tiny": ("1e909d8f78b185ac237b921006fd8bf65511428518dcaac0b3d2bdc986754dd2",
+             "9d8918b3e64e53753f0180bb3ab65b8fae8e729f574dca1fc64856387a7554b4"),
+    "box": ("d15ede0dcc29692f5f5c730e01b7c7175e4efa5bda35cbb4ae214b5fa2820878",
+            "be6d3ea9e2cd4afb318f04cbdbbf0f42acbbac31b09b6c1e37b8acace75a399e"),
+    "fuller": ("005bb1ada741e49d587f820bfedac4753d56bda2b2d8ec88bf69c5315bf6bf2c",
+               "cd66855f9fd39b2d8e87f9d8b57f0f05f658b620bf0205914037497dffbc3684"),
 }
 
 
