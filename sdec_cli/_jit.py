@@ -56,22 +56,37 @@ os.environ["OMP_DYNAMIC"] = "false"
 if not os.environ.get("NUMBA_THREADING_LAYER"):
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # tbb: never reached
 
-# The same bits on every x86-64 CPU: the kernels are compiled for a fixed target, not for the
-# host.  ``fastmath`` is off, so LLVM never reassociates, contracts into FMA or approximates;
-# a fixed target removes what is left to the host (vector width, AVX-512 code paths); numba's
-# Intel SVML vector maths (CPU-dispatched) is kept off by sdec_cli/__init__.py.  x86-64-v3 (AVX2) where the host has all of it, else baseline x86-64: the golden tier
-# gives the same bits with either, and with the host's own name (tests/regression,
-# docs/architecture.md "Determinism").  A user's NUMBA_CPU_NAME wins (for that A/B test).
+# The same bits on every x86-64 CPU: ``fastmath`` is off, so LLVM never reassociates,
+# contracts into FMA or approximates, and the instruction set is capped at AVX2 (x86-64-v3):
+# no AVX-512 code path, whatever the host.  The host's own CPU name is kept for its
+# instruction scheduling (the pinned generic x86-64-v3 cost 2-5 % of the step on Zen 3), which
+# does not change results; a host without AVX2 and FMA gets baseline x86-64.  The golden tier
+# gives the same bits with the kernels compiled for x86-64, haswell, znver3 and this default
+# (benchmarks/bench_cross_cpu.py; docs/architecture.md, "Determinism").  numba's Intel SVML
+# vector maths (CPU-dispatched) is kept off by sdec_cli/__init__.py.  A user's NUMBA_CPU_NAME
+# wins (for that comparison).
 PORTABLE_TARGET = ("bmi", "bmi2", "avx", "avx2", "fma", "f16c", "lzcnt", "movbe")
-if not os.environ.get("NUMBA_CPU_NAME"):
+_ABOVE_TARGET = ("avx512", "amx", "avx10", "evex512")
+
+
+def _compilation_target() -> tuple[str, str]:
+    """(CPU name, feature string) for numba: the host's name with its features capped."""
     try:
-        import llvmlite.binding as _ll
-        _host = _ll.get_host_cpu_features()
-        _v3 = all(_host.get(f, False) for f in PORTABLE_TARGET)
+        import llvmlite.binding as ll
+
+        host = ll.get_host_cpu_features()
+        name = ll.get_host_cpu_name()
     except Exception:  # no feature query on this platform: the baseline is safe
-        _v3 = False
-    numba.config.CPU_NAME = "x86-64-v3" if _v3 else "x86-64"
-    numba.config.CPU_FEATURES = ""
+        return "x86-64", ""
+    if not all(host.get(f, False) for f in PORTABLE_TARGET):
+        return "x86-64", ""
+    feats = ",".join(("-" if k.startswith(_ABOVE_TARGET) or not v else "+") + k
+                     for k, v in sorted(host.items()))
+    return name, feats
+
+
+if not os.environ.get("NUMBA_CPU_NAME"):
+    numba.config.CPU_NAME, numba.config.CPU_FEATURES = _compilation_target()
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = str(_kernel_cache_dir())
