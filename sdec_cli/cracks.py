@@ -8,8 +8,11 @@ its mode (1 tension; 2 shear: the link was sliding on its Mohr-Coulomb limit, eq
 broke), its element pair and the angle between its normal and the load axis.
 
 :class:`CrackWriter` writes ``snapshots/cracks_<step>.vtp`` with each snapshot (all cracks so
-far) and their time series ``cracks.pvd``; :func:`write_crack_csv` writes ``cracks.csv`` at the
-end of a run; :func:`crack_summary` gives the counts by mode and the histogram of normals.
+far) and their time series ``cracks.pvd``.  VTK polydata, which meshio cannot read: each
+``.vtp`` with a crack in it has a twin ``cracks_<step>.vtu``, the same cracks as an
+unstructured grid of vertex cells (meshio reads no empty grid, hence no twin before the first
+crack).  :func:`write_crack_csv` writes ``cracks.csv`` at the end of a run;
+:func:`crack_summary` gives the counts by mode and the histogram of normals.
 Imports numpy only (and the atomic writers).
 """
 
@@ -92,40 +95,68 @@ def _binary(values: np.ndarray) -> str:
     return base64.b64encode(np.uint32(len(raw)).astype("<u4").tobytes() + raw).decode("ascii")
 
 
-def _array(name: str, values: np.ndarray, comps: int = 1) -> str:
-    if np.issubdtype(values.dtype, np.integer):
-        kind, values = "Int32", np.asarray(values, np.int32)
-    else:
-        kind, values = "Float64", np.asarray(values, np.float64)
-    return (f'<DataArray type="{kind}" Name="{name}" NumberOfComponents="{comps}" '
+_KINDS = {"i": "Int32", "u": "Int32", "f": "Float64"}
+_DTYPES = {"Int32": np.int32, "UInt8": np.uint8, "Float64": np.float64}
+
+
+def _array(name: str, values: np.ndarray, comps: int = 1, kind: str | None = None) -> str:
+    kind = kind or _KINDS[np.asarray(values).dtype.kind]
+    values = np.asarray(values, _DTYPES[kind])
+    comps = f' NumberOfComponents="{comps}"' if comps > 1 else ""  # meshio: 1-D scalars
+    return (f'<DataArray type="{kind}" Name="{name}"{comps} '
             f'format="binary">{_binary(np.ravel(values))}</DataArray>')
 
 
-def vtp_text(t: dict) -> str:
-    """VTK XML polydata: one vertex per crack with its attributes as point data."""
-    n = len(t["step"])
-    pts = _array("Points", t["position"].astype(float), 3)
-    verts = _array("connectivity", np.arange(n, dtype=np.int32))
-    offsets = _array("offsets", np.arange(1, n + 1, dtype=np.int32))
-    data = "".join([_array("normal", t["normal"].astype(float), 3),
+def _point_data(t: dict) -> str:
+    """The crack attributes as VTK XML point data (one point per crack)."""
+    return "".join([_array("normal", t["normal"].astype(float), 3),
                     _array("disc_radius", t["disc_radius_m"].astype(float)),
                     _array("time", t["time_s"].astype(float)),
                     _array("step", t["step"].astype(np.int32)),
                     _array("mode", t["mode"]),
                     _array("element_a", t["element_a"]), _array("element_b", t["element_b"]),
                     _array("angle_to_axis", t["angle_to_axis_deg"].astype(float))])
-    return ('<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" '
-            'byte_order="LittleEndian">\n<PolyData>\n'
-            f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" '
-            'NumberOfStrips="0" NumberOfPolys="0">\n'
-            f'<PointData Normals="normal" Scalars="mode">{data}</PointData>\n'
-            f'<Points>{pts}</Points>\n'
-            f'<Verts>{verts}{offsets}</Verts>\n</Piece>\n</PolyData>\n</VTKFile>\n')
+
+
+def _vtk_file(kind: str, piece: str) -> str:
+    return ('<?xml version="1.0"?>\n'
+            f'<VTKFile type="{kind}" version="0.1" byte_order="LittleEndian">\n'
+            f'<{kind}>\n{piece}</{kind}>\n</VTKFile>\n')
+
+
+def vtp_text(t: dict) -> str:
+    """VTK XML polydata (ParaView, VTK): one vertex per crack with its attributes as point
+    data."""
+    n = len(t["step"])
+    ids = np.arange(n, dtype=np.int32)
+    return _vtk_file("PolyData",
+                     f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" '
+                     'NumberOfStrips="0" NumberOfPolys="0">\n'
+                     f'<PointData Normals="normal" Scalars="mode">{_point_data(t)}</PointData>\n'
+                     f'<Points>{_array("Points", t["position"].astype(float), 3)}</Points>\n'
+                     f'<Verts>{_array("connectivity", ids)}{_array("offsets", ids + 1)}'
+                     '</Verts>\n</Piece>\n')
+
+
+def vtu_text(t: dict) -> str:
+    """The same cracks as a VTK XML unstructured grid of vertex cells (VTK type 1), the twin
+    of :func:`vtp_text` that meshio reads too (meshio has no polydata reader)."""
+    n = len(t["step"])
+    ids = np.arange(n, dtype=np.int32)
+    cells = (_array("connectivity", ids) + _array("offsets", ids + 1)
+             + _array("types", np.ones(n), kind="UInt8"))
+    return _vtk_file("UnstructuredGrid",
+                     f'<Piece NumberOfPoints="{n}" NumberOfCells="{n}">\n'
+                     f'<PointData Normals="normal" Scalars="mode">{_point_data(t)}</PointData>\n'
+                     f'<Points>{_array("Points", t["position"].astype(float), 3)}</Points>\n'
+                     f'<Cells>{cells}</Cells>\n</Piece>\n')
 
 
 class CrackWriter:
-    """snapshots/cracks_<step>.vtp at every snapshot and cracks.pvd (rewritten atomically);
-    on a resume, the entries after the checkpoint's step are dropped."""
+    """snapshots/cracks_<step>.vtp at every snapshot, its twin cracks_<step>.vtu (the same
+    cracks, for meshio; from the first crack on) and cracks.pvd over the .vtp files
+    (rewritten atomically); on a resume, the entries and files after the checkpoint's step
+    are dropped."""
 
     def __init__(self, out: Path, resume_step: int | None = None, provenance: str = ""):
         self.out = Path(out)
@@ -134,24 +165,27 @@ class CrackWriter:
         self.provenance = provenance
         self.entries: list[tuple[float, str]] = []
         pvd = self.out / "cracks.pvd"
-        if resume_step is not None and pvd.is_file():
+        if resume_step is None:
+            return
+        if pvd.is_file():
             import xml.etree.ElementTree as ET
 
             for ds in ET.parse(pvd).getroot().iter("DataSet"):
                 name = ds.get("file", "")
-                step = int(Path(name).stem.split("_")[-1])
-                if step <= resume_step:
+                if _step_of(name) <= resume_step:
                     self.entries.append((float(ds.get("timestep")), name))
-                else:  # written after the checkpoint by the interrupted run
-                    (self.out / name).unlink(missing_ok=True)
+        for p in self.dir.glob("cracks_*.vt[pu]"):  # written after the checkpoint
+            if _step_of(p.name) > resume_step:
+                p.unlink(missing_ok=True)
 
     def write(self, sim, programme=None) -> None:
         from sdec_cli.writers import write_text_atomic
 
-        axis = load_axis(programme)
-        step = sim.step
-        name = f"snapshots/cracks_{step:08d}.vtp"
-        write_text_atomic(self.out / name, vtp_text(crack_table(sim, axis)))
+        table = crack_table(sim, load_axis(programme))
+        name = f"snapshots/cracks_{sim.step:08d}.vtp"
+        write_text_atomic(self.out / name, vtp_text(table))
+        if len(table["step"]):  # meshio reads no empty grid: no twin before the first crack
+            write_text_atomic(self.out / name.replace(".vtp", ".vtu"), vtu_text(table))
         self.entries = [(t, f) for t, f in self.entries if f != name]
         self.entries.append((sim.time, name))
         note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
@@ -161,3 +195,9 @@ class CrackWriter:
                           '<?xml version="1.0"?>\n' + note +
                           '<VTKFile type="Collection" version="0.1">\n<Collection>\n' + rows +
                           "</Collection>\n</VTKFile>\n")
+
+
+def _step_of(name: str) -> int:
+    """The step in a crack file's name (``cracks_<step>.vtp``); -1 for another name."""
+    tail = Path(name).stem.rsplit("_", 1)[-1]
+    return int(tail) if tail.isdigit() else -1

@@ -1,5 +1,5 @@
-"""Cracks as output: every broken link in cracks.csv, the VTP snapshots ParaView reads, the
-counts in summary.toml, and a crack map from `sdec plot`."""
+"""Cracks as output: every broken link in cracks.csv, the VTP snapshots ParaView reads and
+their VTU twins meshio reads, the counts in summary.toml, and a crack map from `sdec plot`."""
 
 import csv
 import tomllib
@@ -67,6 +67,63 @@ def test_paraview_reads_the_crack_snapshots(run_dir):
     np.testing.assert_allclose(norm, 1.0, rtol=1e-9)
     times = [float(s.get("timestep")) for s in sets]
     assert times == sorted(times)
+
+
+def test_meshio_reads_the_twins_of_the_crack_snapshots(run_dir):
+    import meshio
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    vtps = sorted((run_dir / "snapshots").glob("cracks_*.vtp"))
+    twins = sorted((run_dir / "snapshots").glob("cracks_*.vtu"))
+    # the step-0 snapshot has no crack, hence no twin (meshio reads no empty grid)
+    assert [p.with_suffix(".vtp") for p in twins] == vtps[1:] and len(twins) >= 2
+    n = sum(1 for _ in open(run_dir / "cracks.csv")) - 1
+    for twin in twins:
+        mesh = meshio.read(twin)
+        poly = vtk.vtkXMLPolyDataReader()
+        poly.SetFileName(str(twin.with_suffix(".vtp")))
+        poly.Update()
+        grid = vtk.vtkXMLUnstructuredGridReader()  # the twin opens in VTK as well
+        grid.SetFileName(str(twin))
+        grid.Update()
+        ref = poly.GetOutput()
+        m = ref.GetNumberOfPoints()
+        assert len(mesh.points) == m == grid.GetOutput().GetNumberOfCells() > 0
+        assert [(c.type, len(c.data)) for c in mesh.cells] == [("vertex", m)]
+        np.testing.assert_array_equal(mesh.points, vtk_to_numpy(ref.GetPoints().GetData()))
+        names = {"normal", "disc_radius", "time", "step", "mode", "element_a", "element_b",
+                 "angle_to_axis"}
+        assert set(mesh.point_data) == names
+        for name in names:
+            np.testing.assert_array_equal(
+                mesh.point_data[name], vtk_to_numpy(ref.GetPointData().GetArray(name)))
+    assert len(mesh.points) == n  # the last one holds every crack
+    assert mesh.point_data["disc_radius"].shape == (n,)
+    np.testing.assert_allclose(np.linalg.norm(mesh.point_data["normal"], axis=1), 1.0, rtol=1e-9)
+
+
+def test_a_resume_drops_the_crack_files_after_the_checkpoint(tmp_path):
+    from sdec_cli.cracks import CrackWriter
+
+    snaps = tmp_path / "snapshots"
+    snaps.mkdir()
+    for step in (0, 3000, 6000):
+        for ext in (".vtp", ".vtu"):
+            (snaps / f"cracks_{step:08d}{ext}").write_text("x")
+    (snaps / "cracks_00000000.vtu").unlink()
+    (snaps / "snap_000006000.vtu").write_text("x")  # not a crack file: the snapshots' writer's
+    (tmp_path / "cracks.pvd").write_text(
+        '<VTKFile type="Collection"><Collection>'
+        '<DataSet timestep="0.0" file="snapshots/cracks_00000000.vtp"/>'
+        '<DataSet timestep="0.1" file="snapshots/cracks_00003000.vtp"/>'
+        "</Collection></VTKFile>")  # 6000 written, the collection not yet: a crash
+    w = CrackWriter(tmp_path, resume_step=3000)
+    assert w.entries == [(0.0, "snapshots/cracks_00000000.vtp"),
+                         (0.1, "snapshots/cracks_00003000.vtp")]
+    assert sorted(p.name for p in snaps.iterdir()) == [
+        "cracks_00000000.vtp", "cracks_00003000.vtp", "cracks_00003000.vtu",
+        "snap_000006000.vtu"]
 
 
 def test_plot_draws_the_crack_map(run_dir):
