@@ -90,18 +90,28 @@ def plot_job(run_dir: str, x: str | None = None, y: str | None = None) -> list[s
         return [plot_batch(folder, x, y)]
     if x is not None or y is not None:
         raise UsageError("--x and --y are for a batch folder (one with results.csv)")
+    calibration = (folder / "calibration.toml").is_file()
+    if not calibration and not (folder / "history.csv").exists():
+        raise UsageError(f"{folder} holds no history.csv, calibration.toml or results.csv: "
+                         "not an sdec run, calibration or batch folder")
     check_writable(folder)
-    before = set(folder.iterdir())
+    before = set(folder.glob("*.png"))
     try:
-        if (folder / "calibration.toml").is_file():
+        if calibration:
             from sdec_cli.calibrate import plot_calibration
 
-            return plot_calibration(folder)
+            try:
+                return plot_calibration(folder)
+            except (KeyError, IndexError, TypeError, ValueError) as exc:
+                raise UsageError(f"{folder / 'calibration.toml'} is not what sdec calibrate "
+                                 f"writes ({type(exc).__name__}: {exc})") from None
         from sdec_cli.plot import plot_run
 
         return plot_run(folder)
-    except OSError as exc:
-        for p in set(folder.iterdir()) - before:
+    except (OSError, UsageError) as exc:
+        for p in set(folder.glob("*.png")) - before:  # the figures of this call only
             p.unlink(missing_ok=True)
+        if isinstance(exc, UsageError):
+            raise
         raise UsageError(f"cannot write the figures in {folder}: "
                          f"{exc.strerror or exc}") from None

@@ -1,0 +1,351 @@
+"""`sdec plot`: sigma-w under crack-opening control, batch figures in the run plots' units, and
+every folder it cannot plot refused with exit 2, one message naming the file, no traceback and
+the folder left as it was."""
+
+import csv
+import shutil
+import tomllib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from sdec_cli import plot as plot_module
+from sdec_cli.cli import cli
+
+pytest.importorskip("matplotlib")
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = str(ROOT / "decks" / "tiny.toml")
+GAUGE = ["--set", 'loading.programme="tension"', "--set", 'loading.control="gauge"',
+         "--set", "loading.stop_post_peak=0.05", "--set", "loading.stop_strain=0.01",
+         "--set", "output.snapshot_every=0"]
+
+
+def sdec(args):
+    # catch_exceptions=False: a traceback would fail the test rather than pass as exit 1
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def gauge_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plot") / "gauge"
+    r = sdec(["run", TINY, "-o", out, "-q", *GAUGE])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+@pytest.fixture
+def axes_drawn(monkeypatch):
+    """The axes of every figure `sdec plot` saves, by file name."""
+    drawn = {}
+    save = plot_module._save
+
+    def keep(fig, path):
+        drawn[Path(path).name] = fig.axes[0]
+        return save(fig, path)
+
+    monkeypatch.setattr(plot_module, "_save", keep)
+    return drawn
+
+
+def history(run_dir: Path) -> dict:
+    with open(run_dir / "history.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in rows[0]}
+
+
+# --------------------------------------------------------------------------------------------
+# crack-opening control: sigma-w
+
+def test_a_gauge_controlled_run_plots_sigma_w(gauge_run, tmp_path, axes_drawn):
+    run_dir = tmp_path / "gauge"
+    shutil.copytree(gauge_run, run_dir)
+    r = sdec(["plot", run_dir])
+    assert r.exit_code == 0, r.output
+    assert str(run_dir / "sigma_w.png") in r.output.split()
+    assert (run_dir / "sigma_w.png").read_bytes()[:4] == b"\x89PNG"
+    ax = axes_drawn["sigma_w.png"]
+    assert "crack opening" in ax.get_xlabel() and "[MPa]" in ax.get_ylabel()
+    res = tomllib.loads((run_dir / "summary.toml").read_text())["result"]
+    h = history(run_dir)
+    # w = gauge opening - sigma L_g / E (the summary's definition), in um, against MPa
+    before, after = ax.get_lines()[:2]
+    w = list(before.get_xdata()) + list(after.get_xdata())[1:]
+    sig = list(before.get_ydata()) + list(after.get_ydata())[1:]
+    expect = [(g - s * res["gauge_length_m"] / res["young_modulus_Pa"]) * 1e6
+              for g, s in zip(h["gauge_opening_m"], h["axial_stress_Pa"])]
+    assert w == pytest.approx(expect, rel=1e-12, abs=1e-9)
+    assert sig == pytest.approx([s / 1e6 for s in h["axial_stress_Pa"]])
+    assert max(sig) == pytest.approx(res["peak_stress_Pa"] / 1e6)
+    assert f"{res['sigma_w_area_J_per_m2']:.3g}" in after.get_label()
+
+
+def test_a_platen_controlled_run_has_no_sigma_w(gauge_run, tmp_path):
+    run_dir = tmp_path / "platen"
+    shutil.copytree(gauge_run, run_dir)
+    text = (run_dir / "summary.toml").read_text()
+    (run_dir / "summary.toml").write_text(text.replace('control = "gauge"', 'control = "platen"'))
+    r = sdec(["plot", run_dir])
+    assert r.exit_code == 0, r.output
+    assert not (run_dir / "sigma_w.png").exists()
+    assert (run_dir / "stress_strain.png").is_file()
+
+
+def test_without_its_summary_a_gauge_run_plots_the_gauge_opening(gauge_run, tmp_path, axes_drawn):
+    run_dir = tmp_path / "running"
+    shutil.copytree(gauge_run, run_dir)
+    (run_dir / "summary.toml").unlink()  # as while it runs: the deck says gauge control
+    r = sdec(["plot", run_dir])
+    assert r.exit_code == 0, r.output
+    ax = axes_drawn["sigma_w.png"]
+    assert "gauge opening" in ax.get_xlabel()
+    assert list(ax.get_lines()[0].get_xdata())[:3] == pytest.approx(
+        [g * 1e6 for g in history(run_dir)["gauge_opening_m"][:3]])
+
+
+# --------------------------------------------------------------------------------------------
+# folders `sdec plot` cannot plot: exit 2, one message naming the file, nothing written
+
+def drop_column(run_dir):
+    rows = list(csv.reader(open(run_dir / "history.csv", newline="")))
+    k = rows[0].index("radial_strain")
+    with open(run_dir / "history.csv", "w", newline="") as f:
+        csv.writer(f).writerows([r[:k] + r[k + 1:] for r in rows])
+    return "history.csv", ["has no column radial_strain"]
+
+
+def summary_not_toml(run_dir):
+    (run_dir / "summary.toml").write_text("[result\npeak = \n")
+    return "summary.toml", ["is not TOML"]
+
+
+def summary_result_not_a_table(run_dir):
+    (run_dir / "summary.toml").write_text("result = 3\n")
+    return "summary.toml", ["result is not a table", "3"]
+
+
+def history_binary(run_dir):
+    (run_dir / "history.csv").write_bytes(bytes(range(256)) * 64)
+    return "history.csv", ["is not text (not UTF-8)"]
+
+
+def history_nul(run_dir):
+    (run_dir / "history.csv").write_bytes(b"time_s,step\n" + b"\0" * 4096)
+    return "history.csv", ["holds NUL bytes: binary"]
+
+
+def history_garbage(run_dir):
+    text = (run_dir / "history.csv").read_text().splitlines()
+    text[3] = ",".join(["#garbage!"] * len(text[0].split(",")))
+    (run_dir / "history.csv").write_text("\n".join(text) + "\n")
+    return "history.csv", ["line 4 holds a value that is not a number"]
+
+
+def history_header_only(run_dir):
+    text = (run_dir / "history.csv").read_text().splitlines()
+    (run_dir / "history.csv").write_text(text[0] + "\n")
+    return "history.csv", ["no complete row"]
+
+
+def history_empty(run_dir):
+    (run_dir / "history.csv").write_bytes(b"")
+    return "history.csv", ["is empty"]
+
+
+def history_a_folder(run_dir):
+    (run_dir / "history.csv").unlink()
+    (run_dir / "history.csv").mkdir()
+    return "history.csv", ["not a regular file"]
+
+
+def history_foreign(run_dir):
+    for name in ("summary.toml", "deck.resolved.toml"):
+        (run_dir / name).unlink()
+    (run_dir / "history.csv").write_text("day,sales\n1,20\n2,30\n")
+    return "history.csv", ["none of the columns sdec plots"]
+
+
+def cracks_garbage(run_dir):
+    (run_dir / "cracks.csv").write_text("step,x_m,y_m,z_m,mode\n3,a,b,c,tension\n")
+    return "cracks.csv", ["line 2 holds a position that is not a number"]
+
+
+def cracks_foreign(run_dir):
+    (run_dir / "cracks.csv").write_text("what,ever\n1,2\n")
+    return "cracks.csv", ["has no column x_m, y_m, z_m, mode"]
+
+
+def deck_not_toml(run_dir):
+    (run_dir / "summary.toml").unlink()
+    (run_dir / "deck.resolved.toml").write_bytes(b"\xff\xfe[loading]")
+    return "deck.resolved.toml", ["is not text (not UTF-8)"]
+
+
+BROKEN = [drop_column, summary_not_toml, summary_result_not_a_table, history_binary,
+          history_nul, history_garbage, history_header_only, history_empty, history_a_folder,
+          history_foreign, cracks_garbage, cracks_foreign, deck_not_toml]
+
+
+def listing(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): (p.stat().st_size if p.is_file() else None)
+            for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("breaker", BROKEN, ids=[b.__name__ for b in BROKEN])
+def test_a_broken_run_folder_is_refused(breaker, gauge_run, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(gauge_run, run_dir)
+    name, frags = breaker(run_dir)
+    before = listing(run_dir)
+    r = sdec(["plot", run_dir])
+    assert r.exit_code == 2, r.output
+    assert str(run_dir / name) in r.output
+    for frag in frags:
+        assert frag in r.output, (frag, r.output)
+    assert len(r.output.strip().splitlines()) == 1, r.output
+    assert "Traceback" not in r.output
+    assert listing(run_dir) == before  # no figure, nothing removed
+
+
+def test_an_empty_folder_is_not_a_run(tmp_path):
+    r = sdec(["plot", tmp_path])
+    assert r.exit_code == 2 and str(tmp_path) in r.output
+    assert "not an sdec run, calibration or batch folder" in r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_folder_that_is_not_a_run_is_refused(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    (tmp_path / "data.csv").write_text("a,b\n1,2\n")
+    r = sdec(["plot", tmp_path])
+    assert r.exit_code == 2 and "holds no history.csv" in r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data.csv", "notes.txt"]
+
+
+def test_a_calibration_folder_that_is_not_one_is_refused(tmp_path):
+    (tmp_path / "calibration.toml").write_text('[elastic.before]\nE_over_E_m = "no"\n')
+    r = sdec(["plot", tmp_path])
+    assert r.exit_code == 2 and str(tmp_path / "calibration.toml") in r.output
+    assert "not what sdec calibrate writes" in r.output
+    assert [p.name for p in tmp_path.iterdir()] == ["calibration.toml"]
+
+
+def test_the_command_line_never_shows_a_traceback(gauge_run, tmp_path):
+    """The real console script (not CliRunner), on a binary history."""
+    import os
+    import subprocess
+    import sys
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(gauge_run, run_dir)
+    (run_dir / "history.csv").write_bytes(b"\x00\xff\xfe" * 1000)
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.run([sys.executable, "-m", "sdec_cli", "plot", str(run_dir)], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr + p.stdout
+    assert str(run_dir / "history.csv") in p.stderr + p.stdout
+
+
+# --------------------------------------------------------------------------------------------
+# batch folders: units and ticks
+
+KEYS = ["material.tensile_strength", "run.seed"]
+
+
+def make_batch(folder: Path, rows=None, keys=KEYS) -> Path:
+    """A batch folder as `sdec batch` leaves it (batch.toml, results.csv), without the runs."""
+    import tomli_w
+
+    folder.mkdir()
+    (folder / "batch.toml").write_text(tomli_w.dumps({"deck": "decks/tiny.toml", "keys": keys,
+                                                      "set": [], "jobs": 4}))
+    header = ["job", "folder", "status", *KEYS, "result.peak_stress_Pa",
+              "result.young_modulus_Pa", "result.strain_at_peak", "run.steps", "message"]
+    rows = rows or [[1, "a", "done", "4e6", "1", 2.1e7, 4.1e10, 0.0011, 300, ""],
+                    [2, "b", "done", "4e6", "2", 2.3e7, 4.3e10, 0.0012, 300, ""],
+                    [3, "c", "done", "6e6", "1", 3.1e7, 4.2e10, 0.0013, 300, ""],
+                    [4, "d", "done", "6e6", "2", 3.3e7, 4.4e10, 0.0014, 300, ""]]
+    with open(folder / "results.csv", "w", newline="") as f:
+        csv.writer(f).writerows([header, *rows])
+    return folder
+
+
+def test_a_batch_plot_is_in_mpa_against_mpa(tmp_path, axes_drawn):
+    out = make_batch(tmp_path / "b")
+    r = sdec(["plot", out])
+    assert r.exit_code == 0, r.output
+    ax = axes_drawn["result.peak_stress_Pa_vs_material.tensile_strength.png"]
+    assert ax.get_ylabel() == "result.peak_stress [MPa]"
+    assert ax.get_xlabel() == "material.tensile_strength [MPa]"
+    lines = ax.get_lines()
+    assert [list(ln.get_xdata()) for ln in lines] == [[4.0, 6.0], [4.0, 6.0]]
+    assert [list(ln.get_ydata()) for ln in lines] == [[21.0, 31.0], [23.0, 33.0]]
+    assert [ln.get_label() for ln in lines] == ["seed = 1", "seed = 2"]
+
+
+def test_a_batch_plot_against_the_seed_has_integer_ticks(tmp_path, axes_drawn):
+    out = make_batch(tmp_path / "b")
+    r = sdec(["plot", out, "--x", "run.seed", "--y", "result.young_modulus_Pa"])
+    assert r.exit_code == 0, r.output
+    ax = axes_drawn["result.young_modulus_Pa_vs_run.seed.png"]
+    assert ax.get_ylabel() == "result.young_modulus [GPa]"
+    assert ax.get_xlabel() == "run.seed"
+    assert [list(ln.get_ydata()) for ln in ax.get_lines()] == [[41.0, 43.0], [42.0, 44.0]]
+    assert [ln.get_label() for ln in ax.get_lines()] == ["tensile_strength = 4 MPa",
+                                                         "tensile_strength = 6 MPa"]
+    ticks = [t for t in ax.get_xticks() if 1 <= t <= 2]
+    assert ticks and all(t == int(t) for t in ticks), ax.get_xticks()
+    r = sdec(["plot", out, "--x", "run.seed", "--y", "result.strain_at_peak"])
+    assert r.exit_code == 0, r.output
+    ax = axes_drawn["result.strain_at_peak_vs_run.seed.png"]
+    assert ax.get_ylabel() == "result.strain_at_peak [1e-3]"
+    assert list(ax.get_lines()[0].get_ydata()) == pytest.approx([1.1, 1.2])
+
+
+def results_binary(out):
+    (out / "results.csv").write_bytes(bytes(range(128, 256)) * 8)
+    return "results.csv", ["is not text (not UTF-8)"]
+
+
+def results_no_status(out):
+    (out / "results.csv").write_text("job,material.tensile_strength,run.seed\n1,4e6,1\n")
+    return "results.csv", ["has no column status"]
+
+
+def results_without_a_key(out):
+    (out / "results.csv").write_text("job,status,run.seed\n1,done,1\n")
+    return "results.csv", ["has no column material.tensile_strength"]
+
+
+def batch_toml_missing(out):
+    (out / "batch.toml").unlink()
+    return "", ["no batch.toml", "not an sdec batch folder"]
+
+
+def batch_toml_not_toml(out):
+    (out / "batch.toml").write_text("keys = [\n")
+    return "batch.toml", ["is not TOML"]
+
+
+def batch_keys_not_a_list(out):
+    (out / "batch.toml").write_text("keys = 3.14159\n")
+    return "batch.toml", ["keys is not a list", "3.14"]
+
+
+BROKEN_BATCH = [results_binary, results_no_status, results_without_a_key, batch_toml_missing,
+                batch_toml_not_toml, batch_keys_not_a_list]
+
+
+@pytest.mark.parametrize("breaker", BROKEN_BATCH, ids=[b.__name__ for b in BROKEN_BATCH])
+def test_a_broken_batch_folder_is_refused(breaker, tmp_path):
+    out = make_batch(tmp_path / "b")
+    name, frags = breaker(out)
+    before = listing(out)
+    r = sdec(["plot", out])
+    assert r.exit_code == 2, r.output
+    assert str(out / name) in r.output
+    for frag in frags:
+        assert frag in r.output, (frag, r.output)
+    assert listing(out) == before
