@@ -297,14 +297,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
             ("links", "contacts", "integration", "rebuilds", "output", "other"))
             + " (links/contacts/integration sampled)")
     if "peak_stress_Pa" in res:
-        line = (f"peak stress {res['peak_stress_Pa'] / 1e6:.2f} MPa at strain "
-                f"{res['strain_at_peak']:.3e}")
-        if "young_modulus_Pa" in res:
-            line += (f"; E = {res['young_modulus_Pa'] / 1e9:.2f} GPa, nu = "
-                     f"{res.get('poisson_ratio', float('nan')):.3f}")
-        if "post_peak" in res:
-            line += f"; post-peak: {res['post_peak']}"
-        log.result(line)
+        log.result(result_line(res))
     if "peak_deviator_Pa" in res:
         log.result(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, "
                    f"sigma_1 {res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
@@ -315,6 +308,37 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                    "it (crack)" + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
                                    if "peak_strain_over_elastic" in res else ""))
     return summary
+
+
+STRENGTH_NAMES = {"compression": "compressive strength", "tension": "tensile strength",
+                  "triaxial": "peak axial stress under confinement",
+                  "brazilian": "splitting tensile strength",
+                  "hopkinson": "dynamic compressive strength"}
+
+
+def result_line(res: dict) -> str:
+    """The run's final result line, each number said what it is: ``E = 29.6 GPa (Young's
+    modulus, fit over 10-40 % of the peak), nu = 0.270 (Poisson's ratio, same fit); peak stress
+    50.9 MPa (compressive strength) at strain 2.27e-03; post-peak: ...``."""
+    parts = []
+    if "young_modulus_Pa" in res:
+        lo, hi = (100 * f for f in res.get("fit_range_of_peak", (0.1, 0.4)))
+        parts.append(f"E = {_three(res['young_modulus_Pa'] / 1e9)} GPa (Young's modulus, fit "
+                     f"over {lo:.0f}-{hi:.0f} % of the peak)"
+                     + (f", nu = {res['poisson_ratio']:.3f} (Poisson's ratio, same fit)"
+                        if "poisson_ratio" in res else ""))
+    name = STRENGTH_NAMES.get(res.get("programme"), "magnitude")
+    parts.append(f"peak stress {_three(res['peak_stress_Pa'] / 1e6)} MPa ({name}) at strain "
+                 f"{res['strain_at_peak']:.2e}")
+    if "post_peak" in res:
+        parts.append(f"post-peak: {res['post_peak']}")
+    return "; ".join(parts)
+
+
+def _three(x: float) -> str:
+    """Three significant digits, trailing zeros kept (30.0, 8.24), whole above 100 (1234)."""
+    x = float(f"{x:.3g}")
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:#.3g}"
 
 
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
