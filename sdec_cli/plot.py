@@ -57,25 +57,32 @@ CRACK_COLUMNS = ("x_m", "y_m", "z_m", "mode")
 HISTORY = "the history.csv of an sdec run"
 
 
-def _csv_rows(path: Path, what: str) -> list[list[str]]:
-    """The rows of a CSV file sdec wrote (``what`` names it in messages), or a UsageError that
-    says what is wrong with it (missing, not a file, not UTF-8 text, not CSV, empty)."""
+def _read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a file sdec wrote (``what`` names it in messages), or a UsageError
+    that says what is wrong with it (missing, not a file, unreadable, not UTF-8 text)."""
     if not path.exists():
         raise UsageError(f"{path} does not exist; expected {what}")
     if not path.is_file():
         raise UsageError(f"{path} is not a regular file; expected {what}")
     try:
         with open(path, newline="", encoding="utf-8") as f:
-            text = f.read()
-        if "\0" in text:
-            raise UsageError(f"{path} holds NUL bytes: binary, not {what}")
-        rows = list(csv.reader(io.StringIO(text, newline="")))
+            return f.read()
     except UnicodeDecodeError:
         raise UsageError(f"{path} is not text (not UTF-8): expected {what}") from None
-    except csv.Error as exc:
-        raise UsageError(f"{path} is not a CSV table ({exc}): expected {what}") from None
     except OSError as exc:
         raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def _csv_rows(path: Path, what: str) -> list[list[str]]:
+    """The rows of a CSV file sdec wrote, or a UsageError that says what is wrong with it
+    (as :func:`_read_text`, and binary, not CSV, empty)."""
+    text = _read_text(path, what)
+    if "\0" in text:
+        raise UsageError(f"{path} holds NUL bytes: binary, not {what}")
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise UsageError(f"{path} is not a CSV table ({exc}): expected {what}") from None
     if not rows:
         raise UsageError(f"{path} is empty: expected {what}")
     return rows
@@ -116,14 +123,11 @@ def read_history(path: Path) -> dict[str, list[float]]:
 
 def read_toml(path: Path, what: str) -> dict:
     """A TOML file sdec wrote, or a UsageError naming it and what is wrong."""
+    text = _read_text(path, what)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UsageError(f"{path} is not text (not UTF-8): expected {what}") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"{path} is not TOML ({exc}): expected {what}") from None
-    except OSError as exc:
-        raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def _table(doc: dict, name: str, path: Path) -> dict:

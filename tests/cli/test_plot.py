@@ -115,26 +115,6 @@ def drop_column(run_dir):
     return "history.csv", ["has no column radial_strain"]
 
 
-def summary_not_toml(run_dir):
-    (run_dir / "summary.toml").write_text("[result\npeak = \n")
-    return "summary.toml", ["is not TOML"]
-
-
-def summary_result_not_a_table(run_dir):
-    (run_dir / "summary.toml").write_text("result = 3\n")
-    return "summary.toml", ["result is not a table", "3"]
-
-
-def history_binary(run_dir):
-    (run_dir / "history.csv").write_bytes(bytes(range(256)) * 64)
-    return "history.csv", ["is not text (not UTF-8)"]
-
-
-def history_nul(run_dir):
-    (run_dir / "history.csv").write_bytes(b"time_s,step\n" + b"\0" * 4096)
-    return "history.csv", ["holds NUL bytes: binary"]
-
-
 def history_garbage(run_dir):
     text = (run_dir / "history.csv").read_text().splitlines()
     text[3] = ",".join(["#garbage!"] * len(text[0].split(",")))
@@ -146,11 +126,6 @@ def history_header_only(run_dir):
     text = (run_dir / "history.csv").read_text().splitlines()
     (run_dir / "history.csv").write_text(text[0] + "\n")
     return "history.csv", ["no complete row"]
-
-
-def history_empty(run_dir):
-    (run_dir / "history.csv").write_bytes(b"")
-    return "history.csv", ["is empty"]
 
 
 def history_a_folder(run_dir):
@@ -166,25 +141,37 @@ def history_foreign(run_dir):
     return "history.csv", ["none of the columns sdec plots"]
 
 
-def cracks_garbage(run_dir):
-    (run_dir / "cracks.csv").write_text("step,x_m,y_m,z_m,mode\n3,a,b,c,tension\n")
-    return "cracks.csv", ["line 2 holds a position that is not a number"]
-
-
-def cracks_foreign(run_dir):
-    (run_dir / "cracks.csv").write_text("what,ever\n1,2\n")
-    return "cracks.csv", ["has no column x_m, y_m, z_m, mode"]
-
-
 def deck_not_toml(run_dir):
     (run_dir / "summary.toml").unlink()
     (run_dir / "deck.resolved.toml").write_bytes(b"\xff\xfe[loading]")
     return "deck.resolved.toml", ["is not text (not UTF-8)"]
 
 
-BROKEN = [drop_column, summary_not_toml, summary_result_not_a_table, history_binary,
-          history_nul, history_garbage, history_header_only, history_empty, history_a_folder,
-          history_foreign, cracks_garbage, cracks_foreign, deck_not_toml]
+# (case, file, what it is made to hold, fragments of the message)
+WRITTEN = [
+    ("summary_not_toml", "summary.toml", b"[result\npeak = \n", ["is not TOML"]),
+    ("summary_result_not_a_table", "summary.toml", b"result = 3\n",
+     ["result is not a table", "3"]),
+    ("history_binary", "history.csv", bytes(range(256)) * 64, ["is not text (not UTF-8)"]),
+    ("history_nul", "history.csv", b"time_s,step\n" + b"\0" * 4096,
+     ["holds NUL bytes: binary"]),
+    ("history_empty", "history.csv", b"", ["is empty"]),
+    ("cracks_garbage", "cracks.csv", b"step,x_m,y_m,z_m,mode\n3,a,b,c,tension\n",
+     ["line 2 holds a position that is not a number"]),
+    ("cracks_foreign", "cracks.csv", b"what,ever\n1,2\n", ["has no column x_m, y_m, z_m, mode"]),
+]
+
+
+def writer(name, content, frags):
+    def breaker(run_dir):
+        (run_dir / name).write_bytes(content)
+        return name, frags
+    return breaker
+
+
+BROKEN = {case: writer(name, content, frags) for case, name, content, frags in WRITTEN}
+BROKEN.update((b.__name__, b) for b in (drop_column, history_garbage, history_header_only,
+                                        history_a_folder, history_foreign, deck_not_toml))
 
 
 def listing(folder: Path) -> dict:
@@ -192,20 +179,24 @@ def listing(folder: Path) -> dict:
             for p in sorted(folder.rglob("*"))}
 
 
-@pytest.mark.parametrize("breaker", BROKEN, ids=[b.__name__ for b in BROKEN])
-def test_a_broken_run_folder_is_refused(breaker, gauge_run, tmp_path):
+@pytest.mark.parametrize("case", BROKEN)
+def test_a_broken_run_folder_is_refused(case, gauge_run, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(gauge_run, run_dir)
-    name, frags = breaker(run_dir)
-    before = listing(run_dir)
-    r = sdec(["plot", run_dir])
+    refused(run_dir, *BROKEN[case](run_dir))
+
+
+def refused(folder: Path, name: str, frags: list[str]) -> None:
+    """`sdec plot folder`: exit 2, one line naming the file, nothing written or removed."""
+    before = listing(folder)
+    r = sdec(["plot", folder])
     assert r.exit_code == 2, r.output
-    assert str(run_dir / name) in r.output
+    assert str(folder / name) in r.output
     for frag in frags:
         assert frag in r.output, (frag, r.output)
     assert len(r.output.strip().splitlines()) == 1, r.output
     assert "Traceback" not in r.output
-    assert listing(run_dir) == before  # no figure, nothing removed
+    assert listing(folder) == before  # no figure, nothing removed
 
 
 def test_an_empty_folder_is_not_a_run(tmp_path):
@@ -304,48 +295,24 @@ def test_a_batch_plot_against_the_seed_has_integer_ticks(tmp_path, axes_drawn):
     assert list(ax.get_lines()[0].get_ydata()) == pytest.approx([1.1, 1.2])
 
 
-def results_binary(out):
-    (out / "results.csv").write_bytes(bytes(range(128, 256)) * 8)
-    return "results.csv", ["is not text (not UTF-8)"]
-
-
-def results_no_status(out):
-    (out / "results.csv").write_text("job,material.tensile_strength,run.seed\n1,4e6,1\n")
-    return "results.csv", ["has no column status"]
-
-
-def results_without_a_key(out):
-    (out / "results.csv").write_text("job,status,run.seed\n1,done,1\n")
-    return "results.csv", ["has no column material.tensile_strength"]
-
-
 def batch_toml_missing(out):
     (out / "batch.toml").unlink()
     return "", ["no batch.toml", "not an sdec batch folder"]
 
 
-def batch_toml_not_toml(out):
-    (out / "batch.toml").write_text("keys = [\n")
-    return "batch.toml", ["is not TOML"]
+BROKEN_BATCH = {case: writer(name, content, frags) for case, name, content, frags in [
+    ("results_binary", "results.csv", bytes(range(128, 256)) * 8, ["is not text (not UTF-8)"]),
+    ("results_no_status", "results.csv", b"job,material.tensile_strength,run.seed\n1,4e6,1\n",
+     ["has no column status"]),
+    ("results_without_a_key", "results.csv", b"job,status,run.seed\n1,done,1\n",
+     ["has no column material.tensile_strength"]),
+    ("batch_toml_not_toml", "batch.toml", b"keys = [\n", ["is not TOML"]),
+    ("batch_keys_not_a_list", "batch.toml", b"keys = 3.14159\n",
+     ["keys is not a list", "3.14"])]}
+BROKEN_BATCH["batch_toml_missing"] = batch_toml_missing
 
 
-def batch_keys_not_a_list(out):
-    (out / "batch.toml").write_text("keys = 3.14159\n")
-    return "batch.toml", ["keys is not a list", "3.14"]
-
-
-BROKEN_BATCH = [results_binary, results_no_status, results_without_a_key, batch_toml_missing,
-                batch_toml_not_toml, batch_keys_not_a_list]
-
-
-@pytest.mark.parametrize("breaker", BROKEN_BATCH, ids=[b.__name__ for b in BROKEN_BATCH])
-def test_a_broken_batch_folder_is_refused(breaker, tmp_path):
+@pytest.mark.parametrize("case", BROKEN_BATCH)
+def test_a_broken_batch_folder_is_refused(case, tmp_path):
     out = make_batch(tmp_path / "b")
-    name, frags = breaker(out)
-    before = listing(out)
-    r = sdec(["plot", out])
-    assert r.exit_code == 2, r.output
-    assert str(out / name) in r.output
-    for frag in frags:
-        assert frag in r.output, (frag, r.output)
-    assert listing(out) == before
+    refused(out, *BROKEN_BATCH[case](out))
