@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sdec_cli._jit import cache_base
-from sdec_cli.deck import Deck, section_dict
+from sdec_cli.deck import Deck, check_built, section_dict
 from sdec_cli.errors import DeckError, Problem, SdecError
 
 PACKING_ALGORITHM = "fcc-forcebiased-fire-2-h5v2"  # part of the cache key: bump when packing.py
@@ -152,6 +152,7 @@ def build_simulation(deck: Deck, log=None):
         interior = np.concatenate([interior[:n_spec],
                                    np.zeros(len(tested.radius) - n_spec, bool)])
     sim = build(deck, tested, pk.specimen_volume(deck.specimen), interior)
+    check_built(deck, sim.dt, sim.dt_crit)  # the numbers that need the time step
     return tested, origin, sim
 
 

@@ -36,6 +36,7 @@ MAX_DECK_BYTES = 1 << 20  # a deck is a small text file; anything larger is refu
 MAX_SEED = 2**32 - 1  # numpy's seed range
 QUASISTATIC_SPEED = 0.01  # a quasistatic platen moves at most this fraction of sqrt(E/rho)
 MAX_RADIUS_SPREAD = 1000  # radius_max / radius_min at most (element volumes stay representable)
+MAX_ELEMENTS = 20_000_000  # specimen elements at most (packing.MAX_ELEMENTS, which imports numba)
 
 
 def key(default: Any, doc: str, unit: str = "", *, ge=None, gt=None, le=None, lt=None,
@@ -51,16 +52,19 @@ class Specimen:
     """Specimen geometry and the packing of its elements (docs/model.md)."""
 
     shape: str = key("cylinder", "specimen shape", choices=("cylinder", "box"))
-    diameter: float | None = key(0.016, "cylinder diameter (shape = \"cylinder\")", "m", gt=0)
-    width: float | None = key(None, "box size along x (shape = \"box\")", "m", gt=0)
-    depth: float | None = key(None, "box size along y (shape = \"box\")", "m", gt=0)
-    height: float = key(0.032, "specimen height along z, between the platens", "m", gt=0)
+    diameter: float | None = key(0.016, "cylinder diameter (shape = \"cylinder\")", "m", gt=0,
+                                  le=10)
+    width: float | None = key(None, "box size along x (shape = \"box\")", "m", gt=0, le=10)
+    depth: float | None = key(None, "box size along y (shape = \"box\")", "m", gt=0, le=10)
+    height: float = key(0.032, "specimen height along z, between the platens", "m", gt=0,
+                        le=10)
     radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", ge=1e-6)
-    radius_max: float = key(1.1e-3, "largest element radius of the size law", "m", gt=0)
+    radius_max: float = key(1.1e-3, "largest element radius of the size law", "m", gt=0,
+                              le=1)
     size_law: str = key("uniform", "element size law (number-weighted): uniform in radius, or "
                         "Fuller grading (many small, few large)", choices=("uniform", "fuller"))
     elements: int = key(2000, "number of specimen elements; 0 derives it from the radii and "
-                        "the compacity", ge=0)
+                        "the compacity", ge=0, le=MAX_ELEMENTS)
     compacity: float = key(0.605, "target global solid fraction of the growing technique",
                            gt=0, le=0.74)
     packing_file: str = key("", "read the packing from this HDF5 file (written by `sdec pack`) "
@@ -78,10 +82,12 @@ class Material:
     interaction_range: float = key(1.4, "interaction range gamma: pairs with "
                                    "gamma (R_a + R_b) >= D are linked (eq. 1)", ge=1, le=3)
     unloading_factor: float = key(1.0, "alpha: unloading slope alpha K_n after compression "
-                                  "(Fig. 3); 1 is elastic", ge=1)
-    softening_factor: float = key(1.0, "beta: softening factor (eqs. 10-11); 0 is brittle", ge=0)
-    tensile_strength: float = key(7e6, "T: local tensile strength (eq. 9)", "Pa", gt=0)
-    cohesion: float = key(3.5e6, "c: local cohesion (eq. 13)", "Pa", gt=0)
+                                  "(Fig. 3); 1 is elastic", ge=1, le=100)
+    softening_factor: float = key(1.0, "beta: softening factor (eqs. 10-11); 0 is brittle", ge=0,
+                                  le=1000)
+    tensile_strength: float = key(7e6, "T: local tensile strength (eq. 9)", "Pa", gt=0,
+                                  le=1e16)
+    cohesion: float = key(3.5e6, "c: local cohesion (eq. 13)", "Pa", gt=0, le=1e16)
     internal_friction: float = key(4.0, "phi_i: internal friction angle of links (eq. 13)", "deg",
                                    ge=0, lt=90)
     contact_friction: float = key(40.0, "phi_c: friction angle of contacts (eq. 16)", "deg",
@@ -89,9 +95,10 @@ class Material:
     stiffness_law: str = key("paper", "macro-micro relation: eqs. 6-7, or the affine (Voigt) "
                              "inversion of docs/model.md", choices=("paper", "affine"))
     stiffness_ratio: float = key(0.0, "xi = K_s / K_n set directly (identification of nu); 0 "
-                                 "derives it from poisson_ratio by the stiffness law", ge=0)
+                                 "derives it from poisson_ratio by the stiffness law", ge=0,
+                                 le=10)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
-                               "(energy criterion, eq. 21)", gt=0)
+                               "(energy criterion, eq. 21)", ge=1e-3, le=1e3)
     platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
                             "breakable", choices=("glued", "breakable"))
     strength_distribution: str = key("none", "scatter of the link strengths T and c (drawn "
@@ -108,10 +115,11 @@ class Material:
     shear_fracture_energy: float = key(0.0, "G_II: a cohesive link also breaks (in shear) once its "
                                        "sliding has dissipated this much per unit interaction "
                                        "surface; 0 never (the paper: sliding does not break a "
-                                       "link)", "J/m^2", ge=0)
+                                       "link)", "J/m^2", ge=0,
+                                       le=1e5)
     link_fracture_energy: float = key(20.0, "G_l: energy to break a link per unit interaction "
                                       "surface (softening_law = \"fracture_energy\")", "J/m^2",
-                                      gt=0)
+                                      gt=0, le=1e5)
 
 
 @dataclass(frozen=True)
@@ -120,11 +128,14 @@ class Loading:
 
     programme: str = key("compression", "what is done to the specimen", choices=PROGRAMMES)
     strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic) "
-                             "or target of the synthetic pulse (hopkinson)", "1/s", gt=0)
-    ramp_time: float = key(1e-4, "duration of the constant-acceleration phase", "s", ge=0)
+                             "or target of the synthetic pulse (hopkinson)", "1/s", gt=0,
+                             le=1e6)
+    ramp_time: float = key(1e-4, "duration of the constant-acceleration phase", "s", ge=0,
+                           le=10)
     hold_time: float = key(0.0, "duration of the final hold at constant position after the "
-                           "stop strain is reached", "s", ge=0)
-    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this", gt=0)
+                           "stop strain is reached", "s", ge=0, le=10)
+    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this", gt=0,
+                             le=1)
     stop_post_peak: float = key(0.5, "stop when the stress falls below this fraction of the "
                                 "peak after the peak; 0 never", ge=0, lt=1)
     damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
@@ -140,35 +151,37 @@ class Loading:
     control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
                               "(gauge opening / gauge_length, or radial strain); 0 derives it: "
                               "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",
-                              ge=0)
+                              ge=0, le=1e6)
     control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
-                             "platen velocity by the servo", ge=1)
+                             "platen velocity by the servo", ge=1, le=10000)
     control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
                               "four transit times of an elastic wave over the height (triaxial "
-                              "force control: two)", "s", ge=0)
+                              "force control: two)", "s", ge=0, le=10)
     cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
                               "magnitude has grown by this much, then reload; 0 monotonic",
-                              ge=0)
+                              ge=0, le=1)
     cycle_unload_to: float = key(0.1, "cyclic loading: unload until the stress is this fraction "
                                  "of the stress at the reversal", ge=0, lt=1)
     confining_pressure: float = key(0.0, "triaxial: the confining pressure sigma_3 on the lateral "
                                     "surface and, in the hydrostatic phase, on the top platen",
-                                    "Pa", ge=0)
+                                    "Pa", ge=0, le=1e12)
     hydrostatic_time: float = key(1e-4, "triaxial: time over which the pressure rises to "
                                   "confining_pressure; the axial loading follows after a hold "
-                                  "of half that time", "s", gt=0)
-    duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0)
+                                  "of half that time", "s", gt=0, le=10)
+    duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0, le=0.01)
     velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
                              "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
-    pulse_rise_time: float = key(20e-6, "rise time of the synthetic pulse (hopkinson)", "s", gt=0)
+    pulse_rise_time: float = key(20e-6, "rise time of the synthetic pulse (hopkinson)", "s",
+                                 gt=0, le=0.01)
     pulse_duration: float = key(0.0, "length of the synthetic pulse, rise included (hopkinson); "
-                                "0 lasts the whole run", "s", ge=0)
+                                "0 lasts the whole run", "s", ge=0, le=0.01)
     bars: bool = key(False, "hopkinson: couple the specimen to elastic input and output bars "
                      "(reflected and transmitted waves computed) instead of prescribing the "
                      "face velocities")
-    bar_young_modulus: float = key(200e9, "Young's modulus E_B of the bars", "Pa", gt=0)
-    bar_density: float = key(7800.0, "density rho_B of the bars", "kg/m^3", gt=0)
-    bar_diameter: float = key(0.04, "diameter of the bars", "m", gt=0)
+    bar_young_modulus: float = key(200e9, "Young's modulus E_B of the bars", "Pa", ge=1e8,
+                                   le=1e13)
+    bar_density: float = key(7800.0, "density rho_B of the bars", "kg/m^3", ge=100, le=1e5)
+    bar_diameter: float = key(0.04, "diameter of the bars", "m", gt=0, le=10)
     incident_strain_file: str = key("", "CSV of the incident strain pulse eps_i(t) at the input "
                                     "face (bars = true): columns time_s, incident_strain; "
                                     "empty: synthetic pulse for the strain rate", file=True)
@@ -180,38 +193,43 @@ class Run:
 
     seed: int = key(1, "seed of every random choice (packing); same seed, same result", ge=0,
                     le=MAX_SEED)
-    max_steps: int = key(2_000_000, "hard limit on the number of time steps", ge=1)
+    max_steps: int = key(2_000_000, "hard limit on the number of time steps", ge=1,
+                         le=10**12)
     timestep_safety: float = key(0.5, "time step as a fraction of the critical step 2/omega_max",
                                  gt=0, le=1)
     timestep: float = key(0.0, "explicit time step; 0 derives it from timestep_safety; above "
-                          "the critical step it is refused", "s", ge=0)
+                          "the critical step it is refused", "s", ge=0, le=1)
     mass_scaling: float = key(1.0, "quasistatic runs only: every mass times this factor, so the "
                               "critical step grows by its square root (fewer steps; inertia "
-                              "grows too: check force_imbalance); 1 is none", ge=1)
+                              "grows too: check force_imbalance); 1 is none", ge=1,
+                              le=1e6)
     checkpoint_every: int = key(20000, "write state.h5 every this many steps; 0 only at the end",
-                                ge=0)
+                                ge=0, le=10**12)
     checkpoint_minutes: float = key(10.0, "also write state.h5 when this much wall time has "
-                                    "passed since the last one; 0 never", "min", ge=0)
+                                    "passed since the last one; 0 never", "min", ge=0,
+                                    le=1e5)
     threads: int = key(0, "numba threads for the step; 0 uses every core (NUMBA_NUM_THREADS) "
                        "while they are faster than one, measured during the run (one thread "
                        "on a busy machine); N > 0 always N; the results are the same bits for "
-                       "any count; for several runs side by side set 1", ge=0)
+                       "any count; for several runs side by side set 1", ge=0,
+                       le=4096)
 
 
 @dataclass(frozen=True)
 class Output:
     """What the run writes."""
 
-    history_every: int = key(100, "write a history.csv row every this many steps", ge=1)
+    history_every: int = key(100, "write a history.csv row every this many steps", ge=1,
+                              le=10**12)
     snapshot_every: int = key(5000, "write a VTU snapshot every this many steps; 0 only the "
-                              "first and last", ge=0)
+                              "first and last", ge=0, le=10**12)
     snapshot_links: bool = key(False, "add the links as line cells (state, normal force) to "
                                "the snapshots")
     cracks: bool = key(True, "write the broken links as cracks with each snapshot "
                        "(snapshots/cracks_*.vtp, cracks.pvd) and all of them in cracks.csv")
     axial_cut: float = key(0.0, "also write the elements within this distance of the plane "
                            "y = 0 through the axis as snapshots/cut_*.vtu with cut.pvd (the paper's axial "
-                           "cuts); 0 none", "m", ge=0)
+                           "cuts); 0 none", "m", ge=0, le=10)
 
 
 @dataclass(frozen=True)
@@ -262,7 +280,8 @@ def _range_text(meta: dict) -> str:
     for op, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
         if meta.get(op) is not None:
             v = meta[op]
-            parts.append(f"{sym} {v}" if isinstance(v, int) else f"{sym} {v:g}")
+            parts.append(f"{sym} {v}" if isinstance(v, int) and abs(v) < 10**10
+                         else f"{sym} {v:g}")
     return " and ".join(parts)
 
 
@@ -272,10 +291,15 @@ def _fmt(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return f"{value:g}"
+        return _g3(value)
     if isinstance(value, (dict, list)):
         return "a table" if isinstance(value, dict) else "an array"
     return str(value)
+
+
+def _g3(value: float) -> str:
+    """A number in a message: 3 significant digits."""
+    return f"{float(f'{value:.3g}'):g}"
 
 
 def _check_value(dotted: str, value: Any, tp: type, nullable: bool, meta: dict,
@@ -390,16 +414,7 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         out.append(Problem("loading.gauge_length", f"{ld.gauge_length:g} m is longer than the "
                            f"specimen ({deck.specimen.height:g} m)", file))
     m = deck.material
-    entry = REGISTRY.get(ld.programme)
-    if entry is not None and entry.quasistatic:
-        speed, wave = ld.strain_rate * s.height, math.sqrt(m.young_modulus / m.density)
-        if speed > QUASISTATIC_SPEED * wave:
-            out.append(Problem("loading.strain_rate", f"{ld.strain_rate:g} 1/s moves the platen "
-                               f"at {speed:g} m/s (strain_rate x height), above "
-                               f"{QUASISTATIC_SPEED:.0%} of the elastic wave speed sqrt(E/rho) "
-                               f"= {wave:g} m/s (limit {QUASISTATIC_SPEED * wave:g} m/s): not "
-                               f"quasistatic; expected at most "
-                               f"{QUASISTATIC_SPEED * wave / s.height:g} 1/s", file))
+    out += _physics_checks(deck, file)
     if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
         out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
                            f"0.25, got {m.poisson_ratio:g}; use stiffness_law = \"paper\" or "
@@ -417,6 +432,146 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         out.append(Problem("specimen.radius_max", f"an element of diameter {2 * s.radius_max:g} m "
                            f"does not fit in the specimen (smallest size {min(sizes):g} m)", file))
     return out
+
+
+# the numbers against the physics they drive
+DYNAMIC_SPEED = 0.2  # a Hopkinson face moves at most this fraction of sqrt(E/rho)
+MAX_CYCLES = 1000  # cycle_strain at least stop_strain / MAX_CYCLES
+MAX_PRESSURE = 0.05  # confining_pressure at most this fraction of young_modulus
+SERVO_STEPS = 4  # the servo sets the platen at least this many times per time constant
+CYCLE_STEPS = 10  # a cycle spans at least this many settings of the servo
+MIN_TIMESTEP = 1e-3  # run.timestep at least this fraction of the critical step
+MIN_TRANSITS = 10  # a quasistatic loading lasts at least this many elastic transits
+
+
+def _physics_checks(deck: Deck, file: str) -> list[Problem]:
+    """Rates against the wave speed, times against the loading and the transit of a wave,
+    pressures against the modulus, counts against each other; keys without effect."""
+    out: list[Problem] = []
+    s, m, ld, r = deck.specimen, deck.material, deck.loading, deck.run
+    entry = REGISTRY.get(ld.programme)
+    if entry is None:
+        return out
+
+    def bad(dotted: str, msg: str) -> None:
+        out.append(Problem(dotted, msg, file))
+
+    g = _g3
+    h = s.height
+    wave = math.sqrt(m.young_modulus / m.density)  # elastic wave speed sqrt(E/rho), m/s
+    transit = h / wave  # one elastic transit over the height, s
+    speed = ld.strain_rate * h
+    if entry.quasistatic:
+        slow = wave / math.sqrt(r.mass_scaling)  # the wave of the scaled masses
+        limit = QUASISTATIC_SPEED * slow
+        if speed > QUASISTATIC_SPEED * wave:
+            bad("loading.strain_rate", f"{g(ld.strain_rate)} 1/s moves the platen at "
+                f"{g(speed)} m/s (strain_rate x height), above {QUASISTATIC_SPEED:.0%} of the "
+                f"elastic wave speed sqrt(E/rho) = {g(wave)} m/s (limit "
+                f"{g(QUASISTATIC_SPEED * wave)} m/s): not quasistatic; expected at most "
+                f"{g(QUASISTATIC_SPEED * wave / h)} 1/s")
+        elif speed > limit:
+            bad("run.mass_scaling", f"{g(r.mass_scaling)} slows the elastic wave to "
+                f"sqrt(E / (rho x mass_scaling)) = {g(slow)} m/s, and the platen at {g(speed)} "
+                f"m/s (loading.strain_rate x height) is above {QUASISTATIC_SPEED:.0%} of it: "
+                f"not quasistatic; expected 1 to {g((QUASISTATIC_SPEED * wave / speed) ** 2)}")
+        loading = ld.stop_strain / ld.strain_rate  # s at the full rate
+        if loading < MIN_TRANSITS * transit * math.sqrt(r.mass_scaling) and not out:
+            scaled = r.mass_scaling > 1 and loading >= MIN_TRANSITS * transit
+            bad("run.mass_scaling" if scaled else "loading.stop_strain",
+                (f"{g(r.mass_scaling)}: the loading" if scaled else
+                 f"{g(ld.stop_strain)}: the loading") + f" (stop_strain / strain_rate = "
+                f"{g(loading)} s) lasts fewer than {MIN_TRANSITS} elastic transits over the "
+                f"height ({g(transit * math.sqrt(r.mass_scaling))} s each with mass_scaling "
+                f"{g(r.mass_scaling)}): not quasistatic; expected "
+                + (f"mass_scaling at most {g((loading / (MIN_TRANSITS * transit)) ** 2)}"
+                   if scaled else f"stop_strain at least "
+                   f"{g(MIN_TRANSITS * transit * math.sqrt(r.mass_scaling) * ld.strain_rate)}"
+                   " or a lower strain_rate"))
+        servo = ld.control != "platen" or ld.programme == "triaxial"
+        if ld.control != "platen" and ld.control_rate * h > limit:
+            bad("loading.control_rate", f"{g(ld.control_rate)} 1/s over the height {g(h)} m "
+                f"is {g(ld.control_rate * h)} m/s, above {QUASISTATIC_SPEED:.0%} of the "
+                f"elastic wave speed {g(slow)} m/s: not quasistatic; expected 0 (derived) to "
+                f"{g(limit / h)} 1/s")
+        if ld.ramp_time > loading:
+            bad("loading.ramp_time", f"{g(ld.ramp_time)} s is longer than the loading itself "
+                f"(stop_strain / strain_rate = {g(loading)} s): the platen would stop before "
+                f"reaching its speed; expected 0 to {g(loading)} s")
+        if servo and ld.control_time > 0 and not transit <= ld.control_time <= loading:
+            bad("loading.control_time", f"{g(ld.control_time)} s is outside one elastic "
+                f"transit over the height (height / sqrt(E/rho) = {g(transit)} s: a faster "
+                f"servo acts before the specimen can answer) to the loading time "
+                f"(stop_strain / strain_rate = {g(loading)} s: a slower one never catches up); "
+                f"expected 0 (derived) or {g(transit)} to {g(loading)} s")
+        if ld.cycle_strain > 0 and not (ld.stop_strain / MAX_CYCLES <= ld.cycle_strain
+                                        < ld.stop_strain):
+            bad("loading.cycle_strain", f"{g(ld.cycle_strain)} makes "
+                + ("no cycle" if ld.cycle_strain >= ld.stop_strain else
+                   f"more than {MAX_CYCLES} cycles")
+                + f" before loading.stop_strain = {g(ld.stop_strain)}; expected 0 (monotonic) "
+                f"or {g(ld.stop_strain / MAX_CYCLES)} to below {g(ld.stop_strain)}")
+        if ld.programme == "triaxial":
+            if ld.confining_pressure > MAX_PRESSURE * m.young_modulus:
+                bad("loading.confining_pressure", f"{g(ld.confining_pressure)} Pa is above "
+                    f"{MAX_PRESSURE:.0%} of material.young_modulus ({g(m.young_modulus)} Pa): "
+                    f"expected 0 to {g(MAX_PRESSURE * m.young_modulus)} Pa")
+            if ld.confining_pressure > 0 and ld.hydrostatic_time < transit:
+                bad("loading.hydrostatic_time", f"{g(ld.hydrostatic_time)} s is shorter than "
+                    f"one elastic transit over the height ({g(transit)} s): the pressure would "
+                    f"strike as a shock; expected {g(transit)} to 10 s")
+    else:
+        synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
+        if synthetic and speed > DYNAMIC_SPEED * wave:
+            bad("loading.strain_rate", f"{g(ld.strain_rate)} 1/s moves the face at {g(speed)} "
+                f"m/s (strain_rate x height), above {DYNAMIC_SPEED:.0%} of the elastic wave "
+                f"speed sqrt(E/rho) = {g(wave)} m/s; expected at most "
+                f"{g(DYNAMIC_SPEED * wave / h)} 1/s")
+        if synthetic and ld.pulse_rise_time > ld.duration:
+            bad("loading.pulse_rise_time", f"{g(ld.pulse_rise_time)} s is longer than the run "
+                f"(loading.duration = {g(ld.duration)} s): the pulse never reaches its rate; "
+                f"expected at most {g(ld.duration)} s")
+    if m.strength_spread > 0 and m.strength_distribution == "none":
+        bad("material.strength_spread", f"{g(m.strength_spread)} has no effect with "
+            "material.strength_distribution = \"none\": set strength_distribution = "
+            "\"weibull\" or \"lognormal\", or remove strength_spread")
+    return out
+
+
+def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
+    """The checks that need the built specimen's time step (before anything is written):
+    the explicit step against the critical one, the servo's settings per time constant, the
+    servo's settings per cycle.  Raises DeckError with every problem."""
+    out = []
+    ld, g = deck.loading, _g3
+    if 0 < deck.run.timestep < MIN_TIMESTEP * dt_crit:
+        out.append(Problem("run.timestep", f"{g(deck.run.timestep)} s is below "
+                           f"{MIN_TIMESTEP:g} of the critical time step {g(dt_crit)} s; expected "
+                           f"0 (derived) or {g(MIN_TIMESTEP * dt_crit)} to {g(dt_crit)} s"))
+    entry = REGISTRY.get(ld.programme)
+    servo = entry is not None and entry.quasistatic and (
+        ld.control != "platen" or ld.programme == "triaxial")
+    interval = ld.control_every * dt  # s between two settings of the servo
+    if servo:
+        wave = math.sqrt(deck.material.young_modulus / deck.material.density)
+        tau = ld.control_time or (2.0 if ld.programme == "triaxial" else 4.0) * \
+            deck.specimen.height / wave
+        if interval * SERVO_STEPS > tau:
+            which = "loading.control_time" if ld.control_time else "loading.control_every"
+            out.append(Problem(which, f"the servo sets the platen every control_every x "
+                               f"time step = {ld.control_every} x {g(dt)} s = {g(interval)} s, "
+                               f"more than 1/{SERVO_STEPS} of its time constant {g(tau)} s: "
+                               f"it would overshoot; expected control_every at most "
+                               f"{max(1, int(tau / (SERVO_STEPS * dt)))} or control_time at "
+                               f"least {g(SERVO_STEPS * interval)} s"))
+    if ld.cycle_strain > 0 and ld.strain_rate * interval * CYCLE_STEPS > ld.cycle_strain:
+        out.append(Problem("loading.cycle_strain", f"{g(ld.cycle_strain)} is less than "
+                           f"{CYCLE_STEPS} settings of the servo (strain_rate x control_every x "
+                           f"time step = {g(ld.strain_rate * interval)} each): the cycles "
+                           f"cannot be followed; expected at least "
+                           f"{g(CYCLE_STEPS * ld.strain_rate * interval)}"))
+    if out:
+        raise DeckError(out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -495,7 +650,10 @@ def parse_override(item: str) -> tuple[str, Any]:
 
 
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
-    """Return a copy of ``raw`` with ``--set`` overrides applied (validated later, with the rest)."""
+    """Return a copy of ``raw`` with ``--set`` overrides applied (validated later, with the rest).
+
+    A whole section given as a table (``--set 'material={young_modulus=3e10}'``) is merged
+    into the deck's section: the keys it names change, the others keep the deck's values."""
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
     problems = []
     for item in overrides:
@@ -506,7 +664,10 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
             continue
         parts = dotted.split(".")
         if len(parts) == 1:
-            out[parts[0]] = value
+            old = out.get(dotted)
+            if dotted in _SECTION_TYPES and isinstance(value, dict) and isinstance(old, dict):
+                value = {**old, **value}  # a whole table merges: the keys it gives change
+            out[dotted] = value
             continue
         section, name = parts[0], ".".join(parts[1:])
         if section not in _SECTION_TYPES:
@@ -535,9 +696,13 @@ def load_deck(path: str | os.PathLike, overrides: list[str] | tuple = ()) -> Dec
     except DeckError as exc:
         # a bad value given on the command line is blamed on --set, not on the file
         given = {parse_override(o)[0] for o in overrides}
-        if not given & {p.key for p in exc.problems}:
+
+        def from_set(p: Problem) -> bool:  # the key, or a key of a table given whole
+            return p.key in given or p.key.split(".")[0] in given
+
+        if not any(from_set(p) for p in exc.problems):
             raise
-        raise type(exc)([replace(p, file="--set") if p.key in given else p
+        raise type(exc)([replace(p, file="--set") if from_set(p) else p
                          for p in exc.problems]) from None
 
 
@@ -653,7 +818,32 @@ def reference_markdown() -> str:
             "the largest element must fit in the specimen (which holds at most 20 000 000 "
             "elements).",
             "- Quasistatic programmes: the platen speed `loading.strain_rate x specimen.height` "
-            "must not exceed 1 % of the elastic wave speed `sqrt(young_modulus / density)`.",
+            "must not exceed 1 % of the elastic wave speed `sqrt(young_modulus / density)`, "
+            "nor of the slower wave of scaled masses `sqrt(young_modulus / (density x "
+            "run.mass_scaling))`; the same holds for `loading.control_rate x height`. The "
+            f"loading (`stop_strain / strain_rate`) lasts at least {MIN_TRANSITS} elastic "
+            "transits over the height (of the scaled wave), and `loading.ramp_time` at most "
+            "the loading.",
+            "- Servo (`control = \"gauge\"` or `\"lateral\"`, triaxial force control): a "
+            "`loading.control_time` given lies between one elastic transit over the height "
+            "(`height / sqrt(E / rho)`) and the loading time; after the build, the servo must "
+            f"set the platen at least {SERVO_STEPS} times per time constant "
+            "(`control_every x time step <= control_time / "
+            f"{SERVO_STEPS}`, the derived time constant included).",
+            f"- `loading.cycle_strain`: 0, or from `stop_strain / {MAX_CYCLES}` to below "
+            f"`stop_strain`, and at least {CYCLE_STEPS} settings of the servo "
+            "(`strain_rate x control_every x time step`) once the time step is known.",
+            f"- Triaxial: `loading.confining_pressure` at most {MAX_PRESSURE:.0%} of "
+            "`young_modulus`; with a pressure, `hydrostatic_time` at least one elastic transit.",
+            f"- Hopkinson (synthetic pulse): the face speed `strain_rate x height` at most "
+            f"{DYNAMIC_SPEED:.0%} of the elastic wave speed; `pulse_rise_time` at most "
+            "`duration`.",
+            f"- `run.timestep`, when given, at least {MIN_TIMESTEP:g} of the critical step "
+            "(checked after the build) and at most the critical step.",
+            "- `material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
+            "`\"lognormal\"`.",
+            "- `--set section={key=value, ...}` (a whole table) changes the keys it names and "
+            "keeps the others of the deck.",
             "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
             "must exist.",
             "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "

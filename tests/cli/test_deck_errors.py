@@ -50,7 +50,7 @@ CASES = [
      ["material.stiffness_law", 'one of "paper", "affine"', 'did you mean "affine"']),
     ("[run]\ntimestep_safety = 1.5\n", ["run.timestep_safety", "<= 1", "1.5"]),
     ("[run]\ntimestep_safety = 0\n", ["run.timestep_safety", "> 0"]),
-    ("[loading]\nstrain_rate = -1e-5\n", ["loading.strain_rate", "must be > 0 [1/s], got -1e-05"]),
+    ("[loading]\nstrain_rate = -1e-5\n", ["loading.strain_rate", "must be > 0 and <= 1e+06 [1/s], got -1e-05"]),
     ("[loading]\nprogramme = \"shear\"\n", ["loading.programme", "one of"]),
     ("[material]\ndensity = nan\n", ["material.density", "not a finite number"]),
 ]
@@ -139,6 +139,23 @@ def test_set_overrides_go_through_the_schema(tmp_path):
     # never evaluated as code
     r = run(["check", "--no-build", path, "--set", "material.cohesion=__import__('os')"])
     assert r.exit_code == 2 and "not a TOML value" in r.output
+
+
+def test_set_of_a_whole_table_merges(tmp_path):
+    """`--set 'material={...}'` changes the keys it names, never resets the others."""
+    import tomllib
+
+    path = deck(tmp_path, GOOD + "[material]\ntensile_strength = 5e6\ncohesion = 9e6\n")
+    r = run(["check", "--no-build", path, "--set", "material={young_modulus=3.1e10}"])
+    assert r.exit_code == 0, r.output
+    resolved = tomllib.loads(r.output.split("# resolved deck", 1)[1].rsplit("deck OK", 1)[0])
+    mat = resolved["material"]
+    assert (mat["young_modulus"], mat["tensile_strength"], mat["cohesion"]) == (3.1e10, 5e6, 9e6)
+    assert resolved["specimen"]["elements"] == 300
+    r = run(["check", "--no-build", path, "--set", "specimen={elements=400}"])
+    assert r.exit_code == 0 and "diameter = 0.008" in r.output and "elements = 400" in r.output
+    r = run(["check", "--no-build", path, "--set", "material={young_modulus=1}"])
+    assert r.exit_code == 2 and "--set: material.young_modulus" in r.output, r.output
 
 
 def test_bad_deck_writes_nothing(tmp_path):
