@@ -586,6 +586,18 @@ def _branches(pos, radius, pi, pj):
     return br, d, rel
 
 
+def _overlaps(pos, radius, sel):
+    """(overlaps R_a + R_b - D > 0, their pairs i, j) of every pair with at least one
+    element of ``sel`` (the specimen; platens included)."""
+    pi, pj = find_pairs(pos, radius, 1.0, 0.0)
+    keep = sel[pi] | sel[pj]
+    pi, pj = pi[keep], pj[keep]
+    _, d, _ = _branches(pos, radius, pi, pj)
+    ov = radius[pi] + radius[pj] - d
+    hit = ov > 0.0
+    return ov[hit], pi[hit], pj[hit]
+
+
 def _quality(pos, radius, group, spec, gamma: float) -> dict:
     code, hx, hy, height = _geometry(spec)
     pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -614,13 +626,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
         rvol = (math.pi * ix * ix if code == grow.SHAPE_CYLINDER else 4.0 * ix * iy) * (z1 - z0)
         q["compacity_interior"] = float(inside / rvol)
 
-    # Overlaps: every pair with at least one specimen element (platens included).
-    pi, pj = find_pairs(pos, radius, 1.0, 0.0)
-    keep = sel[pi] | sel[pj]
-    pi, pj = pi[keep], pj[keep]
-    _, d, _ = _branches(pos, radius, pi, pj)
-    ov = radius[pi] + radius[pj] - d
-    ov = ov[ov > 0.0]
+    ov = _overlaps(pos, radius, sel)[0]
     q["overlap_max_rel"] = float(ov.max() / rmean) if ov.size else 0.0
     q["overlap_mean_rel"] = float(ov.mean() / rmean) if ov.size else 0.0
     q["overlapping_pairs"] = int(ov.size)
@@ -776,8 +782,36 @@ def read_packing_h5(path) -> Packing:
         raise bad("dataset group must hold integers 0 (specimen), 1 (bottom platen), 2 (top platen)")
     if not (np.isfinite(pos).all() and np.isfinite(radius).all() and (radius > 0).all()):
         raise bad("positions and radii must be finite, radii > 0")
+    overlap = _overlap_beyond_report(pos, radius, group_raw, quality)
+    if overlap:
+        raise bad(overlap)
     return Packing(pos=pos, radius=radius, group=group_raw.astype(np.int8), seed=int(seed),
                    specimen=specimen, quality=quality, histogram=hist)
+
+
+def _overlap_beyond_report(pos, radius, group, quality: dict) -> str:
+    """What overlaps more than the packing's own quality report says (``overlap_max_rel``,
+    in mean specimen radii; no report: none allowed); "" when the report holds."""
+    sel = np.asarray(group) == GROUP_SPECIMEN
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    if not sel.any() or len(radius) > MAX_ELEMENTS or not np.isfinite(np.ptp(pos, axis=0)).all():
+        return ""  # no specimen, or out of every scale: told by the geometry checks
+    radius = np.ascontiguousarray(radius, dtype=np.float64)
+    with grow.threads_for(len(radius)):
+        ov, pi, pj = _overlaps(pos, radius, sel)
+    if not ov.size:
+        return ""
+    rmean = float(radius[sel].mean())
+    reported = quality.get("overlap_max_rel", 0.0)
+    reported = float(reported) if isinstance(reported, (int, float)) else 0.0
+    k = int(np.argmax(ov))
+    worst = float(ov[k]) / rmean
+    if worst <= reported * (1.0 + 1e-9) + 1e-12:
+        return ""
+    return (f"elements {int(pi[k])} and {int(pj[k])} overlap by {worst:.3g} mean radii "
+            f"({ov.size} overlapping pair(s)), but its quality report says overlap_max_rel = "
+            f"{reported:.3g}; expected overlaps within the packing's own report: write it "
+            "again with `sdec pack`")
 
 
 def write_packing_vtu(path, packing: Packing) -> None:

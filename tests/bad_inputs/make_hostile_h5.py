@@ -49,3 +49,9 @@ write_packing_h5(HERE / "packing_tiny_radii.h5", replace(base, radius=base.radiu
 spec = base.group == 0
 write_packing_h5(HERE / "packing_no_platens.h5",
                  replace(base, pos=base.pos[spec], radius=base.radius[spec], group=base.group[spec]))
+
+# a valid file whose specimen elements 0 and 1 sit 1 nm apart, its quality report (copied
+# from the base packing) still saying overlap_max_rel = 0
+pos = base.pos.copy()
+pos[1] = pos[0] + (1e-9, 0.0, 0.0)
+write_packing_h5(HERE / "packing_overlap.h5", replace(base, pos=pos))
