@@ -259,7 +259,7 @@ def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
                     "it stopped by its own criterion; start again with --force")
             raise UsageError(f"--resume: the run in {out} has finished ({finished}); {hint}")
     try:
-        sim.restore(arrays, attrs)
+        sim.restore(arrays, attrs, deck.output.history_every)
         if hasattr(programme, "set_state"):
             programme.set_state(json.loads(attrs["programme_state"]))
         built["counters"] = {"history_rows": int(attrs["history_rows"]),

@@ -23,7 +23,7 @@ from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
 from sdec_cli.programmes.registry import REGISTRY
 from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
-                            State)
+                            State, checkpoint_problem)
 
 
 # version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
@@ -293,8 +293,9 @@ class Simulation:
                 "dt": self.dt, "has_ext": int(self.law.has_ext),
                 "retired_slip": st.contacts.retired_slip, "rebuilds": self.rebuilds}
 
-    def restore(self, arrays: dict, attrs: dict) -> None:
-        """Overwrite the state with a checkpoint of the same specimen (shapes are checked)."""
+    def restore(self, arrays: dict, attrs: dict, history_every: int | None = None) -> None:
+        """Overwrite the state with a checkpoint of the same specimen (shapes and content are
+        checked: :func:`sdec_cli.state.checkpoint_problem`, the masses of the build)."""
         st = self.state
         fmt = int(attrs.get("state_format", 1))
         if fmt != STATE_FORMAT:
@@ -305,7 +306,12 @@ class Simulation:
         if abs(float(attrs["dt"]) - self.dt) > 1e-12 * self.dt:
             raise DeckError(Problem("state.h5", f"time step {attrs['dt']} differs from this "
                                     f"deck's {self.dt}: not the same run"))
-        fixed = {"elements/radius", "elements/group", "elements/pos0", "links/i", "links/j",
+        wrong = checkpoint_problem(arrays, attrs, self.dt, history_every)
+        if wrong:
+            raise DeckError(Problem("state.h5", f"{wrong}: not what a run writes; expected "
+                                    "the checkpoint of this run: start again with --force"))
+        fixed = {"elements/radius", "elements/group", "elements/pos0", "elements/mass",
+                 "links/i", "links/j",
                  "links/d_eq", "links/area", "links/breakable", "links/tensile",
                  "links/cohesion", "links/beta"}
         for prefix, obj in (("elements", st.elements), ("links", st.links)):

@@ -4,11 +4,13 @@ Shapes are documented on each field: ``n`` elements, ``m`` links (fixed set made
 a broken link stays in the set as a frictional contact of the same pair), ``k`` contacts
 between pairs that were never linked (rebuilt with the Verlet list).  Element numbering:
 specimen elements first (spatially sorted), then the bottom platen, then the top platen.
-Imports numpy only.
+Imports numpy only; :func:`checkpoint_problem` tells what in a checkpoint no run can have
+written.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,3 +124,79 @@ class State:
     contacts: Contacts
     law: LawParams
     clock: Clock = field(default_factory=Clock)
+
+
+# checkpoint content (state.h5): what a checksum cannot tell -------------------------------
+
+_CODES = {"links/state": 3, "links/rupture_mode": 3}  # values 0 .. k-1 (laws.INTACT..BROKEN)
+_MAY_BE_INFINITE = {"simulation/bc_params"}  # a ramp's end time is inf (never NaN)
+
+
+def _first_bad(a: np.ndarray, ok: np.ndarray) -> str:
+    """' (value v at index k)' of the first entry of ``a`` where ``ok`` is False."""
+    k = int(np.argmin(ok.reshape(-1)))
+    v = a.reshape(-1)[k]
+    return f" ({float(v):.3g} at index {k})"
+
+
+def checkpoint_problem(arrays: dict, attrs: dict, dt: float,
+                       history_every: int | None = None) -> str:
+    """The first thing in a checkpoint that no run can have written ("" if none): numbers
+    not finite, masses or radii not > 0, a step below 0, a clock that is not step x dt,
+    history rows that the steps cannot have made, pairs of elements that do not exist, state
+    codes out of their range, links broken after the current step.  The checksum only tells
+    that the file is the one its writer made; this tells that the writer was a run."""
+    for name in sorted(arrays):
+        a = np.asarray(arrays[name])
+        if a.dtype.kind == "f":
+            ok = ~np.isnan(a) if name in _MAY_BE_INFINITE else np.isfinite(a)
+            if not ok.all():
+                return f"{name} holds a non-finite number{_first_bad(a, ok)}"
+    for name in ("elements/mass", "elements/radius"):
+        a = arrays.get(name)
+        if a is not None and not (a > 0).all():
+            return f"{name} must be > 0 everywhere, got{_first_bad(a, a > 0)}"
+    try:
+        step = int(attrs["step"])
+        time = float(attrs["time"])
+        rows = int(attrs["history_rows"])
+    except (KeyError, TypeError, ValueError) as exc:
+        return f"the clock attributes are missing or not numbers ({exc})"
+    if step < 0:
+        return f"step {step} is negative; expected a step >= 0"
+    if not abs(time - step * dt) <= 1e-9 * max(abs(time), dt):
+        return (f"time {time:.6g} s is not step x time step = {step} x {dt:.6g} s = "
+                f"{step * dt:.6g} s")
+    low = 1 + step // history_every if history_every else 1
+    if not low <= rows <= step + 1:
+        return (f"history_rows {rows} cannot be made in {step} steps; expected {low} to "
+                f"{step + 1}")
+    for name in ("retired_slip", "stepping_wall_time_s", "rebuilds"):
+        v = attrs.get(name, 0)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            return f"attribute {name} = {v!r}; expected a finite number >= 0"
+    n = len(arrays.get("elements/radius", ()))
+    for kind in ("links", "contacts"):
+        i, j = arrays.get(f"{kind}/i"), arrays.get(f"{kind}/j")
+        if i is None or j is None or i.shape != j.shape:
+            continue
+        ok = (i >= 0) & (j < n) & ((i < j) if kind == "links" else (i != j)) & (j >= 0) & (i < n)
+        if not ok.all():
+            k = int(np.argmin(ok))
+            return (f"{kind} pair {k} joins elements {int(i[k])} and {int(j[k])}; expected "
+                    f"two elements of the {n}" + (", i < j" if kind == "links" else ""))
+    for name, k in _CODES.items():
+        a = arrays.get(name)
+        if a is not None and not ((a >= 0) & (a < k)).all():
+            return f"{name} holds codes outside 0..{k - 1}{_first_bad(a, (a >= 0) & (a < k))}"
+    broken = arrays.get("links/broken_step")
+    if broken is not None:
+        ok = (broken >= -1) & (broken <= step)
+        if not ok.all():
+            return f"links/broken_step holds a step outside -1..{step}{_first_bad(broken, ok)}"
+    groups = arrays.get("simulation/bc_kind")
+    bc = arrays.get("elements/bc_id")
+    if groups is not None and bc is not None and not ((bc >= 0) & (bc < len(groups))).all():
+        return (f"elements/bc_id names groups outside 0..{len(groups) - 1}"
+                f"{_first_bad(bc, (bc >= 0) & (bc < len(groups)))}")
+    return ""
