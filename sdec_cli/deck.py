@@ -98,7 +98,7 @@ class Material:
                                  "derives it from poisson_ratio by the stiffness law", ge=0,
                                  le=10)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
-                               "(energy criterion, eq. 21)", ge=1e-3, le=1e3)
+                               "(energy criterion, eq. 21)", ge=0.01, le=100)
     platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
                             "breakable", choices=("glued", "breakable"))
     strength_distribution: str = key("none", "scatter of the link strengths T and c (drawn "
@@ -442,6 +442,7 @@ SERVO_STEPS = 4  # the servo sets the platen at least this many times per time c
 CYCLE_STEPS = 10  # a cycle spans at least this many settings of the servo
 MIN_TIMESTEP = 1e-3  # run.timestep at least this fraction of the critical step
 MIN_TRANSITS = 10  # a quasistatic loading lasts at least this many elastic transits
+MIN_ROWS = 10  # the loading (or a dynamic run) spans at least this many history rows
 
 
 def _physics_checks(deck: Deck, file: str) -> list[Problem]:
@@ -462,8 +463,11 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
     transit = h / wave  # one elastic transit over the height, s
     speed = ld.strain_rate * h
     if entry.quasistatic:
-        slow = wave / math.sqrt(r.mass_scaling)  # the wave of the scaled masses
+        # the wave of the scaled masses and of the surfaces times e (the stiffness scales
+        # with e; above 1 the deck's wave is the slower one)
+        slow = wave * math.sqrt(min(m.energy_factor, 1.0) / r.mass_scaling)
         limit = QUASISTATIC_SPEED * slow
+        slower = "run.mass_scaling" if r.mass_scaling > 1 else "material.energy_factor"
         if speed > QUASISTATIC_SPEED * wave:
             bad("loading.strain_rate", f"{g(ld.strain_rate)} 1/s moves the platen at "
                 f"{g(speed)} m/s (strain_rate x height), above {QUASISTATIC_SPEED:.0%} of the "
@@ -471,23 +475,26 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                 f"{g(QUASISTATIC_SPEED * wave)} m/s): not quasistatic; expected at most "
                 f"{g(QUASISTATIC_SPEED * wave / h)} 1/s")
         elif speed > limit:
-            bad("run.mass_scaling", f"{g(r.mass_scaling)} slows the elastic wave to "
-                f"sqrt(E / (rho x mass_scaling)) = {g(slow)} m/s, and the platen at {g(speed)} "
-                f"m/s (loading.strain_rate x height) is above {QUASISTATIC_SPEED:.0%} of it: "
-                f"not quasistatic; expected 1 to {g((QUASISTATIC_SPEED * wave / speed) ** 2)}")
+            bad(slower, f"mass_scaling {g(r.mass_scaling)} and energy_factor "
+                f"{g(m.energy_factor)} slow the elastic wave to sqrt(e E / (rho x "
+                f"mass_scaling)) = {g(slow)} m/s, and the platen at {g(speed)} m/s "
+                f"(loading.strain_rate x height) is above {QUASISTATIC_SPEED:.0%} of it: not "
+                "quasistatic; expected a lower strain_rate, less mass scaling or a larger "
+                "energy_factor")
         loading = ld.stop_strain / ld.strain_rate  # s at the full rate
-        if loading < MIN_TRANSITS * transit * math.sqrt(r.mass_scaling) and not out:
-            scaled = r.mass_scaling > 1 and loading >= MIN_TRANSITS * transit
-            bad("run.mass_scaling" if scaled else "loading.stop_strain",
-                (f"{g(r.mass_scaling)}: the loading" if scaled else
-                 f"{g(ld.stop_strain)}: the loading") + f" (stop_strain / strain_rate = "
-                f"{g(loading)} s) lasts fewer than {MIN_TRANSITS} elastic transits over the "
-                f"height ({g(transit * math.sqrt(r.mass_scaling))} s each with mass_scaling "
-                f"{g(r.mass_scaling)}): not quasistatic; expected "
-                + (f"mass_scaling at most {g((loading / (MIN_TRANSITS * transit)) ** 2)}"
-                   if scaled else f"stop_strain at least "
-                   f"{g(MIN_TRANSITS * transit * math.sqrt(r.mass_scaling) * ld.strain_rate)}"
-                   " or a lower strain_rate"))
+        slow_transit = h / slow
+        if loading < MIN_TRANSITS * slow_transit and not out:
+            why = (f"the loading (stop_strain / strain_rate = {g(loading)} s) lasts fewer than "
+                   f"{MIN_TRANSITS} elastic transits over the height ({g(slow_transit)} s each "
+                   f"at sqrt(e E / (rho x mass_scaling)) = {g(slow)} m/s): not quasistatic")
+            if loading >= MIN_TRANSITS * transit:  # the scaling makes it too short
+                value = r.mass_scaling if slower == "run.mass_scaling" else m.energy_factor
+                bad(slower, f"{g(value)}: {why}; expected mass_scaling / energy_factor at "
+                    f"most {g((loading / (MIN_TRANSITS * transit)) ** 2)}")
+            else:
+                bad("loading.stop_strain", f"{g(ld.stop_strain)}: {why}; expected stop_strain "
+                    f"at least {g(MIN_TRANSITS * slow_transit * ld.strain_rate)} or a lower "
+                    "strain_rate")
         servo = ld.control != "platen" or ld.programme == "triaxial"
         if ld.control != "platen" and ld.control_rate * h > limit:
             bad("loading.control_rate", f"{g(ld.control_rate)} 1/s over the height {g(h)} m "
@@ -541,7 +548,8 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
 def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
     """The checks that need the built specimen's time step (before anything is written):
     the explicit step against the critical one, the servo's settings per time constant, the
-    servo's settings per cycle.  Raises DeckError with every problem."""
+    servo's settings per cycle, the history rows over the loading.  Raises DeckError with
+    every problem."""
     out = []
     ld, g = deck.loading, _g3
     if 0 < deck.run.timestep < MIN_TIMESTEP * dt_crit:
@@ -570,6 +578,15 @@ def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
                            f"time step = {g(ld.strain_rate * interval)} each): the cycles "
                            f"cannot be followed; expected at least "
                            f"{g(CYCLE_STEPS * ld.strain_rate * interval)}"))
+    if entry is not None:
+        span = (ld.stop_strain / ld.strain_rate if entry.quasistatic else ld.duration) / dt
+        rows = span / deck.output.history_every
+        if rows < MIN_ROWS:
+            out.append(Problem("output.history_every", f"{deck.output.history_every} steps "
+                               f"of {g(dt)} s give {g(rows)} history rows over the "
+                               f"{'loading' if entry.quasistatic else 'run'} ({g(span)} steps): "
+                               f"too few to measure it; expected at most "
+                               f"{max(1, int(span / MIN_ROWS))}"))
     if out:
         raise DeckError(out)
 
