@@ -435,7 +435,11 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
 
 
 # the numbers against the physics they drive
-DYNAMIC_SPEED = 0.2  # a Hopkinson face moves at most this fraction of sqrt(E/rho)
+DYNAMIC_SPEED = 0.05  # a Hopkinson face moves at most this fraction of sqrt(E/rho)
+# control_rate at most this times its derived value (the servo caps the platen at 40 times
+# the nominal speed: programmes/uniaxial.SERVO_SPEED_LIMIT)
+CONTROL_RATE_FACTOR = 10.0
+MAX_HYDROSTATIC_STRAIN = 0.5  # the hydrostatic phase's axial strain, in stop_strain
 MAX_CYCLES = 1000  # cycle_strain at least stop_strain / MAX_CYCLES
 MAX_PRESSURE = 0.05  # confining_pressure at most this fraction of young_modulus
 SERVO_STEPS = 4  # the servo sets the platen at least this many times per time constant
@@ -496,11 +500,15 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                     f"at least {g(MIN_TRANSITS * slow_transit * ld.strain_rate)} or a lower "
                     "strain_rate")
         servo = ld.control != "platen" or ld.programme == "triaxial"
-        if ld.control != "platen" and ld.control_rate * h > limit:
-            bad("loading.control_rate", f"{g(ld.control_rate)} 1/s over the height {g(h)} m "
-                f"is {g(ld.control_rate * h)} m/s, above {QUASISTATIC_SPEED:.0%} of the "
-                f"elastic wave speed {g(slow)} m/s: not quasistatic; expected 0 (derived) to "
-                f"{g(limit / h)} 1/s")
+        derived = ld.strain_rate * (max(m.poisson_ratio, 0.05) if ld.control == "lateral"
+                                    else 1.0)  # the programme's control_rate for 0
+        most = min(CONTROL_RATE_FACTOR * derived, limit / h)
+        if ld.control != "platen" and ld.control_rate > most:
+            bad("loading.control_rate", f"{g(ld.control_rate)} 1/s is above "
+                f"{CONTROL_RATE_FACTOR:g} times the rate derived from strain_rate "
+                f"({g(derived)} 1/s; the servo cannot drive the platen faster than 40 times "
+                f"its nominal speed) or 1% of the elastic wave speed over the height "
+                f"({g(limit / h)} 1/s); expected 0 (derived) to {g(most)} 1/s")
         if ld.ramp_time > loading:
             bad("loading.ramp_time", f"{g(ld.ramp_time)} s is longer than the loading itself "
                 f"(stop_strain / strain_rate = {g(loading)} s): the platen would stop before "
@@ -523,6 +531,16 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                 bad("loading.confining_pressure", f"{g(ld.confining_pressure)} Pa is above "
                     f"{MAX_PRESSURE:.0%} of material.young_modulus ({g(m.young_modulus)} Pa): "
                     f"expected 0 to {g(MAX_PRESSURE * m.young_modulus)} Pa")
+            compliance = (1 - 2 * m.poisson_ratio) / m.young_modulus  # axial strain per Pa
+            squeeze = ld.confining_pressure * compliance
+            if ld.confining_pressure <= MAX_PRESSURE * m.young_modulus and \
+                    squeeze > MAX_HYDROSTATIC_STRAIN * ld.stop_strain:
+                bad("loading.confining_pressure", f"{g(ld.confining_pressure)} Pa squeezes "
+                    f"the specimen by p (1 - 2 nu) / E = {g(squeeze)} before the axial "
+                    f"loading, more than half loading.stop_strain ({g(ld.stop_strain)}): the "
+                    f"run would stop as it starts; expected at most "
+                    f"{g(MAX_HYDROSTATIC_STRAIN * ld.stop_strain / compliance)} Pa or a "
+                    "larger stop_strain")
             if ld.confining_pressure > 0 and ld.hydrostatic_time < transit:
                 bad("loading.hydrostatic_time", f"{g(ld.hydrostatic_time)} s is shorter than "
                     f"one elastic transit over the height ({g(transit)} s): the pressure would "
