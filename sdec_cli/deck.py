@@ -449,6 +449,20 @@ MIN_TRANSITS = 10  # a quasistatic loading lasts at least this many elastic tran
 MIN_ROWS = 10  # the loading (or a dynamic run) spans at least this many history rows
 
 
+def loading_time(deck: Deck) -> float:
+    """Seconds until the controlled measure reaches loading.stop_strain at its full rate
+    (platen: the axial strain at strain_rate; gauge: the opening strain at control_rate;
+    lateral: the radial strain / nu at control_rate / nu), or the duration (dynamic)."""
+    ld = deck.loading
+    entry = REGISTRY.get(ld.programme)
+    if entry is not None and not entry.quasistatic:
+        return ld.duration
+    if ld.control == "platen" or not ld.control_rate:
+        return ld.stop_strain / ld.strain_rate
+    nu = max(deck.material.poisson_ratio, 0.05) if ld.control == "lateral" else 1.0
+    return ld.stop_strain * nu / ld.control_rate
+
+
 def _physics_checks(deck: Deck, file: str) -> list[Problem]:
     """Rates against the wave speed, times against the loading and the transit of a wave,
     pressures against the modulus, counts against each other; keys without effect."""
@@ -485,10 +499,10 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                 f"(loading.strain_rate x height) is above {QUASISTATIC_SPEED:.0%} of it: not "
                 "quasistatic; expected a lower strain_rate, less mass scaling or a larger "
                 "energy_factor")
-        loading = ld.stop_strain / ld.strain_rate  # s at the full rate
+        loading = loading_time(deck)  # s at the full rate
         slow_transit = h / slow
         if loading < MIN_TRANSITS * slow_transit and not out:
-            why = (f"the loading (stop_strain / strain_rate = {g(loading)} s) lasts fewer than "
+            why = (f"the loading (stop_strain at its rate: {g(loading)} s) lasts fewer than "
                    f"{MIN_TRANSITS} elastic transits over the height ({g(slow_transit)} s each "
                    f"at sqrt(e E / (rho x mass_scaling)) = {g(slow)} m/s): not quasistatic")
             if loading >= MIN_TRANSITS * transit:  # the scaling makes it too short
@@ -511,13 +525,13 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                 f"({g(limit / h)} 1/s); expected 0 (derived) to {g(most)} 1/s")
         if ld.ramp_time > loading:
             bad("loading.ramp_time", f"{g(ld.ramp_time)} s is longer than the loading itself "
-                f"(stop_strain / strain_rate = {g(loading)} s): the platen would stop before "
+                f"(stop_strain at its rate: {g(loading)} s): the platen would stop before "
                 f"reaching its speed; expected 0 to {g(loading)} s")
         if servo and ld.control_time > 0 and not transit <= ld.control_time <= loading:
             bad("loading.control_time", f"{g(ld.control_time)} s is outside one elastic "
                 f"transit over the height (height / sqrt(E/rho) = {g(transit)} s: a faster "
                 f"servo acts before the specimen can answer) to the loading time "
-                f"(stop_strain / strain_rate = {g(loading)} s: a slower one never catches up); "
+                f"(stop_strain at its rate: {g(loading)} s: a slower one never catches up); "
                 f"expected 0 (derived) or {g(transit)} to {g(loading)} s")
         if ld.cycle_strain > 0 and not (ld.stop_strain / MAX_CYCLES <= ld.cycle_strain
                                         < ld.stop_strain):
@@ -597,7 +611,7 @@ def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
                            f"cannot be followed; expected at least "
                            f"{g(CYCLE_STEPS * ld.strain_rate * interval)}"))
     if entry is not None:
-        span = (ld.stop_strain / ld.strain_rate if entry.quasistatic else ld.duration) / dt
+        span = loading_time(deck) / dt
         rows = span / deck.output.history_every
         if rows < MIN_ROWS:
             out.append(Problem("output.history_every", f"{deck.output.history_every} steps "
@@ -854,22 +868,28 @@ def reference_markdown() -> str:
             "elements).",
             "- Quasistatic programmes: the platen speed `loading.strain_rate x specimen.height` "
             "must not exceed 1 % of the elastic wave speed `sqrt(young_modulus / density)`, "
-            "nor of the slower wave of scaled masses `sqrt(young_modulus / (density x "
-            "run.mass_scaling))`; the same holds for `loading.control_rate x height`. The "
-            f"loading (`stop_strain / strain_rate`) lasts at least {MIN_TRANSITS} elastic "
-            "transits over the height (of the scaled wave), and `loading.ramp_time` at most "
-            "the loading.",
+            "nor of the slower wave `sqrt(e E / (density x run.mass_scaling))` of scaled "
+            "masses and of an `energy_factor` e below 1. The loading time (`stop_strain` at "
+            "its rate: `strain_rate`, or under a servo `control_rate` of the gauge strain or "
+            f"of the radial strain / nu) lasts at least {MIN_TRANSITS} transits of that wave "
+            "over the height; `loading.ramp_time` is at most the loading time; "
+            f"`loading.control_rate` at most {CONTROL_RATE_FACTOR:g} times its derived value "
+            "(`strain_rate`, `poisson_ratio x strain_rate`: the servo moves the platen at "
+            "most 40 times its nominal speed).",
             "- Servo (`control = \"gauge\"` or `\"lateral\"`, triaxial force control): a "
             "`loading.control_time` given lies between one elastic transit over the height "
             "(`height / sqrt(E / rho)`) and the loading time; after the build, the servo must "
             f"set the platen at least {SERVO_STEPS} times per time constant "
-            "(`control_every x time step <= control_time / "
-            f"{SERVO_STEPS}`, the derived time constant included).",
+            f"(`control_every x time step <= control_time / {SERVO_STEPS}`, the derived "
+            "time constant included).",
+            f"- After the build: the loading time (a Hopkinson run: `duration`) spans at least "
+            f"{MIN_ROWS} rows of `history.csv` (`output.history_every` steps each).",
             f"- `loading.cycle_strain`: 0, or from `stop_strain / {MAX_CYCLES}` to below "
             f"`stop_strain`, and at least {CYCLE_STEPS} settings of the servo "
             "(`strain_rate x control_every x time step`) once the time step is known.",
             f"- Triaxial: `loading.confining_pressure` at most {MAX_PRESSURE:.0%} of "
-            "`young_modulus`; with a pressure, `hydrostatic_time` at least one elastic transit.",
+            "`young_modulus`, and its hydrostatic strain `p (1 - 2 nu) / E` at most half "
+            "`stop_strain`; with a pressure, `hydrostatic_time` at least one elastic transit.",
             f"- Hopkinson (synthetic pulse): the face speed `strain_rate x height` at most "
             f"{DYNAMIC_SPEED:.0%} of the elastic wave speed; `pulse_rise_time` at most "
             "`duration`.",
