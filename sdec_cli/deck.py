@@ -58,7 +58,8 @@ class Specimen:
     depth: float | None = key(None, "box size along y (shape = \"box\")", "m", gt=0, le=10)
     height: float = key(0.032, "specimen height along z, between the platens", "m", gt=0,
                         le=10)
-    radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", ge=1e-6)
+    radius_min: float = key(0.45e-3, "smallest element radius of the size law", "m", ge=1e-6,
+                              le=1)
     radius_max: float = key(1.1e-3, "largest element radius of the size law", "m", gt=0,
                               le=1)
     size_law: str = key("uniform", "element size law (number-weighted): uniform in radius, or "
@@ -147,7 +148,7 @@ class Loading:
                        "post-peak tests", choices=("platen", "gauge", "lateral"))
     gauge_length: float = key(0.0, "control = gauge: length of the gauge; the opening is the "
                               "largest elongation over any window of this length along the "
-                              "axis; 0 is a quarter of the height", "m", ge=0)
+                              "axis; 0 is a quarter of the height", "m", ge=0, le=10)
     control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
                               "(gauge opening / gauge_length, or radial strain); 0 derives it: "
                               "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",

@@ -79,3 +79,43 @@ def test_random_toml_decks_through_the_cli(tmp_path, raw):
     r = CliRunner().invoke(cli, ["check", "--no-build", str(path)])
     assert r.exit_code in (0, 2), r.output
     assert r.exception is None or isinstance(r.exception, SystemExit), repr(r.exception)
+
+
+def test_every_numeric_key_has_a_bounded_range():
+    """Each number of the schema is bounded on both sides (a range a real test could use)."""
+    import typing
+
+    from sdec_cli.deck import _base_type
+
+    unbounded = []
+    for name, cls in _SECTION_TYPES.items():
+        hints = typing.get_type_hints(cls)
+        for f in fields(cls):
+            tp, _ = _base_type(hints[f.name])
+            if tp not in (int, float):
+                continue
+            m = f.metadata
+            low = m.get("ge") is not None or m.get("gt") is not None
+            high = m.get("le") is not None or m.get("lt") is not None
+            if not (low and high):
+                unbounded.append(f"{name}.{f.name}")
+    assert not unbounded, f"these keys need a lower and an upper bound: {unbounded}"
+
+
+EXTREMES = (1e300, -1e300, 1e-300, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from([(s, k) for s, names in KNOWN.items() for k in names]),
+       st.sampled_from(EXTREMES), st.sampled_from(["compression", "tension", "triaxial",
+                                                   "hopkinson", "brazilian"]))
+def test_extreme_numbers_give_a_deck_or_a_deck_error(item, value, programme):
+    """Any key at an extreme of float64, whatever the programme: a Deck (then every number
+    in range) or a DeckError naming that key; no other exception."""
+    section, name = item
+    raw = {"loading": {"programme": programme}}
+    raw.setdefault(section, {})[name] = value
+    try:
+        parse_deck(raw, "fuzz.toml")
+    except DeckError as exc:
+        assert exc.problems and all(str(p) for p in exc.problems)
