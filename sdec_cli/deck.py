@@ -447,7 +447,8 @@ SERVO_STEPS = 4  # the servo sets the platen at least this many times per time c
 CYCLE_STEPS = 10  # a cycle spans at least this many settings of the servo
 MIN_TIMESTEP = 1e-3  # run.timestep at least this fraction of the critical step
 MIN_TRANSITS = 10  # a quasistatic loading lasts at least this many elastic transits
-MIN_ROWS = 10  # the loading (or a dynamic run) spans at least this many history rows
+MIN_ROWS = 10  # a quasistatic loading spans at least this many history rows
+MAX_RAMP = 10.0  # ramp_time at most this many loading times
 
 
 def loading_time(deck: Deck) -> float:
@@ -524,10 +525,11 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                 f"({g(derived)} 1/s; the servo cannot drive the platen faster than 40 times "
                 f"its nominal speed) or 1% of the elastic wave speed over the height "
                 f"({g(limit / h)} 1/s); expected 0 (derived) to {g(most)} 1/s")
-        if ld.ramp_time > loading:
-            bad("loading.ramp_time", f"{g(ld.ramp_time)} s is longer than the loading itself "
-                f"(stop_strain at its rate: {g(loading)} s): the platen would stop before "
-                f"reaching its speed; expected 0 to {g(loading)} s")
+        if ld.ramp_time > MAX_RAMP * loading:
+            bad("loading.ramp_time", f"{g(ld.ramp_time)} s is more than {MAX_RAMP:g} times "
+                f"the loading (stop_strain at its rate: {g(loading)} s): the platen would "
+                f"crawl to the stop strain far below its speed; expected 0 to "
+                f"{g(MAX_RAMP * loading)} s")
         if servo and ld.control_time > 0 and not transit <= ld.control_time <= loading:
             bad("loading.control_time", f"{g(ld.control_time)} s is outside one elastic "
                 f"transit over the height (height / sqrt(E/rho) = {g(transit)} s: a faster "
@@ -611,13 +613,13 @@ def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
                            f"time step = {g(ld.strain_rate * interval)} each): the cycles "
                            f"cannot be followed; expected at least "
                            f"{g(CYCLE_STEPS * ld.strain_rate * interval)}"))
-    if entry is not None:
+    if entry is not None and entry.quasistatic:  # (hopkinson tells when its rows are sparse)
         span = loading_time(deck) / dt
         rows = span / deck.output.history_every
         if rows < MIN_ROWS:
             out.append(Problem("output.history_every", f"{deck.output.history_every} steps "
                                f"of {g(dt)} s give {g(rows)} history rows over the "
-                               f"{'loading' if entry.quasistatic else 'run'} ({g(span)} steps): "
+                               f"loading ({g(span)} steps): "
                                f"too few to measure it; expected at most "
                                f"{max(1, int(span / MIN_ROWS))}"))
     if out:
@@ -873,7 +875,7 @@ def reference_markdown() -> str:
             "masses and of an `energy_factor` e below 1. The loading time (`stop_strain` at "
             "its rate: `strain_rate`, or under a servo `control_rate` of the gauge strain or "
             f"of the radial strain / nu) lasts at least {MIN_TRANSITS} transits of that wave "
-            "over the height; `loading.ramp_time` is at most the loading time; "
+            f"over the height; `loading.ramp_time` is at most {MAX_RAMP:g} loading times; "
             f"`loading.control_rate` at most {CONTROL_RATE_FACTOR:g} times its derived value "
             "(`strain_rate`, `poisson_ratio x strain_rate`: the servo moves the platen at "
             "most 40 times its nominal speed).",
@@ -883,7 +885,7 @@ def reference_markdown() -> str:
             f"set the platen at least {SERVO_STEPS} times per time constant "
             f"(`control_every x time step <= control_time / {SERVO_STEPS}`, the derived "
             "time constant included).",
-            f"- After the build: the loading time (a Hopkinson run: `duration`) spans at least "
+            f"- After the build: the loading time of a quasistatic programme spans at least "
             f"{MIN_ROWS} rows of `history.csv` (`output.history_every` steps each).",
             f"- `loading.cycle_strain`: 0, or from `stop_strain / {MAX_CYCLES}` to below "
             f"`stop_strain`, and at least {CYCLE_STEPS} settings of the servo "
