@@ -573,10 +573,49 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
             bad("loading.pulse_rise_time", f"{g(ld.pulse_rise_time)} s is longer than the run "
                 f"(loading.duration = {g(ld.duration)} s): the pulse never reaches its rate; "
                 f"expected at most {g(ld.duration)} s")
+    return out + _keys_without_effect(deck, file)
+
+
+def _keys_without_effect(deck: Deck, file: str) -> list[Problem]:
+    """A key of the programme given another value than its default, where it needs another
+    key to have an effect (what to set is told)."""
+    m, ld = deck.material, deck.loading
+    entry = REGISTRY.get(ld.programme)
+    if entry is None:
+        return []
+    out = []
     if m.strength_spread > 0 and m.strength_distribution == "none":
-        bad("material.strength_spread", f"{g(m.strength_spread)} has no effect with "
-            "material.strength_distribution = \"none\": set strength_distribution = "
-            "\"weibull\" or \"lognormal\", or remove strength_spread")
+        out.append(Problem("material.strength_spread", f"{_g3(m.strength_spread)} has no "
+                           "effect with material.strength_distribution = \"none\": set "
+                           "strength_distribution = \"weibull\" or \"lognormal\", or remove "
+                           "strength_spread", file))
+    synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
+    needs = {  # key: (in effect, what to set)
+        "gauge_length": (ld.control == "gauge", 'loading.control = "gauge"'),
+        "control_rate": (ld.control != "platen", 'loading.control = "gauge" or "lateral"'),
+        "control_time": (ld.control != "platen" or ld.programme == "triaxial",
+                         'loading.control = "gauge" or "lateral"'),
+        "control_every": (ld.control != "platen" or ld.cycle_strain > 0
+                          or ld.programme == "triaxial",
+                          'loading.control = "gauge" or "lateral", or loading.cycle_strain'),
+        "cycle_unload_to": (ld.cycle_strain > 0, "loading.cycle_strain > 0"),
+        "hydrostatic_time": (ld.confining_pressure > 0, "loading.confining_pressure > 0"),
+        "bar_young_modulus": (ld.bars, "loading.bars = true"),
+        "bar_density": (ld.bars, "loading.bars = true"),
+        "bar_diameter": (ld.bars, "loading.bars = true"),
+        "pulse_rise_time": (synthetic, "no measured file (the synthetic pulse)"),
+        "pulse_duration": (synthetic, "no measured file (the synthetic pulse)"),
+    }
+    for f in fields(Loading):
+        value = getattr(ld, f.name)
+        if f.name == "programme" or value == f.default:
+            continue
+        shown = f"{_fmt(value) if not isinstance(value, float) else _g3(value)}"
+        # the keys of other programmes stay allowed: one deck (a calibrated one) runs
+        # several programmes by --set loading.programme
+        if f.name in entry.keys and f.name in needs and not needs[f.name][0]:
+            out.append(Problem(f"loading.{f.name}", f"{shown} has no effect here: it needs "
+                               f"{needs[f.name][1]}; set that or remove it", file))
     return out
 
 
@@ -898,8 +937,16 @@ def reference_markdown() -> str:
             "`duration`.",
             f"- `run.timestep`, when given, at least {MIN_TIMESTEP:g} of the critical step "
             "(checked after the build) and at most the critical step.",
-            "- `material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
-            "`\"lognormal\"`.",
+            "- A key given another value than its default must have an effect: "
+            "`material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
+            "`\"lognormal\"`; of the `[loading]` keys a programme reads (*read by* above; the "
+            "keys of other programmes are allowed, so that one deck runs several), "
+            "`gauge_length` needs `control = \"gauge\"`, `control_rate` a servo "
+            "(`control = \"gauge\"` or `\"lateral\"`), `control_time` a servo or the "
+            "triaxial programme, `control_every` those or cycles, `cycle_unload_to` "
+            "`cycle_strain > 0`, `hydrostatic_time` a confining pressure, `bar_*` `bars = "
+            "true`, `pulse_rise_time` and `pulse_duration` the synthetic pulse (no measured "
+            "file).",
             "- `--set section={key=value, ...}` (a whole table) changes the keys it names and "
             "keeps the others of the deck.",
             "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
