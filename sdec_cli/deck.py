@@ -509,8 +509,9 @@ def _physics_checks(deck: Deck, file: str) -> list[Problem]:
                    f"at sqrt(e E / (rho x mass_scaling)) = {g(slow)} m/s): not quasistatic")
             if loading >= MIN_TRANSITS * transit:  # the scaling makes it too short
                 value = r.mass_scaling if slower == "run.mass_scaling" else m.energy_factor
+                room = loading / (MIN_TRANSITS * transit)
                 bad(slower, f"{g(value)}: {why}; expected mass_scaling / energy_factor at "
-                    f"most {g((loading / (MIN_TRANSITS * transit)) ** 2)}")
+                    f"most {g(room * room)}")
             else:
                 bad("loading.stop_strain", f"{g(ld.stop_strain)}: {why}; expected stop_strain "
                     f"at least {g(MIN_TRANSITS * slow_transit * ld.strain_rate)} or a lower "
