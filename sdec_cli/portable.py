@@ -158,10 +158,12 @@ def _reduce(x):
     return k % 4, r
 
 
-def sin_(x):
+def _quadrant(x, shift):
+    """sin x (shift 0) or cos x = sin(x + pi/2) (shift 1) from the reduced argument."""
     if x != x or x == _INF or x == -_INF:
         return _NAN
     q, r = _reduce(x)
+    q = (q + shift) % 4
     if q == 0:
         return _sin_poly(r)
     if q == 1:
@@ -171,17 +173,12 @@ def sin_(x):
     return -_cos_poly(r)
 
 
+def sin_(x):
+    return _quadrant(x, 0)
+
+
 def cos_(x):
-    if x != x or x == _INF or x == -_INF:
-        return _NAN
-    q, r = _reduce(x)
-    if q == 0:
-        return _cos_poly(r)
-    if q == 1:
-        return -_sin_poly(r)
-    if q == 2:
-        return -_cos_poly(r)
-    return _sin_poly(r)
+    return _quadrant(x, 1)
 
 
 def tan_(x):

@@ -17,9 +17,9 @@ from sdec_cli import portable as _p
 from sdec_cli._jit import njit
 
 # the scalar functions become callable from compiled code (numba compiles their Python source)
-for _f in (_p.exp_, _p.log_, _p.pow_, _p.cbrt_, _p._sin_poly, _p._cos_poly, _p._reduce, _p.sin_,
-           _p.cos_, _p.tan_, _p.atan_, _p.atan2_, _p.acos_, _p.log1p_, _p.expm1_, _p.lgamma_,
-           _p.gamma_):
+for _f in (_p.exp_, _p.log_, _p.pow_, _p.cbrt_, _p._sin_poly, _p._cos_poly, _p._reduce,
+           _p._quadrant, _p.sin_, _p.cos_, _p.tan_, _p.atan_, _p.atan2_, _p.acos_, _p.log1p_,
+           _p.expm1_, _p.lgamma_, _p.gamma_):
     register_jitable(_f)
 
 _pow1 = njit(_p.pow_)
