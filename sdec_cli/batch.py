@@ -24,7 +24,6 @@ import hashlib
 import io
 import itertools
 import math
-import os
 import re
 import sys
 import time
@@ -34,9 +33,12 @@ from pathlib import Path
 
 from sdec_cli.deck import load_deck, parse_override, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
-from sdec_cli.scheduler import dask_client
+from sdec_cli.scheduler import check_workers, close_dask, cores, dask_client
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
+MAX_JOBS = 100_000  # jobs of one batch (a grid's product or a table's rows), checked first
+MAX_TABLE_BYTES = 64 << 20  # a --table larger than this is refused before it is read
+PROGRESS_S = 2.0  # a line at least this often while the jobs are validated
 WORKERS_TIMEOUT = 60.0  # s, for a reached scheduler to show one worker
 MAX_NAME = 80  # characters of a job folder name before it is shortened with a hash
 RUN_COLUMNS = ("steps", "stepping_wall_time_s")  # of the summary's [run], in results.csv
@@ -56,6 +58,7 @@ class Job:
     message: str = ""
 
     extra: list[str] = field(default_factory=list)  # run.threads=1 unless the user sets it
+    estimate: object = field(default=None, repr=False)  # estimate.Estimate of its deck
 
     def set_items(self) -> list[str]:
         return [f"{k}={v}" for k, v in self.overrides]
@@ -67,6 +70,12 @@ class Job:
 def grid_jobs(grids: list[str]) -> list[list[tuple[str, str]]]:
     """``KEY=V1,V2,...`` options -> the Cartesian product, the first option varying slowest."""
     axes, problems, seen = [], [], set()
+    grids = list(grids)
+    count = math.prod(len(item.split("=", 1)[-1].split(",")) for item in grids)
+    if count > MAX_JOBS:  # said before the product is made
+        raise UsageError(f"--grid: {' x '.join(str(len(g.split('=', 1)[-1].split(','))) for g in grids)}"
+                         f" values make {count:.3g} jobs; expected at most {MAX_JOBS} jobs in "
+                         "one batch (split the study into several batches)")
     for item in grids:
         if "=" not in item:
             problems.append(Problem("--grid", f"expected KEY=V1,V2,..., got {item!r}"))
@@ -90,12 +99,19 @@ def table_jobs(path: str) -> list[list[tuple[str, str]]]:
     """A CSV whose header names dotted deck keys, one job a row; an empty cell leaves that key
     at the deck's value."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_TABLE_BYTES:
+            raise UsageError(f"--table {path}: {size / (1 << 20):.3g} MiB; expected a table of "
+                             f"at most {MAX_TABLE_BYTES >> 20} MiB ({MAX_JOBS} jobs)")
         text = Path(path).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(f"--table {path}: cannot read it ({exc})") from None
     rows = [r for r in csv.reader(io.StringIO(text)) if any(c.strip() for c in r)]
     if len(rows) < 2:
         raise UsageError(f"--table {path}: expected a header of deck keys and one row per job")
+    if len(rows) - 1 > MAX_JOBS:
+        raise UsageError(f"--table {path}: {len(rows) - 1:.3g} rows (jobs); expected at most "
+                         f"{MAX_JOBS} jobs in one batch (split the table)")
     header = [h.strip() for h in rows[0]]
     problems = []
     if len(set(header)) != len(header) or "" in header:
@@ -146,18 +162,25 @@ def folder_names(jobs: list[list[tuple[str, str]]]) -> list[str]:
     return out
 
 
-def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str]) -> list[Job]:
-    """Validate every job's deck (all problems at once, DeckError) and name its folder."""
+def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str],
+              say=None) -> list[Job]:
+    """Validate every job's deck (all problems at once, DeckError) and name its folder;
+    ``say`` (a line) hears how far the validation is, every ``PROGRESS_S``.  Each job's
+    estimate is kept in ``job.estimate``."""
     from sdec_cli.estimate import check_fits
     from sdec_cli.programmes import check_available, validate_inputs
 
     if not specs:
         raise UsageError("the batch has no jobs")
+    last = time.monotonic()
     base_keys = {parse_override(s)[0] for s in base}
     problems: list[Problem] = []
     seen: dict[str, int] = {}
     jobs = []
     for idx, pairs in enumerate(specs, start=1):
+        if say is not None and time.monotonic() - last >= PROGRESS_S:
+            last = time.monotonic()
+            say(f"batch: validating the jobs: {idx - 1} of {len(specs)} checked")
         job = Job(idx, pairs)
         jobs.append(job)
         where = f"job {idx} ({' '.join(job.set_items()) or 'no overrides'})"
@@ -169,7 +192,7 @@ def make_jobs(deck_path: str, specs: list[list[tuple[str, str]]], base: list[str
             deck = load_deck(deck_path, base + job.set_items() + job.extra)
             check_available(deck.loading.programme)
             validate_inputs(deck)
-            check_fits(deck)  # one job at a time: what cannot fit is refused before any runs
+            job.estimate = check_fits(deck)  # one at a time: what cannot fit is refused now
         except DeckError as exc:
             problems += [Problem(p.key, p.message, where if p.file in ("--set", "") else p.file)
                          for p in exc.problems]
@@ -204,16 +227,27 @@ def read_summary(folder: Path) -> dict:
 
 
 def run_job(deck_path: str, folder: str, overrides: list[str]) -> dict:
-    """Run one job into ``folder`` (replacing what an interrupted run left); report, never
-    raise (except KeyboardInterrupt).  The summary scalars come back with the report, so the
-    caller needs no access to the worker's files."""
+    """Run one job into ``folder``: continued from its ``state.h5`` when an interrupted run of
+    the same deck left one, else from the start (replacing what sdec wrote there); report,
+    never raise (except KeyboardInterrupt).  The summary scalars come back with the report, so
+    the caller needs no access to the worker's files."""
     from sdec_cli import runner
 
     t0 = time.perf_counter()
     report = {"ok": False, "exit_code": 1, "message": "", "values": {}}
     try:
-        out = runner.run_deck(deck_path, folder, list(overrides),
-                              force=Path(folder).exists(), quiet=True)
+        out = None
+        if (Path(folder) / "state.h5").is_file():
+            try:
+                out = runner.run_deck(deck_path, folder, list(overrides), resume=True,
+                                      quiet=True)
+            except SdecError as exc:  # another deck, a finished or damaged run: start again
+                if not (isinstance(exc, (DeckError, UsageError))
+                        or str(exc).startswith("--resume")):
+                    raise
+        if out is None:
+            out = runner.run_deck(deck_path, folder, list(overrides),
+                                  force=Path(folder).exists(), quiet=True)
         report.update(ok=True, exit_code=0, values=read_summary(Path(out)))
     except SdecError as exc:
         report.update(exit_code=exc.exit_code, message=str(exc))
@@ -254,7 +288,8 @@ class Serial:
     def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
         for job, args in tasks:
             report = run_job(*args)
-            if report["message"].startswith("stopped by SIG"):  # Ctrl-C inside the step loop
+            if report["message"].startswith("stopped by SIG"):  # a signal inside the step loop
+                report["stopped"] = True
                 finished(job, report)
                 raise KeyboardInterrupt
             finished(job, report)
@@ -266,6 +301,7 @@ class Serial:
 class DaskPool:
     def __init__(self, client, cluster, description: str):
         self.client, self.cluster, self.description = client, cluster, description
+        self.stopped = False  # by a signal: close at once
 
     def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
         import uuid
@@ -287,24 +323,13 @@ class DaskPool:
                     report = {"ok": False, "exit_code": 1, "values": {}, "wall_s": math.nan,
                               "message": f"the Dask task failed: {type(exc).__name__}: {exc}"}
                 finished(job, report)
-        except BaseException:
+        except BaseException as exc:
+            self.stopped = isinstance(exc, KeyboardInterrupt)
             self.client.cancel(list(futures))
             raise
 
     def close(self) -> None:
-        for part in (self.client, self.cluster):
-            try:
-                if part is not None:
-                    part.close()
-            except Exception:  # noqa: BLE001 - shutting down must not hide the outcome
-                pass
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+        close_dask(self.client, self.cluster, now=self.stopped)
 
 
 def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
@@ -319,7 +344,7 @@ def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
             raise UsageError("--scheduler needs Dask: pip install 'sdec[cluster]'") from None
         say("Dask is not installed (pip install 'sdec[cluster]'): the jobs run serially")
         return Serial()
-    n = max(1, min(workers or _cores(), pending))
+    n = max(1, min(workers or cores(), pending))
     return DaskPool(*dask_client(scheduler, n, CONNECT_TIMEOUT, "--workers 0 runs serially",
                                  WORKERS_TIMEOUT))
 
@@ -371,38 +396,73 @@ def _write_index(out: Path, deck_path: str, jobs: list[Job], keys: list[str],
         {"deck": str(deck_path), "keys": keys, "set": list(base), "jobs": len(jobs)}))
 
 
+def _check_disk(out: Path, jobs: list[Job]) -> None:
+    """Refuse a batch whose jobs' checkpoints alone (``state.h5``, about the estimated memory
+    of each run) cannot fit on the disk of its folder."""
+    import shutil
+
+    need = sum(j.estimate.memory_bytes for j in jobs if j.estimate is not None)
+    where = out
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    try:
+        free = shutil.disk_usage(where).free
+    except OSError:
+        return
+    if need > free:
+        raise UsageError(f"the batch's {len(jobs)} jobs need ~{need / (1 << 20):.3g} MiB for their "
+                         f"checkpoints alone, more than the {free / (1 << 20):.3g} MiB free on "
+                         f"the disk of {out}; expected fewer or smaller jobs")
+
+
+def _interrupted(jobs: list[Job], out: Path) -> SdecError:
+    from sdec_cli.runlog import last_signal
+
+    done = sum(j.status == "done" for j in jobs)
+    return SdecError(f"batch stopped by {last_signal() or 'SIGINT'}: {done} of {len(jobs)} jobs "
+                     f"done (results in {out / 'results.csv'}); run the same `sdec batch` "
+                     "command again to continue: finished jobs are skipped, an interrupted "
+                     "one continues from its last checkpoint")
+
+
 def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
               overrides: list[str] = (), outdir: str | None = None,
               workers: int | None = None, scheduler: str | None = None,
               quiet: bool = False) -> Path:
     """``sdec batch``: validate every job, skip the finished ones, run the others, keep
-    ``results.csv`` current.  Raises SdecError (exit 1) if a job failed; returns the folder."""
+    ``results.csv`` current.  Raises SdecError (exit 1) if a job failed or the batch was
+    stopped by a signal; returns the folder."""
+    from sdec_cli import folders
     from sdec_cli.runlog import RunLog
 
     if bool(grids) == bool(table):
         raise UsageError("give either --grid KEY=V1,V2,... (one or more) or --table FILE.csv")
     if workers is not None and workers < 0:
         raise UsageError("--workers must be >= 0")
+    check_workers(workers)
     base = list(overrides)
-    specs = grid_jobs(list(grids)) if grids else table_jobs(table)
-    jobs = make_jobs(deck_path, specs, base)
-    keys = list(dict.fromkeys(k for pairs in specs for k, _ in pairs))
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-batch")
-    if out.exists() and (not out.is_dir() or (any(out.iterdir())
-                                               and not (out / "jobs.csv").is_file())):
-        raise UsageError(f"{out} exists and is not a batch folder (no jobs.csv); choose "
-                         "another -o")
+    folders.batch_folder(out, table)  # before the (maybe long) validation
+    log = RunLog(None, quiet)
+    specs = grid_jobs(list(grids)) if grids else table_jobs(table)
+    jobs = make_jobs(deck_path, specs, base, log if len(specs) > 1 else None)
+    _check_disk(out, jobs)
+    keys = list(dict.fromkeys(k for pairs in specs for k, _ in pairs))
     todo = []
     for job in jobs:
         if is_finished(job, out / job.folder):
             job.status, job.values = "done", read_summary(out / job.folder)
         else:
             todo.append(job)
-    log = RunLog(None, quiet)
-    pool = make_pool(workers, scheduler, len(todo), log)
-    deck_abs = str(Path(deck_path).resolve())
     left = len(todo)
     failed: list[Job] = []
+    pool = make_pool(workers, scheduler, len(todo), log)
+    try:
+        folders.batch_folder(out, table)  # again: the folder may have changed meanwhile
+        lock = folders.open_batch_folder(out)  # one batch per folder, held to the end
+    except BaseException:
+        pool.close()
+        raise
 
     def finished(job: Job, report: dict) -> None:
         nonlocal left
@@ -411,6 +471,11 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
         job.status = "done" if report["ok"] else "failed"
         line = (f"batch: {job.status:<6} {job.folder}  {report['wall_s']:.1f} s  "
                 f"({left} left)")
+        if report.get("stopped"):  # the batch stops with one message; the job's is kept
+            job.status, job.message = "stopped", report["message"].splitlines()[0]
+            log.file_only(f"batch: stopped {job.folder}: {job.message}")
+            write_results(out, jobs, keys)
+            return
         if not report["ok"]:
             first = report["message"].splitlines()[0] if report["message"] else ""
             job.message = f"exit {report['exit_code']}: {first}"
@@ -424,8 +489,8 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
         write_results(out, jobs, keys)
 
     try:
-        out.mkdir(parents=True, exist_ok=True)
         log.attach(out / "batch.log")
+        deck_abs = str(Path(deck_path).resolve())
         _write_index(out, deck_path, jobs, keys, base)
         write_results(out, jobs, keys)
         log(f"batch {deck_path} -> {out}: {len(jobs)} jobs, {len(jobs) - len(todo)} finished "
@@ -436,11 +501,14 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
         pool.map([(j, (deck_abs, str((out / j.folder).resolve()),
                        base + j.set_items() + j.extra)) for j in todo], finished)
     except KeyboardInterrupt:
-        log.file_only("batch: interrupted")
-        raise
+        error = _interrupted(jobs, out)
+        log.file_only(f"error: {error}")
+        raise error from None
     finally:
         pool.close()
         log.close()
+        folders.record(out, "batch")
+        lock.release()
     done = sum(j.status == "done" for j in jobs)
     summary = f"{done} of {len(jobs)} jobs done, {len(failed)} failed; results in " \
               f"{out / 'results.csv'}"

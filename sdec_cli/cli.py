@@ -24,13 +24,12 @@ class _OutDir(click.Path):
     """An output folder name the file system can hold (checked before any work)."""
 
     def convert(self, value, param, ctx):
-        import os
+        from sdec_cli.folders import check_name
 
-        limit = os.pathconf("/", "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
-        for part in str(value).split(os.sep):
-            if len(part.encode()) > limit:
-                self.fail(f"the folder name {part[:40]}... is {len(part.encode())} bytes long; "
-                          f"expected at most {limit} bytes per name", param, ctx)
+        try:
+            check_name(str(value))
+        except SdecError as exc:
+            self.fail(str(exc), param, ctx)
         try:
             return super().convert(value, param, ctx)
         except OSError as exc:  # e.g. the whole path too long
@@ -50,8 +49,9 @@ class _Group(click.Group):
         except SdecError as exc:
             click.echo(f"sdec: error: {exc}", err=True)
             ctx.exit(exc.exit_code)
-        except KeyboardInterrupt:
-            click.echo("sdec: interrupted", err=True)
+        except KeyboardInterrupt as exc:
+            name = exc.args[0] if exc.args and str(exc.args[0]).startswith("SIG") else ""
+            click.echo(f"sdec: stopped by {name}" if name else "sdec: interrupted", err=True)
             ctx.exit(1)
 
 
@@ -60,7 +60,8 @@ class _Group(click.Group):
 def cli():
     """sdec: discrete element simulation of concrete (Hentz, Daudeville & Donze 2004).
 
-    Exit codes: 0 ok, 1 run failure, 2 bad deck or usage.
+    Exit codes: 0 ok, 1 run failure or stopped by SIGINT/SIGTERM, 2 bad deck or usage,
+    3 calibrate: targets not reached.
     """
 
 
@@ -92,12 +93,13 @@ def check(deck, overrides, no_build):
 
 
 @cli.command()
-@click.argument("programme", type=click.Choice(PROGRAMME_NAMES))
+@click.argument("programme", type=click.Choice(PROGRAMME_NAMES + ("cyclic",)))
 def new(programme):
-    """Print a commented template deck for PROGRAMME on stdout."""
-    from sdec_cli.deck import template
+    """Print a commented template deck for PROGRAMME on stdout (cyclic: compression with
+    unloading-reloading cycles)."""
+    from sdec_cli import jobs
 
-    click.echo(template(programme))
+    click.echo(jobs.new_template(programme))
 
 
 @cli.command()
@@ -160,7 +162,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
     cal.calibrate_job(deck, samples=samples, workers=workers, scheduler=scheduler,
                       outdir=outdir, overrides=list(overrides), force=force, quiet=quiet,
                       targets=targets, iterations=iterations, passes=passes,
-                      elastic_only=elastic_only, subset=subset)
+                      elastic_only=elastic_only, subset=subset, missed_is_error=True)
 
 
 @cli.command()
@@ -171,7 +173,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
               help="A CSV whose header names deck keys, one job a row.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help=SET_HELP + " Applies to every job.")
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Batch folder (default: runs/<deck name>-batch).")
 @click.option("--workers", type=click.IntRange(0), default=None,
               help="Local Dask worker processes (default: the number of cores; 0: serial).")
@@ -204,6 +206,9 @@ def plot(run_dir, x, y):
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
+    from sdec_cli.runlog import stop_on_signals
+
+    stop_on_signals()  # SIGINT and SIGTERM: one message and exit 1, within 2 s
     try:
         cli.main(args=argv, prog_name="sdec")
     finally:

@@ -8,8 +8,11 @@ The rules this module owns:
   file of the deck, or the home folder (symlinks resolved);
 * an output folder is probed (created and written, then removed) before any long work, so an
   unwritable ``-o`` is reported at once and leaves nothing behind;
-* a run holds an exclusive lock (``fcntl.flock`` on ``.sdec-lock``) for its whole duration, so
-  a second ``sdec run`` into the same folder stops at once.
+* a run (and a batch) holds an exclusive lock (``fcntl.flock`` on ``.sdec-lock``) for its
+  whole duration, so a second ``sdec run`` (``sdec batch``) into the same folder stops at once;
+* the manifest ``.sdec-manifest`` lists the files sdec wrote in the folder (recorded after the
+  folder is made, at every checkpoint and when the command ends); ``--force`` removes only
+  those (and sdec's own temporary files), and names what it leaves.
 
 Every refusal is a :class:`~sdec_cli.errors.UsageError` (exit 2) naming the folder and why.
 """
@@ -30,13 +33,55 @@ from sdec_cli.errors import UsageError
 
 MARKER = ".sdec-folder"
 LOCK = ".sdec-lock"
+MANIFEST = ".sdec-manifest"
 MARKER_FORMAT = 1
+# what each kind of folder holds of sdec's writing (glob patterns, relative to the folder); the
+# manifest records the files that match when sdec writes, so a user's own file is never in it
+OUTPUTS = {
+    "run": ("deck.resolved.toml", "run.log", "history.csv", "summary.toml", "state.h5",
+            "cracks.csv", "*.pvd", "snapshots/*.vtu", "snapshots/*.vtp"),
+    "pack": ("packing.h5", "packing.vtu", "size_histogram.csv", "quality.toml"),
+    "calibration": ("calibration.toml", "samples.csv", "calibrated.toml", "calibration.log"),
+    "batch": ("batch.toml", "jobs.csv", "results.csv", "batch.log"),
+}
+# the figures `sdec plot` writes into a folder after its command ended (so never in the
+# manifest): removed by --force by their names
+FIGURES = {
+    "run": ("stress_strain.png", "damage.png", "energy.png", "forces.png", "waves.png",
+            "cracks.png"),
+    "calibration": ("calibration_*.png",),
+    "batch": ("*_vs_*.png",),
+}
+# writers.atomic_path's temporary files (".<name>.tmp-<pid>"), left only by a killed process
+TEMPORARY = (".*.tmp-[0-9]*", "snapshots/.*.tmp-[0-9]*")
 
 
 def _why(exc: OSError) -> str:
     if exc.errno == errno.ENAMETOOLONG:
         return "file name too long; expected a shorter -o name"
     return (exc.strerror or str(exc)).lower()
+
+
+def check_name(path: str) -> None:
+    """A UsageError for an output path no file system can hold: empty, a name over the
+    255-byte limit, or a whole path over PATH_MAX (4096 bytes on Linux)."""
+    if not path.strip():
+        raise UsageError("an empty folder name; expected a folder (or leave -o out for the "
+                         "default)")
+    name_max, path_max = 255, 4096
+    if hasattr(os, "pathconf"):
+        try:
+            name_max, path_max = os.pathconf("/", "PC_NAME_MAX"), os.pathconf("/", "PC_PATH_MAX")
+        except (OSError, ValueError):
+            pass
+    for part in path.split(os.sep):
+        if len(part.encode()) > name_max:
+            raise UsageError(f"the folder name {part[:40]}... is {len(part.encode())} bytes "
+                             f"long; expected at most {name_max} bytes per name")
+    whole = len(os.fsencode(os.path.abspath(path)))
+    if whole >= path_max:
+        raise UsageError(f"the path {path[:40]}... is {whole} bytes long; expected at most "
+                         f"{path_max - 1} bytes in all")
 
 
 def read_marker(folder: Path) -> dict:
@@ -46,6 +91,67 @@ def read_marker(folder: Path) -> dict:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return {}
     return data if isinstance(data.get("kind"), str) else {}
+
+
+def _matching(folder: Path, patterns) -> set[str]:
+    return {p.relative_to(folder).as_posix() for pat in patterns for p in folder.glob(pat)
+            if p.is_file() and not p.is_symlink()}
+
+
+def read_manifest(folder: Path) -> set[str] | None:
+    """The files sdec recorded as written in ``folder`` (None: no manifest, an older folder)."""
+    try:
+        text = (Path(folder) / MANIFEST).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    return {line for line in text.splitlines() if line and not line.startswith("#")}
+
+
+def record(folder: Path, kind: str, extra: Iterable[Path] = ()) -> None:
+    """Add to the manifest of ``folder`` the files of ``kind`` it holds now (and ``extra``:
+    other files this process just wrote there).  A folder without sdec's marker is left alone;
+    a failure to write the manifest is not an error of the run (only --force reads it)."""
+    folder = Path(folder)
+    if read_marker(folder).get("kind") != kind:
+        return
+    names = (read_manifest(folder) or set()) | _matching(folder, OUTPUTS.get(kind, ()))
+    for p in extra:
+        try:
+            names.add(Path(p).resolve().relative_to(folder.resolve()).as_posix())
+        except ValueError:
+            pass
+    tmp = folder / f".{MANIFEST}.tmp-{os.getpid()}"
+    try:
+        tmp.write_text("# the files sdec wrote in this folder (--force removes only these)\n"
+                       + "".join(f"{n}\n" for n in sorted(names)), encoding="utf-8")
+        os.replace(tmp, folder / MANIFEST)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
+def _remove_written(out: Path, kind: str) -> list[str]:
+    """Remove what sdec wrote in ``out`` (the manifest's files, else - an older folder - the
+    files of ``kind`` by name), its temporary files, and the folders left empty; returns the
+    top-level names of what is left (the user's)."""
+    written = read_manifest(out)
+    if written is None:
+        written = _matching(out, OUTPUTS.get(kind, ()))
+    written |= (_matching(out, FIGURES.get(kind, ())) | _matching(out, TEMPORARY)
+                | {MARKER, MANIFEST})
+    for name in sorted(written):
+        p = out / name
+        if ".." in Path(name).parts or p.is_symlink() or not p.is_file():
+            continue  # only plain files inside the folder
+        p.unlink()
+    for d in sorted((p for p in out.rglob("*") if p.is_dir() and not p.is_symlink()),
+                    key=lambda p: len(p.parts), reverse=True):
+        try:
+            d.rmdir()  # only when empty: sdec's snapshots/ once its files are gone
+        except OSError:
+            pass
+    return sorted(p.relative_to(out).as_posix() + ("/" if p.is_dir() else "")
+                  for p in out.rglob("*") if p.name != LOCK
+                  and not (p.is_dir() and not p.is_symlink() and any(p.iterdir())))
 
 
 def folder_id(folder: Path) -> str:
@@ -159,31 +265,83 @@ class FolderLock:
         self.release()
 
 
-def fresh_folder(path, kind: str, deck_path: str | None = None, inputs: Iterable[str] = (),
-                 lock: FolderLock | None = None) -> FolderLock:
-    """Make ``path`` an empty, marked and locked folder of ``kind``; returns the lock.
+def kept_message(out: Path, kept: list[str]) -> str:
+    """The line that names what ``--force`` left in ``out`` (empty if nothing)."""
+    if not kept:
+        return ""
+    names = ", ".join(kept[:8]) + (f" and {len(kept) - 8} more" if len(kept) > 8 else "")
+    return (f"--force: kept {len(kept)} entr{'y' if len(kept) == 1 else 'ies'} in {out} that "
+            f"sdec did not write: {names}")
 
-    An existing folder must pass :func:`check_replaceable`; its content is removed while its
-    lock is held (``lock``: one taken already).  Everything else is a UsageError.
+
+def _mark(out: Path, kind: str) -> None:
+    text = (f'kind = "{kind}"\nsdec_version = "{__version__}"\nformat = {MARKER_FORMAT}\n'
+            f'id = "{uuid.uuid4().hex}"\n')
+    (out / MARKER).write_text(text, encoding="utf-8")
+    record(out, kind)
+
+
+def fresh_folder(path, kind: str, deck_path: str | None = None, inputs: Iterable[str] = (),
+                 lock: FolderLock | None = None, say=None) -> FolderLock:
+    """Make ``path`` a marked and locked folder of ``kind`` with none of sdec's files of an
+    earlier command; returns the lock.
+
+    An existing folder must pass :func:`check_replaceable`; what sdec wrote in it (its
+    manifest) is removed while its lock is held (``lock``: one taken already), what it did not
+    write is kept and named through ``say`` (a line).  Everything else is a UsageError.
     """
     out = Path(path)
+    kept: list[str] = []
     try:
         if out.exists():
             check_replaceable(out, kind, deck_path, inputs)
             lock = lock or FolderLock(out)
-            for child in out.iterdir():
-                if child.name == LOCK:
-                    continue
-                if child.is_dir() and not child.is_symlink():
-                    shutil.rmtree(child)
-                else:
-                    child.unlink()
+            kept = _remove_written(out, kind)
         else:
             out.mkdir(parents=True)
             lock = lock or FolderLock(out)
-        text = (f'kind = "{kind}"\nsdec_version = "{__version__}"\nformat = {MARKER_FORMAT}\n'
-                f'id = "{uuid.uuid4().hex}"\n')
-        (out / MARKER).write_text(text, encoding="utf-8")
+        _mark(out, kind)
+    except OSError as exc:
+        raise UsageError(f"cannot create the folder {out}: {_why(exc)}") from None
+    if kept and say is not None:
+        say(kept_message(out, kept))
+    return lock
+
+
+def batch_folder(out: Path, table: str | None = None) -> None:
+    """Raise UsageError unless ``out`` may hold a batch: missing, empty, or a folder with sdec's
+    batch marker; and the ``--table`` is not a file the batch writes there."""
+    out = Path(out)
+    if table is not None:
+        t = Path(table).resolve()
+        if t.parent == out.resolve() and any(t.match(pat) for pat in OUTPUTS["batch"]):
+            raise UsageError(f"--table {table}: it is the file {t.name} that sdec batch writes "
+                             f"in -o {out}; expected a table outside the batch folder (copy it "
+                             "elsewhere or choose another -o)")
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise UsageError(f"-o {out}: it exists and is not a folder; expected a batch folder")
+    marker = read_marker(out)
+    if marker.get("kind") == "batch":
+        return
+    if marker:
+        raise UsageError(f"-o {out}: it is an sdec {marker['kind']} folder, not a batch folder; "
+                         "choose another -o")
+    if any(p.name != LOCK for p in out.iterdir()):
+        raise UsageError(f"-o {out}: it exists and is not an sdec batch folder (no {MARKER} "
+                         "marker of kind batch); nothing in it is touched: choose another -o")
+
+
+def open_batch_folder(out: Path) -> FolderLock:
+    """Create (or reuse) the batch folder ``out``, checked by :func:`batch_folder`, and lock
+    it for the whole batch."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = FolderLock(out)
+        if read_marker(out).get("kind") != "batch":
+            _mark(out, "batch")
     except OSError as exc:
         raise UsageError(f"cannot create the folder {out}: {_why(exc)}") from None
     return lock

@@ -5,9 +5,11 @@ the signals a run honours between kernel calls.  Imports nothing of sdec's physi
 from __future__ import annotations
 
 import math
+import os
 import re
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -30,6 +32,9 @@ def prov_text(deck) -> str:
 
 
 PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of the run
+PROGRESS_SECONDS = 5.0  # ... and at least every this many seconds (also when it does not move)
+# the kernels' first compilation (packing and step), measured: 16 + 43 s on 2 cores
+COMPILE_SECONDS = 60
 _ETA = re.compile(r"ETA <= (\S+) s")
 
 
@@ -52,6 +57,7 @@ class RunLog:
         self._pending: list[str] = []  # lines logged before the run folder exists
         self._bar_start: float | None = None
         self._next_line = PROGRESS_EVERY
+        self._last_line = 0.0
 
     def attach(self, path: Path) -> None:
         """Start writing to ``path``, with the lines logged so far."""
@@ -86,7 +92,7 @@ class RunLog:
     def bar(self, text: str) -> None:
         now = time.monotonic()
         if self._bar_start is None:
-            self._bar_start = now
+            self._bar_start = self._last_line = now
         match = _ETA.search(text)
         eta = _number(match.group(1)) if match else math.nan
         if match:
@@ -97,11 +103,17 @@ class RunLog:
             self._bar = True
             return
         elapsed = now - self._bar_start
+        stale = now - self._last_line >= PROGRESS_SECONDS
         if not (math.isfinite(eta) and elapsed + eta > 0):
+            if stale:  # no fraction to tell: the step at least, so that the run is seen moving
+                self._last_line = now
+                self(f"progress ?: {' '.join(text.split())} (the stop criterion has not moved "
+                     "yet)")
             return
         frac = elapsed / (elapsed + eta + 0.5)  # the ETA comes rounded to the second
-        if frac >= self._next_line:
+        if frac >= self._next_line or stale:
             self._next_line = (math.floor(frac / PROGRESS_EVERY) + 1) * PROGRESS_EVERY
+            self._last_line = now
             self(f"progress ~{frac:.0%}: {' '.join(text.split())}")
 
     def clear_bar(self) -> None:
@@ -115,11 +127,88 @@ class RunLog:
             self.file.close()
 
 
+def step_kernels_cached() -> bool:
+    """Whether the step kernel is in numba's cache folder (``sdec_cli._jit`` sets it): if not,
+    the first run compiles it (``COMPILE_SECONDS``), and says so before."""
+    folder = Path(numba.config.CACHE_DIR or "")
+    try:
+        return bool(numba.config.CACHE_DIR) and any(folder.rglob("integrate.advance-*.nbi"))
+    except OSError:
+        return False
+
+
 def _number(text: str) -> float:
     try:
         return float(text)
     except ValueError:
         return math.nan
+
+
+# A signal whose Python handler has not run after GRACE_S (the main thread inside one long
+# kernel call or C call) ends the process; one whose handler has run gets ORDERLY_S to finish
+# (the run loop's final checkpoint) before that.
+GRACE_S = 1.5
+ORDERLY_S = 10.0
+_last = {"name": "", "handled": 0.0, "count": 0}  # count: signals the main thread handled
+_watching: list[int] = []
+
+
+def _seen(signum) -> str:
+    """Record that the main thread handles the signal ``signum``; returns its name."""
+    name = signal.Signals(signum).name
+    _last.update(name=name, handled=time.monotonic(), count=_last["count"] + 1)
+    return name
+
+
+def last_signal() -> str:
+    """The name of the last signal this process handled ("" if none)."""
+    return _last["name"]
+
+
+def _interrupt(signum, frame):
+    _seen(signum)
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _stop_now(name: str) -> None:
+    os.write(2, f"sdec: stopped by {name}\n".encode())
+    os._exit(1)
+
+
+def _watch(fd: int) -> None:
+    received = 0
+    while True:
+        try:
+            data = os.read(fd, 64)
+        except OSError:
+            return
+        for signum in data:
+            if signum not in (signal.SIGINT, signal.SIGTERM):
+                continue
+            received += 1
+            name = signal.Signals(signum).name
+            time.sleep(GRACE_S)
+            if _last["count"] < received:  # the main thread has not begun to handle it
+                _stop_now(name)
+            time.sleep(max(0.0, _last["handled"] + ORDERLY_S - time.monotonic()))
+            _stop_now(name)
+
+
+def stop_on_signals() -> None:
+    """For a whole command (the console script): SIGTERM stops it as SIGINT does (a
+    KeyboardInterrupt, so one message and exit 1, never the silent exit 143), and a thread ends
+    the process with that message and exit 1 when the main thread cannot act on a signal soon
+    (``GRACE_S``; the kernels release the GIL, so the thread runs beside them).  Only in the
+    main thread, once per process."""
+    if threading.current_thread() is not threading.main_thread() or _watching:
+        return
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    _watching.append(w)
+    threading.Thread(target=_watch, args=(r,), name="sdec-signals", daemon=True).start()
 
 
 class Signals:
@@ -138,7 +227,7 @@ class Signals:
         return self
 
     def _handle(self, signum, frame):
-        self.received = signal.Signals(signum).name
+        self.received = _seen(signum)
 
     def __exit__(self, *exc):
         for sig, old in self._old.items():
@@ -165,7 +254,7 @@ class StopWhileBuilding(Signals):
                          "was written")
 
     def _handle(self, signum, frame):
-        self.received = signal.Signals(signum).name
+        self.received = _seen(signum)
         raise self._error()
 
     def _unraisable(self, info) -> None:

@@ -16,6 +16,7 @@ final checkpoint and stop with exit 1.
 from __future__ import annotations
 
 import json
+import shlex
 import time
 from pathlib import Path
 
@@ -27,7 +28,8 @@ from sdec_cli.assembly import build_simulation, describe_build
 from sdec_cli.cracks import crack_summary, load_axis, write_crack_csv
 from sdec_cli.estimate import check_fits
 from sdec_cli.loop import Run
-from sdec_cli.runlog import RunLog, StopWhileBuilding, prov_text, provenance
+from sdec_cli.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
+                             step_kernels_cached)
 from sdec_cli.programmes import check_available, make_programme, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
@@ -108,14 +110,16 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         raise
     try:
         if not resume:
-            lock = folders.fresh_folder(out, "run", deck_path, inputs, lock)
+            lock = folders.fresh_folder(out, "run", deck_path, inputs, lock, say=log)
         log.attach(out / "run.log")
         write_text_atomic(out / "deck.resolved.toml",
                           f"# {prov_text(deck)}, from {deck_path}\n"
                           "# every default filled in; `sdec run` on this file reproduces the "
                           f"run\n# {threads_used(deck, built['sim'])}\n"
                           + tomli_w.dumps(resolved))
-        run_in_folder(deck, out, log, built, resume, str(deck_path))
+        # the resume hint on a signal: this command's deck and overrides (a batch job's too)
+        again = shlex.join([str(deck_path)] + [a for o in overrides for a in ("--set", o)])
+        run_in_folder(deck, out, log, built, resume, again)
     except OSError as exc:
         msg = f"I/O error: {exc.strerror or exc} ({exc.filename or out})"
         log.file_only(f"error: {msg}")  # the CLI prints it
@@ -125,6 +129,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         raise
     finally:
         log.close()
+        folders.record(out, "run")  # what this run wrote, for a later --force
         if lock:
             lock.release()
     return out
@@ -155,6 +160,8 @@ def _thread_words(sim, run: dict) -> str:
 def build(deck: Deck, log: RunLog) -> dict:
     """Packing, simulation and programme: all input checks that need a build."""
     t0 = time.perf_counter()
+    if not step_kernels_cached():  # a silence of a minute otherwise
+        log(f"compiling the step kernels, first run only, about {COMPILE_SECONDS} s")
     packing, origin, sim = build_simulation(deck, log)
     info = describe_build(deck, packing, origin, sim)
     rep = sim.report
@@ -272,7 +279,8 @@ def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
 
 def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool = False,
                   deck_path: str = "") -> dict:
-    """Restore if resuming, run the programme, write the summary; returns it."""
+    """Restore if resuming, run the programme, write the summary; returns it.  ``deck_path``:
+    what follows ``sdec run`` in the resume hint (the deck and its ``--set`` overrides)."""
     from sdec_cli.writers import write_toml_atomic
 
     sim, programme = built["sim"], built["programme"]
@@ -319,7 +327,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
 
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
                finished: str = "") -> None:
-    from sdec_cli.folders import folder_id
+    from sdec_cli.folders import folder_id, record
     from sdec_cli.integrity import deck_digest
     from sdec_cli.writers import write_state_h5
 
@@ -329,3 +337,4 @@ def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: 
                  stepping_wall_time_s=wall, finished=finished,
                  programme_state=json.dumps(getattr(programme, "get_state", dict)()))
     write_state_h5(path, sim.state_arrays(), attrs)
+    record(path.parent, "run")  # a run killed after this checkpoint is still known

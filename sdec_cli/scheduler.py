@@ -45,6 +45,27 @@ def probe_scheduler(scheduler: str, address: str, timeout: float) -> None:
                          "`dask scheduler`")
 
 
+WORKERS_PER_CORE = 4  # local worker processes at most, per core of this machine
+
+
+def cores() -> int:
+    """The cores this process may use."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def check_workers(workers: int | None) -> None:
+    """A UsageError for a ``--workers`` no machine of this size can start (each a process)."""
+    limit = WORKERS_PER_CORE * cores()
+    if workers is not None and workers > limit:
+        raise UsageError(f"--workers {workers:.3g}: expected at most {limit} local worker "
+                         f"processes ({WORKERS_PER_CORE} per core of this machine)")
+
+
 # every worker process runs one single-threaded job at a time
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "OPENBLAS_NUM_THREADS": "1"}
@@ -111,3 +132,26 @@ def dask_client(scheduler: str | None, workers: int, connect_timeout: float,
     info = client.scheduler_info().get("workers", {})
     threads = sum(w.get("nthreads", 1) for w in info.values())
     return client, None, f"Dask scheduler {address} ({len(info)} workers, {threads} threads)"
+
+
+def close_dask(client, cluster, now: bool = False) -> None:
+    """Close a Client and its LocalCluster (None for a ``--scheduler``'s); ``now`` (after a
+    signal): the local workers are stopped within half a second, their running jobs with them,
+    instead of the 4 s a worker waits for its task (the whole exit stays under 2 s)."""
+    if now and cluster is not None:
+        import asyncio
+
+        async def stop_workers():
+            await asyncio.gather(*(w.close(timeout=0.5) for w in list(cluster.workers.values())),
+                                 return_exceptions=True)
+
+        try:
+            cluster.sync(stop_workers)
+        except Exception:  # noqa: BLE001 - shutting down must not hide the outcome
+            pass
+    for part in (client, cluster):
+        try:
+            if part is not None:
+                part.close()
+        except Exception:  # noqa: BLE001 - shutting down must not hide the outcome
+            pass

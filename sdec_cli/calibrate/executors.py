@@ -9,11 +9,9 @@ attempt), a failed task is submitted once more.
 
 from __future__ import annotations
 
-import os
-
 from sdec_cli.calibrate.samples import call
 from sdec_cli.errors import UsageError
-from sdec_cli.scheduler import dask_client
+from sdec_cli.scheduler import close_dask, cores, dask_client
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 
@@ -39,6 +37,7 @@ class _Serial:
 class _Dask:
     def __init__(self, client, cluster, description: str):
         self.client, self.cluster, self.description = client, cluster, description
+        self.stopped = False
 
     def run(self, fn: str, tasks: list[tuple[int, dict]], done, failed) -> None:
         import uuid
@@ -68,17 +67,13 @@ class _Dask:
                     exc = err
                 failed(index, seed, attempt, exc)  # raises on the second attempt
                 queue.add(submit(index, seed, resolved, attempt + 1))
-        except BaseException:
+        except BaseException as exc:
+            self.stopped = isinstance(exc, KeyboardInterrupt)  # a signal: close at once
             self.client.cancel([m[0] for m in meta.values()])
             raise
 
     def close(self) -> None:
-        for what in (self.client, self.cluster):
-            if what is not None:
-                try:
-                    what.close()
-                except Exception:  # noqa: BLE001 - teardown must not hide the real outcome
-                    pass
+        close_dask(self.client, self.cluster, now=self.stopped)
 
 
 def make_executor(workers: int | None, scheduler: str | None, samples: int, log):
@@ -95,13 +90,5 @@ def make_executor(workers: int | None, scheduler: str | None, samples: int, log)
         log("Dask is not installed (pip install 'sdec[cluster]'): running the samples "
             "serially in this process")
         return _Serial()
-    n = max(1, min(workers or _cores(), samples)) if scheduler is None else 0
+    n = max(1, min(workers or cores(), samples)) if scheduler is None else 0
     return _Dask(*dask_client(scheduler, n, CONNECT_TIMEOUT, "--workers 1 runs serially"))
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-

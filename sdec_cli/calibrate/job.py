@@ -15,6 +15,27 @@ from sdec_cli.calibrate.report import report_text, write_outputs
 from sdec_cli.deck import Deck, load_deck
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 
+MAX_SAMPLES = 10_000  # packings of one calibration (each one run per stage and round)
+MAX_ROUNDS = 1_000  # --iterations and --passes
+TARGETS_MISSED = 3  # the exit code of a calibration that ended without reaching its targets
+
+
+class TargetsMissed(SdecError):
+    """The calibration ran to its end and wrote its results, but did not reach every target
+    (exit 3: the calibrated deck is not to be trusted as is)."""
+
+    exit_code = TARGETS_MISSED
+
+
+def _bounds(samples: int, iterations: int, passes: int, subset: int) -> None:
+    """Sizes refused before anything is allocated (a list of seeds, the rounds)."""
+    for name, value, limit in (("--samples", samples, MAX_SAMPLES),
+                               ("--iterations", iterations, MAX_ROUNDS),
+                               ("--passes", passes, MAX_ROUNDS),
+                               ("--subset", subset, MAX_SAMPLES)):
+        if value > limit:
+            raise UsageError(f"{name} {value:.3g}: expected at most {limit}")
+
 
 def _targets(targets, deck: Deck) -> Targets:
     if targets is None:
@@ -62,7 +83,8 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
                   overrides: list[str] | tuple = (), force: bool = False, quiet: bool = False,
                   *, targets: Targets | dict | None = None, iterations: int = 8,
                   passes: int = 2, elastic_only: bool = False,
-                  elastic_strain: float = ELASTIC_STRAIN, subset: int = SUBSET) -> Path:
+                  elastic_strain: float = ELASTIC_STRAIN, subset: int = SUBSET,
+                  missed_is_error: bool = False) -> Path:
     """``sdec calibrate``: validate, prepare the folder, run the calibration, write it.
 
     ``targets``: :class:`Targets` or a dict of its fields (defaults: the deck's E and nu within
@@ -71,15 +93,21 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     law, every tension sample followed to 5 % of its peak; the peak strain at most 1.3 sigma_t/E,
     checked).  ``iterations``: strength rounds on the first ``subset`` samples at most;
     ``passes``: strength rounds on all samples at most.  ``elastic_only``: stop after the energy
-    criterion and xi/e (tests, quick looks).  Returns the output folder.
+    criterion and xi/e (tests, quick looks).  ``missed_is_error`` (the command): raise
+    :class:`TargetsMissed` (exit 3) after writing everything when a target was not reached.
+    Returns the output folder.
     """
     from sdec_cli.runlog import RunLog
-    from sdec_cli.folders import fresh_folder
+    from sdec_cli.folders import fresh_folder, record
+
+    from sdec_cli.scheduler import check_workers
 
     if samples < 1 or iterations < 1 or passes < 1 or subset < 1:
         raise UsageError("samples, iterations, passes and subset must be >= 1")
+    _bounds(samples, iterations, passes, subset)
     if workers is not None and workers < 1:
         raise UsageError("--workers must be >= 1")
+    check_workers(workers)
     if not (0 < elastic_strain < 0.01):
         raise UsageError(f"elastic_strain must be in (0, 0.01), got {elastic_strain!r}")
     deck = load_deck(deck_path, list(overrides))
@@ -95,7 +123,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     log = RunLog(None, quiet)
     executor = make_executor(workers, scheduler, samples, log)
     try:
-        fresh_folder(out, "calibration", deck_path)
+        fresh_folder(out, "calibration", deck_path, say=log)
         log.attach(out / "calibration.log")
         log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
             f"{seeds[0]}..{seeds[-1]}), {executor.description}")
@@ -139,8 +167,14 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
         print(text, flush=True)
         print(f"wrote {out}/calibration.toml, samples.csv, calibrated.toml, calibration.log",
               flush=True)
+        if missed and missed_is_error:
+            error = TargetsMissed(f"{status}: {', '.join(missed)} (exit {TARGETS_MISSED}; the "
+                                  f"results are in {out}, see docs/calibration.md)")
+            log.file_only(f"error: {error}")
+            raise error
     finally:
         executor.close()
         log.close()
+        record(out, "calibration")  # what it wrote, for a later --force
     return out
 
