@@ -329,7 +329,7 @@ def batch_folder(out: Path, table: str | None = None) -> None:
         raise UsageError(f"-o {out}: it is an sdec {marker['kind']} folder, not a batch folder; "
                          "choose another -o")
     if any(p.name != LOCK for p in out.iterdir()):
-        raise UsageError(f"-o {out}: it exists and is not an sdec batch folder (no {MARKER} "
+        raise UsageError(f"-o {out}: it exists and is not a batch folder (no {MARKER} "
                          "marker of kind batch); nothing in it is touched: choose another -o")
 
 

@@ -62,7 +62,10 @@ def test_run_and_pack_folders_are_marked(tiny_run, tmp_path):
     (tmp_path / "p" / "stale.txt").write_text("x")
     r = sdec(["pack", TINY, "-o", tmp_path / "p", "--force"])  # its own folder: replaced
     assert r.exit_code == 0, r.output
-    assert not (tmp_path / "p" / "stale.txt").exists() and (tmp_path / "p" / MARKER).is_file()
+    assert (tmp_path / "p" / MARKER).is_file()
+    # what sdec did not write is kept, and said (tests/cli/test_trust.py: the manifest)
+    assert (tmp_path / "p" / "stale.txt").read_text() == "x"
+    assert "kept 1 entry" in r.output and "stale.txt" in r.output
 
 
 @pytest.mark.parametrize("case", ["cwd", "parent", "deck_folder", "home", "unrelated",
