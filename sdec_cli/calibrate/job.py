@@ -21,8 +21,9 @@ TARGETS_MISSED = 3  # the exit code of a calibration that ended without reaching
 
 
 class TargetsMissed(SdecError):
-    """The calibration ran to its end and wrote its results, but did not reach every target
-    (exit 3: the calibrated deck is not to be trusted as is)."""
+    """The calibration ran to its end and wrote its results, but did not reach every target it
+    identifies (exit 3: the calibrated deck is not to be trusted as is; the checked peak strain
+    alone is not such a miss)."""
 
     exit_code = TARGETS_MISSED
 
@@ -94,7 +95,8 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     checked).  ``iterations``: strength rounds on the first ``subset`` samples at most;
     ``passes``: strength rounds on all samples at most.  ``elastic_only``: stop after the energy
     criterion and xi/e (tests, quick looks).  ``missed_is_error`` (the command): raise
-    :class:`TargetsMissed` (exit 3) after writing everything when a target was not reached.
+    :class:`TargetsMissed` (exit 3) after writing everything when an identified target (not
+    the checked peak strain) was not reached.
     Returns the output folder.
     """
     from sdec_cli.runlog import RunLog
@@ -167,9 +169,12 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
         print(text, flush=True)
         print(f"wrote {out}/calibration.toml, samples.csv, calibrated.toml, calibration.log",
               flush=True)
-        if missed and missed_is_error:
-            error = TargetsMissed(f"{status}: {', '.join(missed)} (exit {TARGETS_MISSED}; the "
-                                  f"results are in {out}, see docs/calibration.md)")
+        # the peak strain is checked, not identified (no parameter moves it alone): told in
+        # the status, not an exit code
+        identified = [k for k in missed if k != "peak_strain_over_elastic"]
+        if identified and missed_is_error:
+            error = TargetsMissed(f"{status}: {', '.join(identified)} (exit {TARGETS_MISSED}; "
+                                  f"the results are in {out}, see docs/calibration.md)")
             log.file_only(f"error: {error}")
             raise error
     finally:
