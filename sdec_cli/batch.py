@@ -70,12 +70,11 @@ class Job:
 def grid_jobs(grids: list[str]) -> list[list[tuple[str, str]]]:
     """``KEY=V1,V2,...`` options -> the Cartesian product, the first option varying slowest."""
     axes, problems, seen = [], [], set()
-    grids = list(grids)
-    count = math.prod(len(item.split("=", 1)[-1].split(",")) for item in grids)
-    if count > MAX_JOBS:  # said before the product is made
-        raise UsageError(f"--grid: {' x '.join(str(len(g.split('=', 1)[-1].split(','))) for g in grids)}"
-                         f" values make {count:.3g} jobs; expected at most {MAX_JOBS} jobs in "
-                         "one batch (split the study into several batches)")
+    sizes = [len(item.split("=", 1)[-1].split(",")) for item in grids]
+    if math.prod(sizes) > MAX_JOBS:  # said before the product is made
+        raise UsageError(f"--grid: {' x '.join(map(str, sizes))} values make "
+                         f"{math.prod(sizes):.3g} jobs; expected at most {MAX_JOBS} jobs in one "
+                         "batch (split the study into several batches)")
     for item in grids:
         if "=" not in item:
             problems.append(Problem("--grid", f"expected KEY=V1,V2,..., got {item!r}"))
@@ -443,6 +442,7 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
     base = list(overrides)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-batch")
     folders.batch_folder(out, table)  # before the (maybe long) validation
+    folders.check_writable(out)
     log = RunLog(None, quiet)
     specs = grid_jobs(list(grids)) if grids else table_jobs(table)
     jobs = make_jobs(deck_path, specs, base, log if len(specs) > 1 else None)

@@ -17,17 +17,20 @@ from sdec_cli import __version__
 from sdec_cli.errors import SdecError
 from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES
 
-DECK = click.Path(dir_okay=False, path_type=str)
 
+class _Named(click.Path):
+    """A path the file system can hold (not empty, names and whole path within its limits),
+    checked before any work: ``what`` it is, for the message."""
 
-class _OutDir(click.Path):
-    """An output folder name the file system can hold (checked before any work)."""
+    def __init__(self, what: str, **kw):
+        super().__init__(**kw)
+        self.what = what
 
     def convert(self, value, param, ctx):
         from sdec_cli.folders import check_name
 
         try:
-            check_name(str(value))
+            check_name(str(value), self.what)
         except SdecError as exc:
             self.fail(str(exc), param, ctx)
         try:
@@ -36,7 +39,8 @@ class _OutDir(click.Path):
             self.fail(f"{exc.strerror or exc}", param, ctx)
 
 
-OUTDIR = _OutDir(file_okay=False)
+DECK = _Named("file", dir_okay=False, path_type=str)
+OUTDIR = _Named("folder", file_okay=False)
 SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
 
 
@@ -169,7 +173,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
 @click.argument("deck", type=DECK)
 @click.option("--grid", "grids", multiple=True, metavar="KEY=V1,V2,...",
               help="Values of one deck key (TOML values); several --grid: every combination.")
-@click.option("--table", type=click.Path(dir_okay=False), default=None, metavar="FILE.csv",
+@click.option("--table", type=_Named("file", dir_okay=False), default=None, metavar="FILE.csv",
               help="A CSV whose header names deck keys, one job a row.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help=SET_HELP + " Applies to every job.")

@@ -62,12 +62,12 @@ def _why(exc: OSError) -> str:
     return (exc.strerror or str(exc)).lower()
 
 
-def check_name(path: str) -> None:
-    """A UsageError for an output path no file system can hold: empty, a name over the
-    255-byte limit, or a whole path over PATH_MAX (4096 bytes on Linux)."""
+def check_name(path: str, what: str = "folder") -> None:
+    """A UsageError for a path no file system can hold: empty, a name over the 255-byte
+    limit, or a whole path over PATH_MAX (4096 bytes on Linux); ``what`` it names."""
     if not path.strip():
-        raise UsageError("an empty folder name; expected a folder (or leave -o out for the "
-                         "default)")
+        raise UsageError(f"an empty {what} name; expected a {what}"
+                         + (" (or leave -o out for the default)" if what == "folder" else ""))
     name_max, path_max = 255, 4096
     if hasattr(os, "pathconf"):
         try:
@@ -76,7 +76,7 @@ def check_name(path: str) -> None:
             pass
     for part in path.split(os.sep):
         if len(part.encode()) > name_max:
-            raise UsageError(f"the folder name {part[:40]}... is {len(part.encode())} bytes "
+            raise UsageError(f"the {what} name {part[:40]}... is {len(part.encode())} bytes "
                              f"long; expected at most {name_max} bytes per name")
     whole = len(os.fsencode(os.path.abspath(path)))
     if whole >= path_max:

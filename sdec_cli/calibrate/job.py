@@ -13,6 +13,7 @@ from sdec_cli.calibrate.executors import make_executor
 from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, SUBSET, Calibration, Targets
 from sdec_cli.calibrate.report import report_text, write_outputs
 from sdec_cli.deck import Deck, load_deck
+from sdec_cli.estimate import check_fits
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 
 MAX_SAMPLES = 10_000  # packings of one calibration (each one run per stage and round)
@@ -114,6 +115,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
         raise UsageError(f"elastic_strain must be in (0, 0.01), got {elastic_strain!r}")
     deck = load_deck(deck_path, list(overrides))
     _check_deck(deck, deck_path)
+    check_fits(deck)  # one sample at a time per worker: what cannot fit is refused now
     t = _targets(targets, deck)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-calibration")
     if out.exists():

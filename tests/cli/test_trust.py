@@ -176,7 +176,15 @@ def test_an_empty_or_overlong_output_path_is_refused(command, tmp_path, monkeypa
     for outdir, said in (("", "an empty folder name"), (long, "bytes long; expected at most")):
         r = sdec([command, TINY, "-o", outdir] + extra)
         assert r.exit_code == 2 and said in r.output, r.output
+        r = sdec([command, outdir or "", "-o", tmp_path / "x"] + extra)  # the deck's path
+        assert r.exit_code == 2 and "DECK" in r.output and said.replace(
+            "folder", "file") in r.output, r.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_batch_folder_is_told_before_the_validation(tmp_path):
+    r = sdec(["batch", TINY, "--grid", "run.seed=1,2", "-o", "/proc/sdec-no/b"])
+    assert r.exit_code == 2 and "cannot write the output folder /proc/sdec-no/b" in r.output
 
 
 def test_absurd_sizes_are_refused_at_once(tmp_path, monkeypatch):
