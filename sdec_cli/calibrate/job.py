@@ -147,8 +147,16 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
             cal.run()
         except SdecError as exc:
             write_outputs(cal, out, "stopped", str(exc), executor.description)
-            log(f"error: {exc}")
+            log.file_only(f"error: {exc}")  # the CLI prints it
             raise
+        except KeyboardInterrupt:  # SIGINT or SIGTERM (sdec_cli.runlog.stop_on_signals)
+            from sdec_cli.runlog import last_signal
+
+            error = SdecError(f"calibration stopped by {last_signal() or 'SIGINT'}; the runs "
+                              f"made so far are in {out / 'calibration.toml'} (status stopped)")
+            write_outputs(cal, out, "stopped", str(error), executor.description)
+            log.file_only(f"error: {error}")
+            raise error from None
         res = cal.results()
         missed = [k for k, v in res.items() if not v["reached"]]
         notes = list(cal.stage_notes)

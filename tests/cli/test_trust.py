@@ -356,6 +356,20 @@ def test_sigterm_ends_a_dask_batch_within_2_s_with_one_message(tmp_path):
     assert "leaked semaphore" not in err and "Traceback" not in err
 
 
+@pytest.mark.dask
+def test_sigterm_ends_a_dask_calibration_within_2_s_and_keeps_its_record(tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "c"
+    proc = start(["calibrate", TINY, "--samples", "4", "--workers", "2", "-o", out])
+    assert wait_for(out / "calibration.log", "strengths on 2 samples, round 1", proc)
+    code, err, took = stop(proc)
+    assert code == 1 and took < 2.0, (code, took, err)
+    assert err.count("sdec: ") == 1 and "calibration stopped by SIGTERM" in err, err
+    assert "leaked semaphore" not in err and "Traceback" not in err
+    rec = tomllib.loads((out / "calibration.toml").read_text())
+    assert rec["calibration"]["status"] == "stopped"
+
+
 def test_sigterm_ends_a_long_packing_within_2_s(tmp_path):
     out = tmp_path / "p"
     proc = start(["pack", TINY, "-o", out, "--set", "specimen.elements=1000000", "--set",
