@@ -138,13 +138,17 @@ def _remove_written(out: Path, kind: str) -> list[str]:
         written = _matching(out, OUTPUTS.get(kind, ()))
     written |= (_matching(out, FIGURES.get(kind, ())) | _matching(out, TEMPORARY)
                 | {MARKER, MANIFEST})
+    root = out.resolve()
+    emptied: set[Path] = set()
     for name in sorted(written):
         p = out / name
-        if ".." in Path(name).parts or p.is_symlink() or not p.is_file():
+        if (Path(name).is_absolute() or ".." in Path(name).parts or p.is_symlink()
+                or not p.is_file() or p.resolve().parent.is_symlink()
+                or not p.resolve().is_relative_to(root)):
             continue  # only plain files inside the folder
         p.unlink()
-    for d in sorted((p for p in out.rglob("*") if p.is_dir() and not p.is_symlink()),
-                    key=lambda p: len(p.parts), reverse=True):
+        emptied.add(p.parent)
+    for d in sorted(emptied - {out}, key=lambda p: len(p.parts), reverse=True):
         try:
             d.rmdir()  # only when empty: sdec's snapshots/ once its files are gone
         except OSError:

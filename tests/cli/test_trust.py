@@ -154,6 +154,20 @@ def test_force_of_an_older_folder_without_manifest_removes_only_sdec_names(tmp_p
     assert said == [f"--force: kept 1 entry in {out} that sdec did not write: my.h5"]
 
 
+def test_force_never_follows_a_manifest_out_of_its_folder(tmp_path):
+    out, outside = tmp_path / "r", tmp_path / "outside"
+    outside.mkdir()
+    (outside / "x.vtu").write_text("keep")
+    folders.fresh_folder(out, "run").release()
+    (out / "empty-of-mine").mkdir()
+    (out / "snapshots").symlink_to(outside)
+    (out / MANIFEST).write_text(f"{outside / 'x.vtu'}\n../outside/x.vtu\nsnapshots/x.vtu\n")
+    folders.fresh_folder(out, "run", say=(said := []).append).release()
+    assert (outside / "x.vtu").read_text() == "keep"
+    assert (out / "empty-of-mine").is_dir() and (out / "snapshots").is_symlink()
+    assert said and "empty-of-mine/" in said[0]
+
+
 def test_the_manifest_records_only_sdec_names_of_the_folder_kind(tmp_path):
     out = tmp_path / "c"
     folders.fresh_folder(out, "calibration").release()
