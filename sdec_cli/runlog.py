@@ -13,15 +13,15 @@ import threading
 import time
 from pathlib import Path
 
-import numba
-import numpy as np
-
 from sdec_cli import __version__
 from sdec_cli.errors import SdecError
 
 
 def provenance(deck) -> dict:
     """What every output records: versions and seed."""
+    import numba  # here, not at the top: the console script imports this module at once
+    import numpy as np
+
     return {"sdec_version": __version__, "numpy_version": np.__version__,
             "numba_version": numba.__version__, "seed": deck.run.seed,
             "python_version": sys.version.split()[0]}
@@ -130,6 +130,8 @@ class RunLog:
 def step_kernels_cached() -> bool:
     """Whether the step kernel is in numba's cache folder (``sdec_cli._jit`` sets it): if not,
     the first run compiles it (``COMPILE_SECONDS``), and says so before."""
+    import numba
+
     folder = Path(numba.config.CACHE_DIR or "")
     try:
         return bool(numba.config.CACHE_DIR) and any(folder.rglob("integrate.advance-*.nbi"))

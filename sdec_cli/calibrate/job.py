@@ -100,9 +100,8 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     the checked peak strain) was not reached.
     Returns the output folder.
     """
-    from sdec_cli.runlog import RunLog
     from sdec_cli.folders import fresh_folder, record
-
+    from sdec_cli.runlog import RunLog
     from sdec_cli.scheduler import check_workers
 
     if samples < 1 or iterations < 1 or passes < 1 or subset < 1:

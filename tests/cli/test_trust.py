@@ -266,8 +266,10 @@ def test_progress_lines_when_the_fraction_does_not_move(tmp_path, monkeypatch):
 
 
 def test_the_compile_line_only_with_a_cold_cache(tmp_path, monkeypatch):
+    import numba
+
     cache = tmp_path / "numba"
-    monkeypatch.setattr(runlog.numba.config, "CACHE_DIR", str(cache))
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(cache))
     assert not runlog.step_kernels_cached()
     (cache / "sdec_cli_x").mkdir(parents=True)
     (cache / "sdec_cli_x" / "integrate.advance-446.py311.nbi").write_bytes(b"")
