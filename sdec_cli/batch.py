@@ -421,7 +421,7 @@ def _interrupted(jobs: list[Job], out: Path) -> SdecError:
     return SdecError(f"batch stopped by {last_signal() or 'SIGINT'}: {done} of {len(jobs)} jobs "
                      f"done (results in {out / 'results.csv'}); run the same `sdec batch` "
                      "command again to continue: finished jobs are skipped, an interrupted "
-                     "one continues from its last checkpoint")
+                     "one continues from its last checkpoint (if it made one)")
 
 
 def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
