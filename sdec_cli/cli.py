@@ -212,9 +212,9 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
     from sdec_cli.runlog import stop_on_signals
 
-    stop_on_signals()  # SIGINT and SIGTERM: one message and exit 1, within 2 s
     try:
-        cli.main(args=argv, prog_name="sdec")
+        with stop_on_signals():  # SIGINT and SIGTERM: one message and exit 1, within 2 s
+            cli.main(args=argv, prog_name="sdec")
     finally:
         # Exit at once: every output is closed by now, and the interpreter's final garbage
         # collections would walk each object left (0.3 s on a quiet machine, 1.3-2.8 s after

@@ -4,6 +4,7 @@ the signals a run honours between kernel calls.  Imports nothing of sdec's physi
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -151,14 +152,16 @@ def _number(text: str) -> float:
 # (the run loop's final checkpoint) before that.
 GRACE_S = 1.5
 ORDERLY_S = 10.0
-_last = {"name": "", "handled": 0.0, "count": 0}  # count: signals the main thread handled
-_watching: list[int] = []
+_last = {"name": "", "handled": 0.0}
+SEEN_SLACK_S = 0.5  # a handler that ran this long before the watchdog woke handled the signal
+_watching: list[bool] = []  # non-empty while a command runs under stop_on_signals
+_pipe: list[int] = []  # the write end of the watchdog's wakeup pipe
 
 
 def _seen(signum) -> str:
     """Record that the main thread handles the signal ``signum``; returns its name."""
     name = signal.Signals(signum).name
-    _last.update(name=name, handled=time.monotonic(), count=_last["count"] + 1)
+    _last.update(name=name, handled=time.monotonic())
     return name
 
 
@@ -178,39 +181,51 @@ def _stop_now(name: str) -> None:
 
 
 def _watch(fd: int) -> None:
-    received = 0
     while True:
         try:
             data = os.read(fd, 64)
         except OSError:
             return
+        woke = time.monotonic()  # within milliseconds of the signal (the GIL's switch)
         for signum in data:
-            if signum not in (signal.SIGINT, signal.SIGTERM):
+            if signum not in (signal.SIGINT, signal.SIGTERM) or not _watching:
                 continue
-            received += 1
             name = signal.Signals(signum).name
             time.sleep(GRACE_S)
-            if _last["count"] < received:  # the main thread has not begun to handle it
+            # not handled since it came (the handler may also have run just before we woke)
+            if _watching and _last["handled"] < woke - SEEN_SLACK_S:
                 _stop_now(name)
             time.sleep(max(0.0, _last["handled"] + ORDERLY_S - time.monotonic()))
-            _stop_now(name)
+            if _watching:
+                _stop_now(name)
 
 
-def stop_on_signals() -> None:
+@contextlib.contextmanager
+def stop_on_signals():
     """For a whole command (the console script): SIGTERM stops it as SIGINT does (a
     KeyboardInterrupt, so one message and exit 1, never the silent exit 143), and a thread ends
     the process with that message and exit 1 when the main thread cannot act on a signal soon
-    (``GRACE_S``; the kernels release the GIL, so the thread runs beside them).  Only in the
-    main thread, once per process."""
-    if threading.current_thread() is not threading.main_thread() or _watching:
+    (``GRACE_S``; the kernels release the GIL, so the thread runs beside them) or has not ended
+    ``ORDERLY_S`` after it began to.  Main thread only; the handlers and the wakeup fd are put
+    back on the way out, and the thread then ignores signals."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
         return
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
-    r, w = os.pipe()
-    os.set_blocking(w, False)
-    signal.set_wakeup_fd(w, warn_on_full_buffer=False)
-    _watching.append(w)
-    threading.Thread(target=_watch, args=(r,), name="sdec-signals", daemon=True).start()
+    old = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    if not _pipe:
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        _pipe.append(w)
+        threading.Thread(target=_watch, args=(r,), name="sdec-signals", daemon=True).start()
+    old_fd = signal.set_wakeup_fd(_pipe[0], warn_on_full_buffer=False)
+    _watching.append(True)
+    try:
+        yield
+    finally:
+        _watching.clear()
+        signal.set_wakeup_fd(old_fd)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 class Signals:

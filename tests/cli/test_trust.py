@@ -397,6 +397,18 @@ def test_sigterm_ends_a_long_packing_within_2_s(tmp_path):
     assert not out.exists()
 
 
+def test_signal_handling_is_put_back_after_a_command(monkeypatch):
+    """In a process that goes on (tests, scripts calling sdec_cli.cli.main), the handlers and
+    the wakeup fd of the command are put back, and a later signal is not the watchdog's."""
+    from sdec_cli import cli as cli_module
+
+    before = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
+    with pytest.raises(SystemExit):
+        cli_module.main(["--version"])
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    assert signal.set_wakeup_fd(-1) == -1 and not runlog._watching
+
+
 def test_the_watchdog_ends_a_main_thread_that_cannot_act_on_the_signal(tmp_path):
     """The main thread inside one long kernel call (nogil, as sdec's kernels are), where no
     Python handler runs: the watchdog thread ends the process with the message, exit 1."""
@@ -407,7 +419,9 @@ def test_the_watchdog_ends_a_main_thread_that_cannot_act_on_the_signal(tmp_path)
             "    for i in range(n):\n"
             "        s += (i % 7) * 1e-9\n"
             "    return s\n"
-            "spin(10); stop_on_signals(); print('ready', flush=True); spin(10 ** 12)\n")
+            "spin(10)\n"
+            "with stop_on_signals():\n"
+            "    print('ready', flush=True); spin(10 ** 12)\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
