@@ -17,27 +17,30 @@ from sdec_cli import __version__
 from sdec_cli.errors import SdecError
 from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES
 
-DECK = click.Path(dir_okay=False, path_type=str)
 
+class _Named(click.Path):
+    """A path the file system can hold (not empty, names and whole path within its limits),
+    checked before any work: ``what`` it is, for the message."""
 
-class _OutDir(click.Path):
-    """An output folder name the file system can hold (checked before any work)."""
+    def __init__(self, what: str, **kw):
+        super().__init__(**kw)
+        self.what = what
 
     def convert(self, value, param, ctx):
-        import os
+        from sdec_cli.folders import check_name
 
-        limit = os.pathconf("/", "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
-        for part in str(value).split(os.sep):
-            if len(part.encode()) > limit:
-                self.fail(f"the folder name {part[:40]}... is {len(part.encode())} bytes long; "
-                          f"expected at most {limit} bytes per name", param, ctx)
+        try:
+            check_name(str(value), self.what)
+        except SdecError as exc:
+            self.fail(str(exc), param, ctx)
         try:
             return super().convert(value, param, ctx)
         except OSError as exc:  # e.g. the whole path too long
             self.fail(f"{exc.strerror or exc}", param, ctx)
 
 
-OUTDIR = _OutDir(file_okay=False)
+DECK = _Named("file", dir_okay=False, path_type=str)
+OUTDIR = _Named("folder", file_okay=False)
 SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
 
 
@@ -50,8 +53,9 @@ class _Group(click.Group):
         except SdecError as exc:
             click.echo(f"sdec: error: {exc}", err=True)
             ctx.exit(exc.exit_code)
-        except KeyboardInterrupt:
-            click.echo("sdec: interrupted", err=True)
+        except KeyboardInterrupt as exc:
+            name = exc.args[0] if exc.args and str(exc.args[0]).startswith("SIG") else ""
+            click.echo(f"sdec: stopped by {name}" if name else "sdec: interrupted", err=True)
             ctx.exit(1)
 
 
@@ -60,7 +64,8 @@ class _Group(click.Group):
 def cli():
     """sdec: discrete element simulation of concrete (Hentz, Daudeville & Donze 2004).
 
-    Exit codes: 0 ok, 1 run failure, 2 bad deck or usage.
+    Exit codes: 0 ok, 1 run failure or stopped by SIGINT/SIGTERM, 2 bad deck or usage,
+    3 calibrate: targets not reached.
     """
 
 
@@ -92,12 +97,13 @@ def check(deck, overrides, no_build):
 
 
 @cli.command()
-@click.argument("programme", type=click.Choice(PROGRAMME_NAMES))
+@click.argument("programme", type=click.Choice(PROGRAMME_NAMES + ("cyclic",)))
 def new(programme):
-    """Print a commented template deck for PROGRAMME on stdout."""
-    from sdec_cli.deck import template
+    """Print a commented template deck for PROGRAMME on stdout (cyclic: compression with
+    unloading-reloading cycles)."""
+    from sdec_cli import jobs
 
-    click.echo(template(programme))
+    click.echo(jobs.new_template(programme))
 
 
 @cli.command()
@@ -160,18 +166,18 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
     cal.calibrate_job(deck, samples=samples, workers=workers, scheduler=scheduler,
                       outdir=outdir, overrides=list(overrides), force=force, quiet=quiet,
                       targets=targets, iterations=iterations, passes=passes,
-                      elastic_only=elastic_only, subset=subset)
+                      elastic_only=elastic_only, subset=subset, missed_is_error=True)
 
 
 @cli.command()
 @click.argument("deck", type=DECK)
 @click.option("--grid", "grids", multiple=True, metavar="KEY=V1,V2,...",
               help="Values of one deck key (TOML values); several --grid: every combination.")
-@click.option("--table", type=click.Path(dir_okay=False), default=None, metavar="FILE.csv",
+@click.option("--table", type=_Named("file", dir_okay=False), default=None, metavar="FILE.csv",
               help="A CSV whose header names deck keys, one job a row.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help=SET_HELP + " Applies to every job.")
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Batch folder (default: runs/<deck name>-batch).")
 @click.option("--workers", type=click.IntRange(0), default=None,
               help="Local Dask worker processes (default: the number of cores; 0: serial).")
@@ -204,8 +210,11 @@ def plot(run_dir, x, y):
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
+    from sdec_cli.runlog import stop_on_signals
+
     try:
-        cli.main(args=argv, prog_name="sdec")
+        with stop_on_signals():  # SIGINT and SIGTERM: one message and exit 1, within 2 s
+            cli.main(args=argv, prog_name="sdec")
     finally:
         # Exit at once: every output is closed by now, and the interpreter's final garbage
         # collections would walk each object left (0.3 s on a quiet machine, 1.3-2.8 s after
