@@ -236,6 +236,9 @@ def run_job(deck_path: str, folder: str, overrides: list[str]) -> dict:
     report = {"ok": False, "exit_code": 1, "message": "", "values": {}}
     try:
         out = None
+        if Path(folder).is_symlink():  # a link could point at a run the batch did not make
+            raise UsageError(f"the job folder {folder} is a symbolic link; the batch writes only "
+                             "in folders it made: remove the link to rerun the job")
         if (Path(folder) / "state.h5").is_file():
             try:
                 out = runner.run_deck(deck_path, folder, list(overrides), resume=True,

@@ -286,16 +286,22 @@ def _mark(out: Path, kind: str) -> None:
 
 
 def fresh_folder(path, kind: str, deck_path: str | None = None, inputs: Iterable[str] = (),
-                 lock: FolderLock | None = None, say=None) -> FolderLock:
+                 lock: FolderLock | None = None, say=None, replace: bool = False) -> FolderLock:
     """Make ``path`` a marked and locked folder of ``kind`` with none of sdec's files of an
     earlier command; returns the lock.
 
     An existing folder must pass :func:`check_replaceable`; what sdec wrote in it (its
     manifest) is removed while its lock is held (``lock``: one taken already), what it did not
-    write is kept and named through ``say`` (a line).  Everything else is a UsageError.
+    write is kept and named through ``say`` (a line).  Everything else is a UsageError.  An
+    existing folder is replaced only with ``replace`` (``--force``): one that appeared while
+    the command was building (another sdec into the same new -o) is refused, not emptied.
     """
     out = Path(path)
     kept: list[str] = []
+    if out.exists() and not replace:
+        raise UsageError(f"output folder {out} appeared while this command was building "
+                         "(another sdec writing there?); nothing was written; use --force to "
+                         "replace it or choose another -o")
     try:
         if out.exists():
             check_replaceable(out, kind, deck_path, inputs)
@@ -354,6 +360,18 @@ def open_batch_folder(out: Path) -> FolderLock:
 def discard(out: Path) -> None:
     """Remove a folder this process has just made (after a failed write): nothing is left."""
     shutil.rmtree(out, ignore_errors=True)
+
+
+def remove_files(out: Path, names: Iterable[str]) -> None:
+    """Remove the named regular files of ``out`` that exist (what a failed command wrote in a
+    folder it did not make); anything else, a folder or a link among them, stays."""
+    for name in names:
+        p = Path(out) / name
+        try:
+            if p.is_file() and not p.is_symlink():
+                p.unlink()
+        except OSError:
+            pass
 
 
 def deck_inputs(deck) -> list[str]:

@@ -88,8 +88,10 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     q = {k: v for k, v in packing.quality.items() if isinstance(v, (int, float, str))}
     q["build_time_s"] = elapsed
     kept: list[str] = []
-    lock = folders.fresh_folder(out, "pack", deck_path, inputs, say=kept.append)
+    made = not out.exists()
+    lock = folders.fresh_folder(out, "pack", deck_path, inputs, say=kept.append, replace=force)
     name = "packing.h5"
+    written = ("packing.h5", "packing.vtu", "size_histogram.csv", "quality.toml")
     try:
         for name, write in (("packing.h5", pk.write_packing_h5),
                             ("packing.vtu", pk.write_packing_vtu),
@@ -99,7 +101,10 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         name = "quality.toml"
         write_toml_atomic(out / name, {"quality": q})
     except (OSError, RuntimeError) as exc:
-        folders.discard(out)
+        if made:  # this command made the folder: nothing of it is left
+            folders.discard(out)
+        else:  # a folder replaced under --force: only this command's files go, the user's stay
+            folders.remove_files(out, written)
         raise UsageError(f"cannot write {out / name}: "
                          f"{getattr(exc, 'strerror', None) or exc}; nothing was kept") from None
     finally:

@@ -8,15 +8,20 @@ One last bit of an element's mass is enough for a run to end 0.1-2 % elsewhere (
 tier did, on another CPU).  Everything that feeds a result therefore computes through this
 module instead:
 
-- the elementwise functions below: one call of the C library's scalar function per element
-  (the function Python's ``math`` calls), in a compiled loop;
+- the elementary functions below (``exp_``, ``log_``, ``pow_``, ``sin_``, ...), built from
+  ``+ - * /`` and ``sqrt`` alone, each exact in IEEE arithmetic: the C library's own are not
+  portable either (glibc chooses FMA or SSE2 variants by CPU, and they differ in the last bit
+  of about one result in a thousand; Python's ``x ** 2`` is C's ``pow``).  They are plain
+  Python; ``portable_kernels`` compiles the same functions for arrays (the same bits);
 - small dense linear algebra in plain Python floats, in a fixed order: Gaussian elimination
   with partial pivoting, the cyclic Jacobi method for symmetric eigenvalues.
 
 What stays with numpy is exact or order-fixed on every CPU: ``+ - * /``, ``sqrt``,
-``x ** 2`` (numpy squares), comparisons, ``sum`` (numpy's pairwise sum, one order), sorting
-of distinct keys.  ``tests/unit/test_imports.py`` keeps the dispatched calls out of the
-modules that compute results.
+comparisons, ``sum`` (numpy's pairwise sum, one order), sorting with ties broken stably.
+``tests/unit/test_portable_calls.py`` keeps everything else out of the modules that compute
+results.  Accuracy: a few units in the last place over the ranges sdec uses (``gamma_`` a few
+hundred, ``pow_`` grows with |y ln x|), tested in tests/unit/test_portable.py; the
+trigonometric functions are meant for |x| below 2^20 (about 1e6) and return NaN above 2^52.
 """
 
 from __future__ import annotations
@@ -101,13 +106,18 @@ def log_(x):
 
 def pow_(x, y):
     """x^y: by repeated squaring for integral |y| <= 64, else exp(y ln x) (x >= 0, or integral y)."""
-    if y == 0.0:
+    if y == 0.0 or x == 1.0:
         return 1.0
     if x != x or y != y:
         return _NAN
     if x == 0.0:
         return 0.0 if y > 0.0 else _INF
-    if math.floor(y) == y and -64.0 <= y <= 64.0:  # integral: by squaring, as x * x * ...
+    if y == _INF or y == -_INF:
+        a = -x if x < 0.0 else x
+        if a == 1.0:
+            return 1.0
+        return _INF if (a > 1.0) == (y > 0.0) else 0.0
+    if -64.0 <= y <= 64.0 and math.floor(y) == y:  # integral: by squaring, as x * x * ...
         n = int(y) if y > 0.0 else -int(y)
         r = 1.0
         b = x
@@ -116,8 +126,13 @@ def pow_(x, y):
                 r = r * b
             b = b * b
             n = n // 2
-        return r if y > 0.0 else 1.0 / r
+        if y > 0.0:
+            return r
+        return 1.0 / r if r != 0.0 else _INF
     if x < 0.0:
+        if x == -_INF or y >= 9007199254740992.0 or y <= -9007199254740992.0:
+            v = exp_(y * log_(-x))  # |y| >= 2^53: an even integer
+            return v
         if math.floor(y) != y:
             return _NAN
         v = exp_(y * log_(-x))
@@ -152,7 +167,8 @@ def _cos_poly(r):
 
 
 def _reduce(x):
-    """(quadrant, r): x = q pi/2 + r, |r| <= pi/4 (accurate for |x| below about 1e9)."""
+    """(quadrant, r): x = q pi/2 + r, |r| <= pi/4 (k pi/2 in three parts is exact for
+    |x| < 2^20 pi/2, about 1.6e6; accuracy falls off above, deterministically)."""
     k = math.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
     return k % 4, r
@@ -160,7 +176,7 @@ def _reduce(x):
 
 def _quadrant(x, shift):
     """sin x (shift 0) or cos x = sin(x + pi/2) (shift 1) from the reduced argument."""
-    if x != x or x == _INF or x == -_INF:
+    if x != x or x > 4503599627370496.0 or x < -4503599627370496.0:  # NaN, inf, |x| > 2^52
         return _NAN
     q, r = _reduce(x)
     q = (q + shift) % 4

@@ -110,7 +110,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         raise
     try:
         if not resume:
-            lock = folders.fresh_folder(out, "run", deck_path, inputs, lock, say=log)
+            lock = folders.fresh_folder(out, "run", deck_path, inputs, lock, say=log,
+                                        replace=force)
         log.attach(out / "run.log")
         write_text_atomic(out / "deck.resolved.toml",
                           f"# {prov_text(deck)}, from {deck_path}\n"
@@ -335,6 +336,10 @@ def result_line(res: dict) -> str:
                      f"over {lo:.0f}-{hi:.0f} % of the peak)"
                      + (f", nu = {res['poisson_ratio']:.3f} (Poisson's ratio, same fit)"
                         if "poisson_ratio" in res else ""))
+    elif "fit_points" in res:  # a fitting programme that had too few rows: say so, not nothing
+        lo, hi = (100 * f for f in res.get("fit_range_of_peak", (0.1, 0.4)))
+        parts.append(f"E and nu not measured ({res['fit_points']} history rows within "
+                     f"{lo:.0f}-{hi:.0f} % of the peak, 3 needed: lower output.history_every)")
     name = STRENGTH_NAMES.get(res.get("programme"), "magnitude")
     parts.append(f"peak stress {_three(res['peak_stress_Pa'] / 1e6)} MPa ({name}) at strain "
                  f"{res['strain_at_peak']:.2e}")

@@ -126,7 +126,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     log = RunLog(None, quiet)
     executor = make_executor(workers, scheduler, samples, log)
     try:
-        fresh_folder(out, "calibration", deck_path, say=log)
+        fresh_folder(out, "calibration", deck_path, say=log, replace=force)
         log.attach(out / "calibration.log")
         log(f"sdec {__version__} calibrate {deck_path} -> {out}: {samples} samples (seeds "
             f"{seeds[0]}..{seeds[-1]}), {executor.description}")

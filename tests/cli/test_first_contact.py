@@ -57,6 +57,10 @@ def test_the_result_line_says_what_each_number_is():
     tension = dict(SUMMARY, programme="tension", peak_stress_Pa=5.0e6, young_modulus_Pa=3e10)
     assert "E = 30.0 GPa" in result_line(tension)
     assert "peak stress 5.00 MPa (tensile strength)" in result_line(tension)
+    few = {k: v for k, v in SUMMARY.items() if k not in ("young_modulus_Pa", "poisson_ratio")}
+    assert result_line(dict(few, fit_points=1)).startswith(
+        "E and nu not measured (1 history rows within 10-40 % of the peak, 3 needed: lower "
+        "output.history_every); peak stress 49.8 MPa")
     bare = {"programme": "hopkinson", "peak_stress_Pa": 123.4e6, "strain_at_peak": 0.004}
     assert result_line(bare) == ("peak stress 123 MPa (dynamic compressive strength) at strain "
                                  "4.00e-03")

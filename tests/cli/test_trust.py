@@ -430,3 +430,47 @@ def test_the_watchdog_ends_a_main_thread_that_cannot_act_on_the_signal(tmp_path)
     rc, err, took = stop(proc)
     assert (rc, err.strip()) == (1, "sdec: stopped by SIGTERM"), err
     assert runlog.GRACE_S <= took < 2.0, took
+
+
+# --- found in review: a failed write under --force, a folder that appears during the build, a
+# symlinked batch job folder
+
+
+def test_a_failed_pack_under_force_keeps_the_users_files(tmp_path):
+    out = tmp_path / "pk"
+    assert sdec(["pack", TINY, "-o", out]).exit_code == 0
+    (out / "notes.txt").write_text("mine")
+    (out / "mydata").mkdir()
+    (out / "mydata" / "precious.txt").write_text("mine too")
+    (out / "packing.vtu").unlink()
+    (out / "packing.vtu").mkdir()  # the write of packing.vtu fails
+    r = sdec(["pack", TINY, "-o", out, "--force"])
+    assert r.exit_code == 2 and "cannot write" in r.output, r.output
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "mydata" / "precious.txt").read_text() == "mine too"
+    assert not (out / "packing.h5").exists()  # what this command wrote is gone
+
+
+def test_a_folder_that_appears_during_the_build_is_not_emptied(tmp_path, monkeypatch):
+    """Two runs into one new -o: the second finds the first's finished folder after its build
+    and is refused, instead of replacing it without --force."""
+    out = tmp_path / "race"
+    assert sdec(["run", TINY, "-o", out] + SHORT).exit_code == 0
+    first = (out / "history.csv").read_bytes()
+    with pytest.raises(Exception) as exc:
+        folders.fresh_folder(out, "run")
+    assert "appeared while this command was building" in str(exc.value)
+    assert (out / "history.csv").read_bytes() == first
+    folders.fresh_folder(out, "run", replace=True).release()  # --force replaces it
+
+
+def test_a_symlinked_batch_job_folder_is_refused_and_its_target_kept(tmp_path):
+    other = tmp_path / "other"
+    assert sdec(["run", TINY, "-o", other] + SHORT).exit_code == 0
+    before = (other / "history.csv").read_bytes()
+    job = tmp_path / "study" / "seed-3"
+    job.parent.mkdir()
+    job.symlink_to(other)
+    report = bt.run_job(TINY, str(job), SHORT[1::2] + ["run.seed=3"])
+    assert not report["ok"] and "symbolic link" in report["message"]
+    assert (other / "history.csv").read_bytes() == before
