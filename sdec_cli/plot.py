@@ -19,12 +19,11 @@ GPa, mm, 1e-3 for strains).
 
 from __future__ import annotations
 
-import csv
-import io
 import tomllib
 from pathlib import Path
 
 from sdec_cli.errors import UsageError
+from sdec_cli.writers import HISTORY, read_csv_rows, read_history, read_text
 
 
 def _pyplot():
@@ -54,43 +53,11 @@ UNIAXIAL = ("stress_strain", "damage", "energy")
 PROGRAMME_FIGURES = {"compression": UNIAXIAL, "tension": UNIAXIAL, "triaxial": UNIAXIAL,
                      "hopkinson": ("hopkinson", "energy"), "brazilian": ("energy",)}
 CRACK_COLUMNS = ("x_m", "y_m", "z_m", "mode")
-HISTORY = "the history.csv of an sdec run"
-
-
-def _read_text(path: Path, what: str) -> str:
-    """The UTF-8 text of a file sdec wrote (``what`` names it in messages), or a UsageError
-    that says what is wrong with it (missing, not a file, unreadable, not UTF-8 text)."""
-    if not path.exists():
-        raise UsageError(f"{path} does not exist; expected {what}")
-    if not path.is_file():
-        raise UsageError(f"{path} is not a regular file; expected {what}")
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            return f.read()
-    except UnicodeDecodeError:
-        raise UsageError(f"{path} is not text (not UTF-8): expected {what}") from None
-    except OSError as exc:
-        raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
-
-
-def _csv_rows(path: Path, what: str) -> list[list[str]]:
-    """The rows of a CSV file sdec wrote, or a UsageError that says what is wrong with it
-    (as :func:`_read_text`, and binary, not CSV, empty)."""
-    text = _read_text(path, what)
-    if "\0" in text:
-        raise UsageError(f"{path} holds NUL bytes: binary, not {what}")
-    try:
-        rows = list(csv.reader(io.StringIO(text, newline="")))
-    except csv.Error as exc:
-        raise UsageError(f"{path} is not a CSV table ({exc}): expected {what}") from None
-    if not rows:
-        raise UsageError(f"{path} is empty: expected {what}")
-    return rows
 
 
 def _records(path: Path, what: str, need: tuple = ()) -> list[dict[str, str]]:
     """A CSV file as one dict per row (header names); the columns ``need`` must be there."""
-    rows = _csv_rows(path, what)
+    rows = read_csv_rows(path, what)
     _require(path, rows[0], need, what)
     return [dict(zip(rows[0], r)) for r in rows[1:] if len(r) == len(rows[0])]
 
@@ -101,29 +68,9 @@ def _require(path: Path, columns, need, what: str) -> None:
         raise UsageError(f"{path} has no column {', '.join(missing)}: expected {what}")
 
 
-def read_history(path: Path) -> dict[str, list[float]]:
-    """history.csv as columns of numbers: every complete row must be numbers (a row cut short
-    by a killed run is skipped) and there must be one."""
-    rows = _csv_rows(path, HISTORY)
-    cols = {name: [] for name in rows[0]}
-    for k, row in enumerate(rows[1:], start=2):
-        if len(row) != len(rows[0]):
-            continue
-        try:
-            values = [float(v) for v in row]
-        except ValueError:
-            raise UsageError(f"{path}: line {k} holds a value that is not a number; expected "
-                             f"{HISTORY}") from None
-        for name, value in zip(rows[0], values):
-            cols[name].append(value)
-    if not any(cols.values()):
-        raise UsageError(f"{path} has no complete row under its header: nothing to plot yet")
-    return cols
-
-
 def read_toml(path: Path, what: str) -> dict:
     """A TOML file sdec wrote, or a UsageError naming it and what is wrong."""
-    text = _read_text(path, what)
+    text = read_text(path, what)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -469,7 +416,7 @@ def _label(name: str, unit: str) -> str:
 def _batch_folder(folder: Path) -> tuple[list[dict], list[str], list[str]]:
     """(rows of results.csv, its columns, the override keys of batch.toml), checked."""
     what = "the results.csv of an sdec batch"
-    header = _csv_rows(folder / "results.csv", what)[0]
+    header = read_csv_rows(folder / "results.csv", what)[0]
     rows = _records(folder / "results.csv", what, ("status",))
     path = folder / "batch.toml"
     if not path.is_file():

@@ -14,6 +14,8 @@ Must not import numba, click or the deck: writers receive plain numpy arrays and
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 import numbers
 import os
@@ -29,7 +31,7 @@ import meshio
 import numpy as np
 import tomli_w
 
-from sdec_cli.errors import DeckError, Problem, SdecError
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.integrity import CHECKSUM_ATTR, content_digest, oversized_dataset, plain
 
 __all__ = [
@@ -38,6 +40,9 @@ __all__ = [
     "write_toml_atomic",
     "toml_ready",
     "HistoryWriter",
+    "read_history",
+    "read_csv_rows",
+    "read_text",
     "SnapshotWriter",
     "read_pvd",
     "write_state_h5",
@@ -266,6 +271,64 @@ class HistoryWriter:
         f = getattr(self, "_f", None)
         if f is not None:
             f.close()
+
+
+# --------------------------------------------------------------------------------------------
+# reading back: the CSV files a run wrote (sdec plot, a resumed history)
+# --------------------------------------------------------------------------------------------
+
+HISTORY = "the history.csv of an sdec run"
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a file sdec wrote (``what`` names it in messages), or a UsageError
+    that says what is wrong with it (missing, not a file, unreadable, not UTF-8 text)."""
+    if not path.exists():
+        raise UsageError(f"{path} does not exist; expected {what}")
+    if not path.is_file():
+        raise UsageError(f"{path} is not a regular file; expected {what}")
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            return f.read()
+    except UnicodeDecodeError:
+        raise UsageError(f"{path} is not text (not UTF-8): expected {what}") from None
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def read_csv_rows(path: Path, what: str) -> list[list[str]]:
+    """The rows of a CSV file sdec wrote, or a UsageError that says what is wrong with it
+    (as :func:`read_text`, and binary, not CSV, empty)."""
+    text = read_text(path, what)
+    if "\0" in text:
+        raise UsageError(f"{path} holds NUL bytes: binary, not {what}")
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise UsageError(f"{path} is not a CSV table ({exc}): expected {what}") from None
+    if not rows:
+        raise UsageError(f"{path} is empty: expected {what}")
+    return rows
+
+
+def read_history(path: Path) -> dict[str, list[float]]:
+    """history.csv as columns of numbers: every complete row must be numbers (a row cut short
+    by a killed run is skipped) and there must be one."""
+    rows = read_csv_rows(path, HISTORY)
+    cols = {name: [] for name in rows[0]}
+    for k, row in enumerate(rows[1:], start=2):
+        if len(row) != len(rows[0]):
+            continue
+        try:
+            values = [float(v) for v in row]
+        except ValueError:
+            raise UsageError(f"{path}: line {k} holds a value that is not a number; expected "
+                             f"{HISTORY}") from None
+        for name, value in zip(rows[0], values):
+            cols[name].append(value)
+    if not any(cols.values()):
+        raise UsageError(f"{path} has no complete row under its header: nothing to plot yet")
+    return cols
 
 
 # --------------------------------------------------------------------------------------------

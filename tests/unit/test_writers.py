@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 import tomllib
 
-from sdec_cli.errors import SdecError
+from sdec_cli.errors import SdecError, UsageError
 from sdec_cli.writers import (
     HistoryWriter,
     SnapshotWriter,
     atomic_path,
+    read_history,
     read_pvd,
     read_state_h5,
     toml_ready,
@@ -216,6 +217,32 @@ def test_history_resume_errors(tmp_path):
     with pytest.raises(SdecError, match="missing"):
         HistoryWriter(tmp_path / "nope.csv", COLUMNS, resume_rows=1)
     assert path.read_text().count("\n") == 2  # failed resumes did not touch the file
+
+
+def test_history_reads_back_to_the_bit(tmp_path):
+    """read_history (the resumed loop's rows, sdec plot's curves) gives back what was written,
+    skips a row cut by a crash, and names the file and line of what is not a number."""
+    path = tmp_path / "history.csv"
+    rows = awkward_rows(6)
+    with HistoryWriter(path, COLUMNS) as h:
+        for r in rows:
+            h.write(r)
+    with open(path, "a") as f:
+        f.write("7,0.5")  # cut by a crash
+    cols = read_history(path)
+    assert list(cols) == COLUMNS and len(cols["step"]) == len(rows)
+    for k, r in enumerate(rows):
+        for name, x in zip(COLUMNS, r):
+            assert struct.pack("<d", cols[name][k]) == struct.pack("<d", float(x))
+    path.write_text("step,time_s\n0,0.0\n1,x\n")
+    with pytest.raises(UsageError, match=r"history.csv: line 3 holds a value that is not a "
+                       "number; expected the history.csv of an sdec run"):
+        read_history(path)
+    path.write_text("step,time_s\n")
+    with pytest.raises(UsageError, match="no complete row under its header"):
+        read_history(path)
+    with pytest.raises(UsageError, match="does not exist"):
+        read_history(tmp_path / "nope.csv")
 
 
 # --------------------------------------------------------------------------------------------
