@@ -117,10 +117,13 @@ class AnyOf:
         self.triggers = triggers
 
     def steps_to_next(self, step: int) -> float:
-        return min(t.steps_to_next(step) for t in self.triggers)
+        return min([t.steps_to_next(step) for t in self.triggers])
 
     def fires(self, step: int) -> bool:
-        return any(t.fires(step) for t in self.triggers)
+        for t in self.triggers:
+            if t.fires(step):
+                return True
+        return False
 
 
 class Minutes:
@@ -393,7 +396,7 @@ class Run:
 
     # ---- the loop ---------------------------------------------------------------------------
     def _chunk(self, step: int, per_step: float, probe: bool = False) -> int:
-        nxt = min(op.trigger.steps_to_next(step) for op in self.operations)
+        nxt = min([op.trigger.steps_to_next(step) for op in self.operations])
         return call_steps(nxt, per_step, self.governor if probe else None)
 
     def run(self) -> tuple[list[dict], float, str]:
