@@ -455,6 +455,7 @@ class Run:
                 self.wall += dt_wall
                 per_step = next_per_step(dt_wall, n, per_step)
                 step = sim.step
+                self.log.alive(step)
                 for op in ops:
                     if op.trigger.fires(step):
                         self._fire(op)

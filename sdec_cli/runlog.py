@@ -117,6 +117,16 @@ class RunLog:
             self._last_line = now
             self(f"progress ~{frac:.0%}: {' '.join(text.split())}")
 
+    def alive(self, step: int) -> None:
+        """Between history rows: a line (no terminal) when nothing was told for
+        PROGRESS_SECONDS, so that a long history interval is not a silence."""
+        if self.tty or self._bar_start is None:
+            return
+        now = time.monotonic()
+        if now - self._last_line >= PROGRESS_SECONDS:
+            self._last_line = now
+            self(f"progress: step {step} (between history rows)")
+
     def clear_bar(self) -> None:
         if self._bar:
             print("\r" + " " * 110 + "\r", end="", file=sys.stderr, flush=True)

@@ -265,6 +265,22 @@ def test_progress_lines_when_the_fraction_does_not_move(tmp_path, monkeypatch):
     assert "step 410 " in lines[0] and "step 2010 " in lines[-1]
 
 
+def test_progress_lines_between_history_rows(tmp_path, monkeypatch):
+    """A history interval longer than 5 s: the loop's calls still tell the step every 5 s."""
+    clock = [100.0]
+    monkeypatch.setattr(runlog.time, "monotonic", lambda: clock[0])
+    log = runlog.RunLog(tmp_path / "run.log", quiet=True)
+    log.bar("step 0  strain 0.000e+00  ETA <= 60 s")  # the first row
+    for k in range(1, 121):  # 60 s of kernel calls of 0.5 s and no row
+        clock[0] += 0.5
+        log.alive(1000 * k)
+    log.close()
+    lines = [x for x in (tmp_path / "run.log").read_text().splitlines()
+             if "between history rows" in x]
+    assert len(lines) == 12, lines
+    assert lines[0] == "progress: step 10000 (between history rows)"
+
+
 def test_the_compile_line_only_with_a_cold_cache(tmp_path, monkeypatch):
     import numba
 
