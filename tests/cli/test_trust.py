@@ -148,7 +148,7 @@ def test_force_of_an_older_folder_without_manifest_removes_only_sdec_names(tmp_p
     (out / MANIFEST).unlink()
     for name in ("packing.h5", "quality.toml", "my.h5"):
         (out / name).write_text("x")
-    lock = folders.fresh_folder(out, "pack", say=(said := []).append)
+    lock = folders.fresh_folder(out, "pack", say=(said := []).append, replace=True)
     lock.release()
     assert sorted(p.name for p in out.iterdir()) == [MARKER, LOCK, MANIFEST, "my.h5"]
     assert said == [f"--force: kept 1 entry in {out} that sdec did not write: my.h5"]
@@ -162,7 +162,7 @@ def test_force_never_follows_a_manifest_out_of_its_folder(tmp_path):
     (out / "empty-of-mine").mkdir()
     (out / "snapshots").symlink_to(outside)
     (out / MANIFEST).write_text(f"{outside / 'x.vtu'}\n../outside/x.vtu\nsnapshots/x.vtu\n")
-    folders.fresh_folder(out, "run", say=(said := []).append).release()
+    folders.fresh_folder(out, "run", say=(said := []).append, replace=True).release()
     assert (outside / "x.vtu").read_text() == "keep"
     assert (out / "empty-of-mine").is_dir() and (out / "snapshots").is_symlink()
     assert said and "empty-of-mine/" in said[0]
