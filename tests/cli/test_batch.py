@@ -233,6 +233,7 @@ def test_plot_of_a_batch_folder(grid_batch):
 # --------------------------------------------------------------------------------------------
 # Dask
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_local_cluster_gives_the_serial_results(grid_batch, tmp_path):
     pytest.importorskip("distributed")
@@ -253,6 +254,7 @@ def test_local_cluster_gives_the_serial_results(grid_batch, tmp_path):
 @pytest.mark.dask
 @pytest.mark.parametrize("address, said", [("closed port", "no Dask scheduler answers"),
                                            ("tcp://nowhere", "not an address")])
+@pytest.mark.slow
 def test_a_bad_scheduler_is_a_clear_error(tmp_path, address, said):
     dask = pytest.importorskip("dask")
     pytest.importorskip("distributed")

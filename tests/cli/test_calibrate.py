@@ -142,6 +142,7 @@ def _synthetic_strengths(monkeypatch):
     return calls
 
 
+@pytest.mark.slow
 def test_two_first_guesses_end_together(monkeypatch, tmp_path):
     """Uniqueness: T, c and G_l started x0.7 and x1.4 end within 1 % of each other (the
     rounds first on 2 of 3 samples, then on all 3), with the crack energy as the target."""
@@ -246,6 +247,7 @@ def serial_elastic(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_command_end_to_end_through_a_scheduler(scheduler, tmp_path):
     out = tmp_path / "cal"
     r = run(["calibrate", TINY, "--samples", "2", "--scheduler", scheduler, "-o", str(out),
@@ -318,6 +320,7 @@ def test_command_end_to_end_through_a_scheduler(scheduler, tmp_path):
         assert (out / name).stat().st_size > 1000, name
 
 
+@pytest.mark.slow
 def test_serial_and_dask_give_identical_results(scheduler, serial_elastic, tmp_path):
     out = tmp_path / "dask"
     cal.calibrate_job(TINY, samples=2, scheduler=scheduler, outdir=str(out), quiet=True,
@@ -398,6 +401,7 @@ def test_a_sample_failing_twice_stops_with_exit_1(monkeypatch, tmp_path):
 # --------------------------------------------------------------------------------------------
 # bad arguments: clear message, exit 2, nothing written
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     dask = pytest.importorskip("dask")
     pytest.importorskip("distributed")
@@ -457,6 +461,7 @@ def test_plot_without_matplotlib_names_the_extra(monkeypatch, serial_elastic):
         cal.plot_calibration(serial_elastic)
 
 
+@pytest.mark.slow
 def test_elastic_only_tables(serial_elastic):
     rows = _rows(serial_elastic / "samples.csv")
     assert [r["seed"] for r in rows] == ["1", "2"]

@@ -477,6 +477,7 @@ def fake_server(request):
     srv.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["calibrate", "batch"])
 @pytest.mark.parametrize("fake_server", ["garbage", "http", "silent"], indirect=True)
 def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path, monkeypatch):

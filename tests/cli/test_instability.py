@@ -117,6 +117,7 @@ def test_results_go_to_stdout_and_progress_to_stderr(tmp_path):
     assert "specimen:" in p.stderr and "specimen:" not in p.stdout
 
 
+@pytest.mark.slow
 def test_sigterm_while_packing_stops_with_a_message_and_writes_nothing(tmp_path):
     import os
     import signal

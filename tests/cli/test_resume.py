@@ -68,6 +68,7 @@ def assert_same(run, reference, snapshots=True):
         assert (run / "snapshots.pvd").read_text() == (reference / "snapshots.pvd").read_text()
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_is_identical(reference, tmp_path):
     rng = random.Random(os.getpid())
     for attempt in range(4):
@@ -87,6 +88,7 @@ def test_sigkill_then_resume_is_identical(reference, tmp_path):
     assert_same(out, reference, snapshots=False)  # the stopped run left a final snapshot
 
 
+@pytest.mark.slow
 def test_sigterm_checkpoints_exits_1_and_resumes(reference, tmp_path):
     out = tmp_path / "term"
     proc = start(out)
@@ -115,6 +117,7 @@ def test_resume_refuses_a_changed_deck_or_a_finished_run(reference, tmp_path):
     assert r.exit_code == 2 and "does not exist" in r.output
 
 
+@pytest.mark.slow
 def test_a_run_stopped_by_the_step_limit_continues_with_more_steps(reference, tmp_path):
     out = tmp_path / "limited"
     r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=1200"] + ARGS)

@@ -328,6 +328,7 @@ def test_calibrate_exits_3_when_its_targets_are_not_reached(tmp_path):
 # --------------------------------------------------------------------------------------------
 # 6. signals: one message, exit 1, within 2 s; resume hints that work
 
+@pytest.mark.slow
 def test_an_interrupted_batch_job_gives_a_hint_that_works_and_a_rerun_resumes(tmp_path):
     out = tmp_path / "b"
     args = ["batch", TINY, "--grid", "run.seed=1,2", *LONG, "-o", out, "--workers", "0"]
@@ -359,6 +360,7 @@ def bt_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_the_resume_hint_of_a_run_with_overrides_is_accepted(tmp_path):
     out = tmp_path / "r"
     proc = start(["run", TINY, "-o", out, *LONG, "--set", "output.history_every=20"])
@@ -373,6 +375,7 @@ def test_the_resume_hint_of_a_run_with_overrides_is_accepted(tmp_path):
     assert r.exit_code == 0, r.output
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_sigterm_ends_a_dask_batch_within_2_s_with_one_message(tmp_path):
     pytest.importorskip("distributed")
@@ -388,6 +391,7 @@ def test_sigterm_ends_a_dask_batch_within_2_s_with_one_message(tmp_path):
     assert "leaked semaphore" not in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 @pytest.mark.dask
 def test_sigterm_ends_a_dask_calibration_within_2_s_and_keeps_its_record(tmp_path):
     pytest.importorskip("distributed")
@@ -402,6 +406,7 @@ def test_sigterm_ends_a_dask_calibration_within_2_s_and_keeps_its_record(tmp_pat
     assert rec["calibration"]["status"] == "stopped"
 
 
+@pytest.mark.slow
 def test_sigterm_ends_a_long_packing_within_2_s(tmp_path):
     out = tmp_path / "p"
     proc = start(["pack", TINY, "-o", out, "--set", "specimen.elements=1000000", "--set",
@@ -425,6 +430,7 @@ def test_signal_handling_is_put_back_after_a_command(monkeypatch):
     assert signal.set_wakeup_fd(-1) == -1 and not runlog._watching
 
 
+@pytest.mark.slow
 def test_the_watchdog_ends_a_main_thread_that_cannot_act_on_the_signal(tmp_path):
     """The main thread inside one long kernel call (nogil, as sdec's kernels are), where no
     Python handler runs: the watchdog thread ends the process with the message, exit 1."""

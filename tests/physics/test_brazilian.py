@@ -106,6 +106,7 @@ def test_elastic_centre_stress_is_tensile_and_equilibrium_holds():
     assert last["horizontal_opening_m"] > 0
 
 
+@pytest.mark.slow
 def test_a_run_past_the_peak_splits_the_disc_along_the_loaded_diameter():
     res = simulate(small_deck("loading.stop_post_peak=0.6"))["result"]
     assert res["splitting_strength_Pa"] == pytest.approx(

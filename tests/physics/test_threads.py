@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 
@@ -68,6 +70,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_1_2_16_and_64_threads_give_the_same_bits():
     code = PROBE.format(root=str(ROOT), here=str(HERE), deck=str(ROOT / "decks" / "tiny.toml"))
     env = dict(os.environ, NUMBA_NUM_THREADS="64")

@@ -42,6 +42,7 @@ def runs():
     return {p: simulate(triaxial(p)) for p in (0.0, 5e6)}
 
 
+@pytest.mark.slow
 def test_hydrostatic_phase_strains_as_elasticity_says(runs):
     """Under p on every face: sigma_axial = p and eps = p (1 - 2 nu) / E in every direction."""
     s = runs[5e6]
@@ -75,6 +76,7 @@ def test_confined_modulus_is_fitted_on_the_added_deviator(runs):
     assert conf["young_modulus_Pa"] == pytest.approx(free["young_modulus_Pa"], rel=0.3)
 
 
+@pytest.mark.slow
 def test_cyclic_compression_loses_stiffness_and_keeps_permanent_strain():
     deck = load_deck(TINY, ["loading.cycle_strain=0.0006", "loading.stop_strain=0.003",
                             "loading.stop_post_peak=0.2", "output.history_every=10"])

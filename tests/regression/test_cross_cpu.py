@@ -45,6 +45,7 @@ MASKS = {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR",
          "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX,-AVX512F"}
 
 
+@pytest.mark.slow
 def test_same_bits_without_the_cpu_specific_paths(tmp_path):
     data = json.loads(GOLDEN.read_text())
     if machine() != data["machine"]:
