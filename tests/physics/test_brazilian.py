@@ -108,9 +108,12 @@ def test_elastic_centre_stress_is_tensile_and_equilibrium_holds():
 
 @pytest.mark.slow
 def test_a_run_past_the_peak_splits_the_disc_along_the_loaded_diameter():
-    res = simulate(small_deck("loading.stop_post_peak=0.6"))["result"]
-    assert res["splitting_strength_Pa"] == pytest.approx(
-        2 * res["load_at_peak_N"] / (math.pi * 0.032 * 0.016))
+    out = simulate(small_deck("loading.stop_post_peak=0.6"))
+    res = out["result"]
+    # f_ct = 2 P / (pi D t) with P the largest load of the history (not the summary's own peak)
+    p_max = max(r["load_N"] for r in out["history"])
+    assert res["splitting_strength_Pa"] == pytest.approx(2 * p_max / (math.pi * 0.032 * 0.016),
+                                                         rel=1e-9)
     assert 2e6 < res["splitting_strength_Pa"] < 2e7
     assert res["quasistatic"]
     assert res["lowest_load_after_peak_over_peak"] < 0.95  # past the peak
