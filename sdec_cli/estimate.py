@@ -24,6 +24,9 @@ BYTES_PER_ELEMENT = 250.0   # positions, velocities, forces, masses, groups... w
 BYTES_PER_LINK = 100.0      # a link with its history variables and a contact slot
 DT_FACTOR = 1.4             # dt_crit ~ DT_FACTOR r_small sqrt(rho / E) (measured 1.5-1.7)
 LINK_UPDATES_PER_S = 30e6   # assumed speed of one thread
+SNAPSHOT_BYTES_PER_ELEMENT = 600.0  # one VTU snapshot with its crack files (measured 250-620 B)
+SNAPSHOT_BYTES_PER_LINK = 60.0      # with output.snapshot_links
+HISTORY_BYTES_PER_ROW = 1200.0      # ~40 columns of full-precision numbers
 MIB = 1 << 20
 
 
@@ -35,11 +38,13 @@ class Estimate:
     timestep_s: float
     steps: int
     wall_s: float
+    output_bytes: float = 0.0  # snapshots and history on disk
 
     def verdict(self) -> str:
         return (f"deck OK: {self.elements} elements, ~{self.links} links, ~{self.steps} steps, "
                 f"~{_mib(self.memory_bytes)} MiB, ~{self.wall_s:.0f} s (at an assumed "
-                f"{LINK_UPDATES_PER_S / 1e6:.0f} M link-updates/s on one thread)")
+                f"{LINK_UPDATES_PER_S / 1e6:.0f} M link-updates/s on one thread), "
+                f"~{_mib(self.output_bytes)} MiB of output")
 
 
 def _mib(nbytes: float) -> str:
@@ -74,7 +79,40 @@ def estimate(deck) -> Estimate:
     else:
         physical = ld.duration
     steps = int(min(deck.run.max_steps, math.ceil(physical / dt)))
-    return Estimate(n, links, memory, dt, steps, steps * links / LINK_UPDATES_PER_S)
+    return Estimate(n, links, memory, dt, steps, steps * links / LINK_UPDATES_PER_S,
+                    output_bytes(deck.output, n, links, steps))
+
+
+def output_bytes(o, elements: int, links: int, steps: int) -> float:
+    """Bytes the run writes: snapshots (the first, every ``snapshot_every``, the last) and the
+    history (checkpoints are one state, about the memory)."""
+    snaps = 2 + (steps // o.snapshot_every if o.snapshot_every > 0 else 0)
+    per = elements * SNAPSHOT_BYTES_PER_ELEMENT + (links * SNAPSHOT_BYTES_PER_LINK
+                                                   if o.snapshot_links else 0.0)
+    if o.axial_cut > 0:
+        per *= 1.2
+    return snaps * per + (steps // o.history_every + 2) * HISTORY_BYTES_PER_ROW
+
+
+def check_disk(est: Estimate, out) -> None:
+    """A DeckError when the run's output cannot fit on the disk of ``out`` (or the nearest
+    existing folder above it)."""
+    import shutil
+    from pathlib import Path
+
+    p = Path(out).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        free = float(shutil.disk_usage(p).free)
+    except OSError:
+        return
+    need = est.output_bytes + est.memory_bytes  # the outputs and a checkpoint
+    if need > free:
+        raise DeckError(Problem("output.snapshot_every", f"the run would write ~{_mib(need)} MiB "
+                                f"(snapshots, history, a checkpoint) in {out}, more than the "
+                                f"{free / MIB:.0f} MiB free there; expected a larger "
+                                "output.snapshot_every or output.history_every, or another -o"))
 
 
 def available_memory() -> float | None:

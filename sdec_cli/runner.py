@@ -26,7 +26,7 @@ from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.assembly import build_simulation, describe_build
 from sdec_cli.cracks import crack_summary, load_axis, write_crack_csv
-from sdec_cli.estimate import check_fits
+from sdec_cli.estimate import check_disk, check_fits
 from sdec_cli.loop import Run
 from sdec_cli.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
                              step_kernels_cached)
@@ -90,6 +90,7 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     elif out.exists():
         folders.check_replaceable(out, "run", deck_path, inputs)
     folders.check_writable(out)  # before the build: an unwritable -o is told at once
+    check_disk(size, out)  # and outputs that cannot fit on its disk
     lock = folders.FolderLock(out) if out.is_dir() else None  # one run per folder
     log = RunLog(None, quiet)
     prov = provenance(deck)

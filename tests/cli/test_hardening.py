@@ -355,7 +355,8 @@ def test_check_ends_with_a_one_line_verdict():
     assert r.exit_code == 0, r.output
     last = r.output.strip().splitlines()[-1]
     assert re.fullmatch(r"deck OK: \d+ elements, ~\d+ links, ~\d+ steps, ~[\d.]+ MiB, ~\d+ s "
-                        r"\(at an assumed 30 M link-updates/s on one thread\)", last), last
+                        r"\(at an assumed 30 M link-updates/s on one thread\), ~[\d.]+ MiB of "
+                        r"output", last), last
 
 
 def test_the_estimate_is_near_the_built_specimen():

@@ -496,3 +496,16 @@ def test_a_symlinked_batch_job_folder_is_refused_and_its_target_kept(tmp_path):
     report = bt.run_job(TINY, str(job), SHORT[1::2] + ["run.seed=3"])
     assert not report["ok"] and "symbolic link" in report["message"]
     assert (other / "history.csv").read_bytes() == before
+
+
+def test_outputs_that_cannot_fit_on_the_disk_are_refused_before_the_build(tmp_path,
+                                                                           monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10 << 20, 9 << 20, 1 << 20))
+    out = tmp_path / "full"
+    r = sdec(["run", TINY, "-o", out, "--set", "output.snapshot_every=10"])
+    assert r.exit_code == 2 and "output.snapshot_every" in r.output and "MiB free" in r.output
+    assert not out.exists()
