@@ -163,24 +163,23 @@ class CrackWriter:
     are dropped."""
 
     def __init__(self, out: Path, resume_step: int | None = None, provenance: str = ""):
+        from sdec_cli.writers import Collection
+
         self.out = Path(out)
         self.dir = self.out / "snapshots"
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.provenance = provenance
-        self.entries: list[tuple[float, str]] = []
-        pvd = self.out / "cracks.pvd"
+        self.pvd = Collection(self.out / "cracks.pvd", provenance)
         if resume_step is None:
             return
-        if pvd.is_file():
-            import xml.etree.ElementTree as ET
-
-            for ds in ET.parse(pvd).getroot().iter("DataSet"):
-                name = ds.get("file", "")
-                if _step_of(name) <= resume_step:
-                    self.entries.append((float(ds.get("timestep")), name))
+        self.pvd.reopen(resume_step, lambda f: _step_of(f) if _step_of(f) >= 0 else None)
         for p in self.dir.glob("cracks_*.vt[pu]"):  # written after the checkpoint
             if _step_of(p.name) > resume_step:
                 p.unlink(missing_ok=True)
+
+    @property
+    def entries(self) -> list[tuple[float, str]]:
+        """(time, file) of every crack snapshot in cracks.pvd."""
+        return [(t, f) for _, t, f in self.pvd.entries]
 
     def write(self, sim, programme=None) -> None:
         from sdec_cli.writers import write_text_atomic
@@ -190,15 +189,7 @@ class CrackWriter:
         write_text_atomic(self.out / name, vtp_text(table))
         if len(table["step"]):  # meshio reads no empty grid: no twin before the first crack
             write_text_atomic(self.out / name.replace(".vtp", ".vtu"), vtu_text(table))
-        self.entries = [(t, f) for t, f in self.entries if f != name]
-        self.entries.append((sim.time, name))
-        note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
-        rows = "".join(f'<DataSet timestep="{t!r}" group="" part="0" file="{f}"/>\n'
-                       for t, f in self.entries)
-        write_text_atomic(self.out / "cracks.pvd",
-                          '<?xml version="1.0"?>\n' + note +
-                          '<VTKFile type="Collection" version="0.1">\n<Collection>\n' + rows +
-                          "</Collection>\n</VTKFile>\n")
+        self.pvd.put(sim.step, sim.time, name)
 
 
 def _step_of(name: str) -> int:

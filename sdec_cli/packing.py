@@ -22,10 +22,8 @@ import numpy as np
 from sdec_cli import grow, portable, portable_kernels
 from sdec_cli.errors import DeckError, PackingError, Problem
 from sdec_cli.neighbours import RowBuilder, find_pairs, morton_order
+from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
-GROUP_SPECIMEN = 0
-GROUP_BOTTOM = 1
-GROUP_TOP = 2
 
 FORMAT_NAME = "sdec-packing"
 FORMAT_VERSION = 2  # 2: the file carries a sha256 of its content
@@ -481,7 +479,7 @@ def _build(spec, seed, gamma, log, code, hx, hy, height, n, radius, scale, rng):
     all_pos = np.ascontiguousarray(np.concatenate([pos, bottom, top]))
     all_rad = np.concatenate([radius, np.full(2 * m, rp)])
     group = np.concatenate([
-        np.full(n, GROUP_SPECIMEN, np.int8), np.full(m, GROUP_BOTTOM, np.int8), np.full(m, GROUP_TOP, np.int8)])
+        np.full(n, SPECIMEN, np.int8), np.full(m, BOTTOM, np.int8), np.full(m, TOP, np.int8)])
 
     quality = packing_quality(all_pos, all_rad, group, spec, gamma)
     quality.update({
@@ -605,7 +603,7 @@ def _quality(pos, radius, group, spec, gamma: float) -> dict:
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     radius = np.ascontiguousarray(radius, dtype=np.float64)
     group = np.asarray(group)
-    sel = group == GROUP_SPECIMEN
+    sel = group == SPECIMEN
     ps, rs = np.ascontiguousarray(pos[sel]), np.ascontiguousarray(radius[sel])
     n = int(sel.sum())
     q: dict = {"elements": n, "platen_elements": int((~sel).sum())}
@@ -794,7 +792,7 @@ def read_packing_h5(path) -> Packing:
 def _overlap_beyond_report(pos, radius, group, quality: dict) -> str:
     """What overlaps more than the packing's own quality report says (``overlap_max_rel``,
     in mean specimen radii; no report: none allowed); "" when the report holds."""
-    sel = np.asarray(group) == GROUP_SPECIMEN
+    sel = np.asarray(group) == SPECIMEN
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     if not sel.any() or len(radius) > MAX_ELEMENTS or not np.isfinite(np.ptp(pos, axis=0)).all():
         return ""  # no specimen, or out of every scale: told by the geometry checks
@@ -836,7 +834,7 @@ def write_packing_vtu(path, packing: Packing) -> None:
 def write_histogram_csv(path, packing: Packing) -> None:
     """Radius histogram of the specimen elements: number and volume fraction per bin."""
     h = np.asarray(packing.histogram, dtype=np.float64).reshape(-1, 3)
-    r = np.asarray(packing.radius)[np.asarray(packing.group) == GROUP_SPECIMEN]
+    r = np.asarray(packing.radius)[np.asarray(packing.group) == SPECIMEN]
     vol = portable.cube(r)
     total = float(vol.sum()) or 1.0
     lines = ["radius_lower_m,radius_upper_m,count,volume_fraction"]

@@ -386,6 +386,58 @@ def read_pvd(path: PathLike) -> list[tuple[float, str]]:
     return out
 
 
+class Collection:
+    """A ParaView time series (``.pvd``): entries ``(step, time, file)`` with the file relative
+    to the collection's folder, rewritten atomically after every change (it can be opened
+    mid-run), a provenance comment on top.  The one collection writer of the run folder
+    (``snapshots.pvd``, ``cut.pvd``, ``cracks.pvd``)."""
+
+    def __init__(self, path: PathLike, provenance: str = "") -> None:
+        self.path = Path(path)
+        self.provenance = provenance
+        self.entries: list[tuple[int, float, str]] = []
+
+    def reopen(self, step: int, step_of) -> None:
+        """Keep the entries up to ``step`` whose files exist (``step_of(file)``: the step in a
+        file's name, None for a foreign entry), and rewrite the collection."""
+        kept: list[tuple[int, float, str]] = []
+        if self.path.exists():
+            for t, rel in read_pvd(self.path):
+                s = step_of(rel)
+                if s is not None and s <= step and (self.path.parent / rel).exists():
+                    kept.append((s, t, rel))
+        kept.sort(key=lambda e: e[0])
+        self.entries = kept
+        self.write()
+
+    def put(self, step: int, time: float, rel: str) -> None:
+        """Add (or, at the same step as the last, replace) an entry and rewrite; on a failed
+        write the entries stay as they were."""
+        previous = list(self.entries)
+        if self.entries and self.entries[-1][0] == step:
+            self.entries[-1] = (step, time, rel)
+        else:
+            self.entries.append((step, time, rel))
+        try:
+            self.write()
+        except BaseException:
+            self.entries = previous
+            raise
+
+    def write(self) -> None:
+        root = ET.Element(
+            "VTKFile", type="Collection", version="0.1", byte_order="LittleEndian"
+        )
+        coll = ET.SubElement(root, "Collection")
+        for _, t, rel in self.entries:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=rel)
+        ET.indent(root, space="  ")
+        note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
+        text = ('<?xml version="1.0"?>\n' + note + ET.tostring(root, encoding="unicode")
+                + "\n")
+        write_text_atomic(self.path, text)
+
+
 class SnapshotWriter:
     """VTU snapshots ``run_dir/snapshots/<prefix>_<step:09d>.vtu`` plus ``run_dir/<pvd>``.
 
@@ -426,10 +478,15 @@ class SnapshotWriter:
         self.pvd_path = self.run_dir / (
             pvd_name or ("snapshots.pvd" if prefix == "snap" else f"{prefix}.pvd")
         )
-        self._entries: list[tuple[int, float, str]] = []  # (step, time, file relative to run_dir)
+        self._pvd = Collection(self.pvd_path, provenance)
         self.snapshot_dir.mkdir(parents=True, exist_ok=True)
         if resume_step is not None:
             self._resume(int(resume_step))
+
+    @property
+    def _entries(self) -> list[tuple[int, float, str]]:
+        """(step, time, file relative to run_dir) of every snapshot so far."""
+        return self._pvd.entries
 
     @classmethod
     def resume(cls, run_dir: PathLike, step: int, prefix: str = "snap", **kwargs) -> SnapshotWriter:
@@ -478,17 +535,7 @@ class SnapshotWriter:
             # Explicit format: the temporary name does not end in .vtu.
             meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=self.compression)
 
-        rel = final.relative_to(self.run_dir).as_posix()
-        previous = list(self._entries)
-        if self._entries and self._entries[-1][0] == step:
-            self._entries[-1] = (step, time, rel)
-        else:
-            self._entries.append((step, time, rel))
-        try:
-            self._write_pvd()
-        except BaseException:
-            self._entries = previous
-            raise
+        self._pvd.put(step, time, final.relative_to(self.run_dir).as_posix())
         return final
 
     def close(self) -> None:
@@ -539,41 +586,18 @@ class SnapshotWriter:
             )
         return meshio.Mesh(pts, cells, point_data=pdata, cell_data=cell_data)
 
-    def _write_pvd(self) -> None:
-        root = ET.Element(
-            "VTKFile", type="Collection", version="0.1", byte_order="LittleEndian"
-        )
-        coll = ET.SubElement(root, "Collection")
-        for _, t, rel in self._entries:
-            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=rel)
-        ET.indent(root, space="  ")
-        note = f"<!-- {self.provenance.replace('--', '- -')} -->\n" if self.provenance else ""
-        text = ('<?xml version="1.0"?>\n' + note + ET.tostring(root, encoding="unicode")
-                + "\n")
-        write_text_atomic(self.pvd_path, text)
-
     def _step_of(self, filename: str) -> int | None:
         match = _step_re(self.prefix).match(Path(filename).name)
         return int(match.group(1)) if match else None
 
     def _resume(self, step: int) -> None:
-        kept: list[tuple[int, float, str]] = []
-        if self.pvd_path.exists():
-            for t, rel in read_pvd(self.pvd_path):
-                s = self._step_of(rel)
-                if s is None:
-                    continue
-                if s <= step and (self.run_dir / rel).exists():
-                    kept.append((s, t, rel))
-        kept.sort(key=lambda e: e[0])
-        self._entries = kept
+        self._pvd.reopen(step, self._step_of)
         # Later snapshots belong to the abandoned future of the run; temporaries to a crash.
         tmp_re = re.compile(rf"^\.{re.escape(self.prefix)}_\d+\.vtu\.tmp-\d+$")
         for p in self.snapshot_dir.iterdir():
             s = self._step_of(p.name)
             if (s is not None and s > step) or tmp_re.match(p.name):
                 p.unlink()
-        self._write_pvd()
 
 
 # --------------------------------------------------------------------------------------------
