@@ -29,6 +29,7 @@ from numba.np.arrayobj import make_array, populate_array
 from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
                            limit_shear, link_update, pair_geometry, shear_trial)
+from sdec_cli.state import PAPER_LAW
 
 # The links go through the loop in blocks of BLOCK: first the common case of every link of the
 # block (cohesive, breakable, on an elastic or compression branch, below its shear limit) in
@@ -71,13 +72,34 @@ if not numba.config.DISABLE_JIT:
 
 
 @njit_inline
+def link_value(values, l, uniform, per_link):
+    """Per-link law parameter of link l (state.SHORTCUT_PARAMETERS): its entry in ``values``,
+    or, ``per_link`` False (every link has the same), ``uniform``, its value in the Law (no
+    load per link)."""
+    return values[l] if per_link else uniform
+
+
+@njit_inline
+def link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+             slip_work, rupture_work, fvec, law_id, breakable, tensile, cohesion, beta,
+             broken_step, rupture_mode, law, step):
+    """The whole law of link l, by its law id (a closed switch over state.LAWS: a new law
+    is its own function, called here); returns 1 if the link broke now, else 0."""
+    if law_id[l] == PAPER_LAW:
+        return link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+                        fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
+                        broken_step, rupture_mode, law, step)
+    return 0
+
+
+@njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
              rupture_mode, law, step):
-    """Update link l at the current positions; returns 1 if it broke now, else 0.
+    """Update link l (the paper's law, state.PAPER_LAW) at the current positions; returns 1
+    if it broke now, else 0.
 
-    ``law`` (integrate.Law): with ``per_link`` T, c and beta come from the link's arrays, else
-    from ``law`` (the paper's law: the same values, without the loads); ``g_shear > 0``: the
+    ``law`` (integrate.Law): T, c and beta through :func:`link_value`; ``g_shear > 0``: the
     link also breaks once its sliding has dissipated ``g_shear`` per unit surface.  (Calls with
     more than 30 arguments compile to a ``*args`` call that numba cannot inline: the scalars
     travel in ``law``.)"""
@@ -96,14 +118,9 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         rsum = radius[a] + radius[b]
         if rsum < de:
             d0 = rsum
-    if law.per_link:
-        t_l = tensile[l]
-        c_l = cohesion[l]
-        b_l = beta[l]
-    else:
-        t_l = law.tensile
-        c_l = law.cohesion
-        b_l = law.beta
+    t_l = link_value(tensile, l, law.tensile, law.per_link)
+    c_l = link_value(cohesion, l, law.cohesion, law.per_link)
+    b_l = link_value(beta, l, law.beta, law.per_link)
     fs0 = fs[l, 0]
     fs1 = fs[l, 1]
     fs2 = fs[l, 2]
@@ -179,19 +196,18 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
 
 @njit_loop
 def link_forces(B, L, dt, law, step):
-    """The whole law (:func:`link_one`) on every link, one after the other, no scatter;
+    """The whole law (:func:`link_law`) on every link, one after the other, no scatter;
     returns the number that broke: the reference of the step's link pass
     (:func:`link_leaves`) in tests, and a benchmark.  Serial: as a parallel loop (prange)
     numba 0.68 lost some of the writes to ``state`` (links that began softening or broke
     kept their old state)."""
     pos, vel, radius = B.pos, B.vel, B.radius
-    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
-     tensile, cohesion, beta, broken_step, rupture_mode) = L
     nbroke = 0
-    for l in range(li.shape[0]):
-        nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
-                           fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                           broken_step, rupture_mode, law, step)
+    for l in range(L.i.shape[0]):
+        nbroke += link_law(l, pos, vel, radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                           L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec,
+                           L.law_id, L.breakable, L.tensile, L.cohesion, L.beta,
+                           L.broken_step, L.rupture_mode, law, step)
     return nbroke
 
 
@@ -266,11 +282,12 @@ def react_one(p, pi, pfvec, force):
 
 
 @njit_inline
-def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, breakable,
-               tensile, cohesion, beta, law):
+def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, law_id,
+               breakable, tensile, cohesion, beta, law):
     """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
 
-    The arithmetic of :func:`link_one` (through :func:`sdec_cli.laws.shear_trial` and
+    The arithmetic of :func:`link_one` (the paper's law; a link of another law is never in
+    the common case) (through :func:`sdec_cli.laws.shear_trial` and
     :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
@@ -290,9 +307,9 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
         de = d_eq[l]
         ar = area[l]
         kn = kappa * ar / de
-        t_l = tensile[l] if per_link else law.tensile
-        c_l = cohesion[l] if per_link else law.cohesion
-        b_l = beta[l] if per_link else law.beta
+        t_l = link_value(tensile, l, law.tensile, per_link)
+        c_l = link_value(cohesion, l, law.cohesion, per_link)
+        b_l = link_value(beta, l, law.beta, per_link)
         was = state[l]
         s = soft[l]
         d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
@@ -309,7 +326,7 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
         glued = not breakable[l]
         f_n = kn * (de - d) if glued else f_n
         dm = dm0 if glued else dm
-        ok = ok | glued
+        ok = (ok | glued) & (law_id[l] == PAPER_LAW)
         uk = np.uint64(k)
         buf[_F0 * BLOCK + uk] = f0
         buf[_F1 * BLOCK + uk] = f1
@@ -326,17 +343,21 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
 def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step):
     """Links l_start .. l_end-1 block by block: the common case of the block
     (:func:`link_block`), each link's results stored from the buffer, or the whole law
-    (:func:`link_one`) for a link not in its common case, then the forces onto the elements
+    (:func:`link_law`) for a link not in its common case, then the forces onto the elements
     in link order (``ff``: the leaf's forces, flat; ``scatter``: both elements, else a only).
     Unsigned indices: no wraparound test at each access."""
     pos, vel, radius = B.pos, B.vel, B.radius
-    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
-     tensile, cohesion, beta, broken_step, rupture_mode) = L
+    li, lj, d_eq, area, state, fs, d_min, soft = (L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                                                  L.d_min, L.soft)
+    fn, slip_work, rupture_work, fvec = L.fn, L.slip_work, L.rupture_work, L.fvec
+    law_id, breakable, tensile, cohesion, beta = (L.law_id, L.breakable, L.tensile,
+                                                  L.cohesion, L.beta)
+    broken_step, rupture_mode = L.broken_step, L.rupture_mode
     nb = 0
     for l0 in range(l_start, l_end, BLOCK):
         n = min(BLOCK, l_end - l0)
         link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft,
-                   breakable, tensile, cohesion, beta, law)
+                   law_id, breakable, tensile, cohesion, beta, law)
         for k in range(n):
             l = np.uint64(l0 + k)
             uk = np.uint64(k)
@@ -350,9 +371,9 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
                 fvf[3 * l + 2] = buf[_V2 * BLOCK + uk]
                 d_min[l] = buf[_DM * BLOCK + uk]
             else:
-                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
-                               soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
-                               cohesion, beta, broken_step, rupture_mode, law, step)
+                nb += link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
+                               soft, fn, slip_work, rupture_work, fvec, law_id, breakable,
+                               tensile, cohesion, beta, broken_step, rupture_mode, law, step)
         for k in range(n):
             l = np.uint64(l0 + k)
             a = np.uint64(3 * li[l])

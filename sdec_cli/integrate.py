@@ -19,18 +19,22 @@ of threads (see :func:`advance`).  It returns ``(status, steps made, info)`` ins
 
 Between steps the state is ``(x_n, v_{n-1/2}, F_n)``; the damping of Cundall,
 ``F_k <- F_k - lambda |F_k| sign(v_k)``, uses ``v_{n-1/2}``.  Imports numba (via ``_jit``),
-numpy and the force kernels only.
+numpy, the force kernels and the state's declarations (its named tuples come from
+them) only.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
+from dataclasses import fields
 from typing import NamedTuple
 
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.forces import contact_leaves, link_leaves
+from sdec_cli.state import SHORTCUT_PARAMETERS, UNIFORM_PARAMETERS, Links
 from sdec_cli.team import barrier, cycles
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
@@ -66,27 +70,9 @@ class Bodies(NamedTuple):
     leaf_force: np.ndarray  # (n, 3) N, what the element's leaf added of the pair forces
 
 
-class LinkArrays(NamedTuple):
-    """Cohesive links (m): geometry, per-link law parameters, history (see state.Links)."""
-
-    i: np.ndarray
-    j: np.ndarray
-    d_eq: np.ndarray
-    area: np.ndarray
-    state: np.ndarray
-    fs: np.ndarray
-    d_min: np.ndarray
-    soft: np.ndarray
-    fn: np.ndarray
-    slip_work: np.ndarray
-    rupture_work: np.ndarray
-    fvec: np.ndarray
-    breakable: np.ndarray
-    tensile: np.ndarray      # (m,) Pa, T of this link
-    cohesion: np.ndarray     # (m,) Pa, c of this link
-    beta: np.ndarray         # (m,) softening factor of this link
-    broken_step: np.ndarray  # (m,) int64, step of rupture, -1 while cohesive
-    rupture_mode: np.ndarray  # (m,) int8, 0 cohesive, 1 tension, 2 shear
+# Cohesive links (m): every array of state.Links (pair, history, per-link law parameters),
+# by the same names, in the order of their declaration
+LinkArrays = namedtuple("LinkArrays", [f.name for f in fields(Links)])
 
 
 class ContactArrays(NamedTuple):
@@ -116,27 +102,16 @@ class Leaves(NamedTuple):
     contact_pair: np.ndarray  # (cut contacts,) int32
 
 
-class Law(NamedTuple):
-    """Scalars of the interaction law and of the step (per-link values are in LinkArrays)."""
-
-    kappa: float    # Pa, K_n = kappa A / D_eq
-    xi: float       # K_s / K_n
-    tan_i: float    # tan(phi_i)
-    tan_c: float    # tan(phi_c)
-    alpha: float    # unloading factor
-    efac: float     # interaction surface factor e (contacts)
-    damping: float  # local damping coefficient lambda
-    trigger: float  # m, rebuild when the two largest displacements add up to more
-    has_ext: bool   # any non-zero ext_force
-    per_link: bool  # T, c, beta differ between links (read the arrays)
-    tensile: float  # Pa, T of every link when not per_link
-    cohesion: float  # Pa, c of every link when not per_link
-    beta: float     # beta of every link when not per_link
-    g_shear: float  # J/m^2, shear rupture after this sliding dissipation per surface; 0 never
-    # thread 0 goes on alone once the team has waited more than this share of its time in a
-    # window of solo_after time-stamp cycles per thread (see advance)
-    solo_share: float = SOLO_WAIT_SHARE
-    solo_after: int = SOLO_AFTER_CYCLES
+# Scalars of the law and of the step: the uniform law parameters (state.UNIFORM_PARAMETERS);
+# the step's damping (lambda), Verlet trigger (m: rebuild when the two largest displacements
+# add up to more) and has_ext (any non-zero ext_force); per_link (False: every per-link float
+# parameter, state.SHORTCUT_PARAMETERS, is uniform and its value is here, read instead of the
+# array); then the solo rule: thread 0 goes on alone once the team has waited more than
+# solo_share of its time in a window of solo_after time-stamp cycles per thread (see advance)
+Law = namedtuple(
+    "Law", [p.name for p in UNIFORM_PARAMETERS] + ["damping", "trigger", "has_ext", "per_link"]
+    + [p.name for p in SHORTCUT_PARAMETERS] + ["solo_share", "solo_after"],
+    defaults=(SOLO_WAIT_SHARE, SOLO_AFTER_CYCLES))
 
 
 class Boundary(NamedTuple):

@@ -24,7 +24,7 @@ import numpy as np
 from sdec_cli import portable, portable_kernels
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.neighbours import find_pairs
-from sdec_cli.state import SPECIMEN, LawParams, Links
+from sdec_cli.state import SPECIMEN, Links, link_parameter_arrays, uniform_parameters
 
 _VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 
@@ -154,7 +154,8 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakabl
 
 
 def build_links(pos, radius, group, material, volume: float, interior_mask=None, seed: int = 0):
-    """Links, law parameters and the build report for a packing and a deck's [material]."""
+    """Links (with their per-link law parameters), the uniform law parameters (by name,
+    state.UNIFORM_PARAMETERS) and the build report for a packing and a deck's [material]."""
     gamma = material.interaction_range
     i, j = _pairs(pos, radius, group, gamma)
     d = pos[j] - pos[i]
@@ -205,16 +206,15 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
     links = Links(
         i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
-        rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), breakable=breakable,
-        tensile=tensile, cohesion=cohesion, beta=beta, broken_step=np.full(m, -1, np.int64),
-        rupture_mode=np.zeros(m, np.int8))
-    law = LawParams(
-        xi=float(xi), kappa=float(kappa), tensile_strength=material.tensile_strength,
-        cohesion=material.cohesion,
-        tan_internal=portable.tan_(math.radians(material.internal_friction)),
-        tan_contact=portable.tan_(math.radians(material.contact_friction)),
-        beta=material.softening_factor, alpha=material.unloading_factor,
-        energy_factor=material.energy_factor)
+        rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), broken_step=np.full(m, -1, np.int64),
+        rupture_mode=np.zeros(m, np.int8),
+        **link_parameter_arrays(m, breakable=breakable, tensile=tensile, cohesion=cohesion,
+                                beta=beta))
+    law = uniform_parameters(
+        kappa=kappa, xi=xi, tan_i=portable.tan_(math.radians(material.internal_friction)),
+        tan_c=portable.tan_(math.radians(material.contact_friction)),
+        alpha=material.unloading_factor, efac=material.energy_factor,
+        g_shear=material.shear_fracture_energy)
     return links, law, report
 
 

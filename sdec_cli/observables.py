@@ -16,15 +16,17 @@ from sdec_cli import portable, portable_kernels
 from sdec_cli._jit import njit
 from sdec_cli.forces import contact_stiffness
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
-from sdec_cli.state import State
+from sdec_cli.state import PAPER_LAW, State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 
 
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
-                   slip_work, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi, alpha,
-                   efac):
+                   slip_work, law_id, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi,
+                   alpha, efac):
+    """(stored, softening, rupture, slip, compaction) energy of the links and contacts; a
+    link's stored and dissipated energy by its law id (a closed switch over state.LAWS)."""
     stored = 0.0
     soft_diss = 0.0
     comp_diss = 0.0
@@ -40,6 +42,8 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
         shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / ks
         slip += slip_work[l]
         rupt += rupture_work[l]
+        if law_id[l] != PAPER_LAW:  # no other law yet
+            continue
         if not breakable[l]:  # glued platen link: linear elastic
             stored += 0.5 * kn * (d - d_eq[l]) ** 2 + shear
             continue
@@ -79,8 +83,8 @@ def energies(state: State, law) -> dict:
     e, lk, c = state.elements, state.links, state.contacts
     stored, soft, rupt, slip, comp = _pair_energies(
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
-        lk.rupture_work, lk.slip_work, lk.breakable, lk.tensile, lk.beta, c.i, c.j, c.fs,
-        c.slip_work, law.kappa, law.xi, law.alpha, law.efac)
+        lk.rupture_work, lk.slip_work, lk.law_id, lk.breakable, lk.tensile, lk.beta, c.i, c.j,
+        c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac)
     return dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                 compaction=comp)
 

@@ -22,15 +22,16 @@ from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
 from sdec_cli.programmes.registry import REGISTRY
-from sdec_cli.state import (BOTTOM, SPECIMEN, TOP, Clock, Contacts, Elements,
-                            State, checkpoint_problem)
+from sdec_cli.state import (BOTTOM, LINK_PARAMETERS, SPECIMEN, TOP, Clock, Contacts, Elements,
+                            State, checkpoint_problem, shortcuts)
 
 
 # version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
 # since boundary conditions are data, links carry their own strengths and the file carries
 # its checksum and the digest of its deck, 4 since the pairs are in leaf order
-# (partition.pair_order) and elements/leaf_force holds the leaf's part of the pair forces
-STATE_FORMAT = 4
+# (partition.pair_order) and elements/leaf_force holds the leaf's part of the pair forces, 5
+# since elements carry a kind (elements/kind) and links a law id (links/law_id)
+STATE_FORMAT = 5
 # Verlet skin of the contact list, in mean specimen radii: rebuilt when the two largest
 # displacements since the last rebuild add up to 0.9 of it (no pair can have approached by
 # more; until the leaf kernel, when one element had moved 0.45 of it).  Quasistatic runs never
@@ -156,10 +157,7 @@ class Simulation:
             raise RuntimeError("leaf ranges out of date with the links or contacts")
         bodies = integrate.Bodies(e.pos, e.vel, e.force, e.radius, e.mass, e.damp_work,
                                   e.bc_id, e.ext_force, e.ext_work, c.ref_pos, e.leaf_force)
-        links = integrate.LinkArrays(lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min,
-                                     lk.soft, lk.fn, lk.slip_work, lk.rupture_work, lk.fvec,
-                                     lk.breakable, lk.tensile, lk.cohesion, lk.beta,
-                                     lk.broken_step, lk.rupture_mode)
+        links = integrate.LinkArrays(*(getattr(lk, f) for f in integrate.LinkArrays._fields))
         contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec)
         (lr, lp, le, lc), (cr, cp, ce, cc) = self.link_split, self.contact_split
         leaves = integrate.Leaves(lr, cr, lp, le, lc, cp, ce, cc)
@@ -311,9 +309,8 @@ class Simulation:
             raise DeckError(Problem("state.h5", f"{wrong}: not what a run writes; expected "
                                     "the checkpoint of this run: start again with --force"))
         fixed = {"elements/radius", "elements/group", "elements/pos0", "elements/mass",
-                 "links/i", "links/j",
-                 "links/d_eq", "links/area", "links/breakable", "links/tensile",
-                 "links/cohesion", "links/beta"}
+                 "elements/kind", "links/i", "links/j", "links/d_eq", "links/area"}
+        fixed |= {f"links/{p.name}" for p in LINK_PARAMETERS if p.checkpoint == "fixed"}
         for prefix, obj in (("elements", st.elements), ("links", st.links)):
             for name, value in vars(obj).items():
                 if not isinstance(value, np.ndarray):
@@ -344,15 +341,6 @@ class Simulation:
         st.clock.step = int(attrs["step"])
         st.clock.time = st.clock.step * self.dt
         self.rebuilds = int(attrs["rebuilds"])
-
-
-def uniform_strengths(links) -> dict:
-    """The Law fields that let the kernel skip the per-link arrays when every link has the
-    same T, c and beta (the paper's law)."""
-    same = all(len(a) == 0 or bool(np.all(a == a[0]))
-               for a in (links.tensile, links.cohesion, links.beta))
-    first = [float(a[0]) if len(a) else 0.0 for a in (links.tensile, links.cohesion, links.beta)]
-    return {"per_link": not same, "tensile": first[0], "cohesion": first[1], "beta": first[2]}
 
 
 def element_masses(radius, density: float, phi_g: float) -> np.ndarray:
@@ -386,11 +374,11 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     for name, value in vars(links).items():
         if isinstance(value, np.ndarray):
             setattr(links, name, np.ascontiguousarray(value[order]))
-    kn = law.kappa * links.area / links.d_eq
+    kn = law["kappa"] * links.area / links.d_eq
     dt_crit, dt_bound = integrate.critical_timestep(pos, mass, group, links.i, links.j, kn,
-                                                    law.xi * kn, law.alpha)
+                                                    law["xi"] * kn, law["alpha"])
     if not math.isfinite(dt_crit):  # no links at all: bound by 12 contacts per element
-        kn_c = law.kappa * law.energy_factor * math.pi * radius / 2.0
+        kn_c = law["kappa"] * law["efac"] * math.pi * radius / 2.0
         dt_crit = dt_bound = float(2.0 / np.sqrt(np.max(2.0 * 12.0 * kn_c / mass)))
     if deck.run.timestep > 0:
         if deck.run.timestep > dt_crit:
@@ -404,11 +392,8 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
     dynamic = not REGISTRY[deck.loading.programme].quasistatic
     skin = (DYNAMIC_VERLET_SKIN if dynamic else VERLET_SKIN) * r_mean
-    kernel_law = integrate.Law(kappa=law.kappa, xi=law.xi, tan_i=law.tan_internal,
-                               tan_c=law.tan_contact, alpha=law.alpha, efac=law.energy_factor,
-                               damping=float(deck.damping), trigger=0.9 * skin, has_ext=False,
-                               **uniform_strengths(links),
-                               g_shear=float(deck.material.shear_fracture_energy))
+    kernel_law = integrate.Law(**law, damping=float(deck.damping), trigger=0.9 * skin,
+                               has_ext=False, **shortcuts(links))
     sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,
                      leaf=leaf, link_split=link_split,

@@ -4,6 +4,9 @@ Shapes are documented on each field: ``n`` elements, ``m`` links (fixed set made
 a broken link stays in the set as a frictional contact of the same pair), ``k`` contacts
 between pairs that were never linked (rebuilt with the Verlet list).  Element numbering:
 specimen elements first (spatially sorted), then the bottom platen, then the top platen.
+Every law parameter is declared once (:data:`LAW_PARAMETERS`: dtype, per link or uniform,
+default, checkpoint); the link arrays, the kernel's tuples and the resume checks come from
+there.  Element kinds and link laws are closed lists of codes (:data:`KINDS`, :data:`LAWS`).
 Imports numpy only; :func:`checkpoint_problem` tells what in a checkpoint no run can have
 written.
 """
@@ -11,11 +14,17 @@ written.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 
 import numpy as np
 
 SPECIMEN, BOTTOM, TOP = 0, 1, 2
+# element kinds (Elements.kind) and link laws (Links.law_id): closed lists, a code each; a new
+# kind or law is a new entry here and its own kernel (the step dispatches on the code)
+KINDS = ("concrete",)
+CONCRETE = 0
+LAWS = ("paper",)   # the paper's cohesive law with softening, rupture and friction (laws.py)
+PAPER_LAW = 0
 
 
 @dataclass
@@ -34,41 +43,136 @@ class Elements:
     # (n, 3) float64, N: the part of the pair forces of the last step that the element's leaf
     # added (the step kernel's accumulator; force = leaf_force + the cut pairs ending on it)
     leaf_force: np.ndarray = None
+    kind: np.ndarray = None  # (n,) int8, a code of KINDS (CONCRETE)
 
     def __post_init__(self):
         if self.leaf_force is None:
             self.leaf_force = np.zeros_like(self.pos)
+        if self.kind is None:
+            self.kind = np.full(len(self.radius), CONCRETE, np.int8)
 
     @property
     def n(self) -> int:
         return len(self.radius)
 
 
-@dataclass
-class Links:
-    i: np.ndarray        # (m,) int32, element a
-    j: np.ndarray        # (m,) int32, element b (i < j)
-    d_eq: np.ndarray     # (m,) float64, m, equilibrium distance = initial distance
-    area: np.ndarray     # (m,) float64, m^2, interaction surface e pi min(R)^2 (eq. 8)
-    state: np.ndarray    # (m,) int8: laws.INTACT, SOFTENING, BROKEN
-    fs: np.ndarray       # (m, 3) float64, N, shear force on b
-    d_min: np.ndarray    # (m,) float64, m, most compressed distance reached
-    soft: np.ndarray     # (m,) float64, m, largest extension on the softening branch (0: none)
-    fn: np.ndarray       # (m,) float64, N, normal force of the last step (compression > 0)
-    slip_work: np.ndarray   # (m,) float64, J, energy dissipated by sliding
-    rupture_work: np.ndarray  # (m,) float64, J, energy released at rupture
-    fvec: np.ndarray     # (m, 3) float64, N, force of a on b of the last step
-    breakable: np.ndarray  # (m,) bool: False for glued platen links
-    tensile: np.ndarray  # (m,) float64, Pa, tensile strength T of this link (eq. 9)
-    cohesion: np.ndarray  # (m,) float64, Pa, cohesion c of this link (eq. 13)
-    beta: np.ndarray     # (m,) float64, softening factor of this link (eq. 10)
-    broken_step: np.ndarray  # (m,) int64, step at which the link broke; -1 while cohesive
-    rupture_mode: np.ndarray  # (m,) int8: 0 cohesive, 1 tension, 2 shear (it was sliding on
-    #                           its Mohr-Coulomb limit when it broke)
+@dataclass(frozen=True)
+class LawParameter:
+    """One parameter of a link law, declared once; the link arrays, the kernel's tuples
+    (``integrate.LinkArrays``, ``integrate.Law``) and the checkpoint come from these.
 
+    ``per_link``: an array of the links (``Links.<name>``, (m,) of ``dtype``), else one value
+    for every link (``State.law[name]``, a scalar of the kernel's ``Law``).  A per-link float
+    parameter whose values are all equal also has its value in ``Law`` (read instead of the
+    array: no load per link; ``Law.per_link`` False when every such parameter is uniform).
+    ``default``: its value where the build gives none (None: the build must give it).
+    ``checkpoint``: ``"fixed"``, written to state.h5 and, on resume, required equal to what
+    the deck builds; ``"deck"``, not written: built again from the deck (whose digest the
+    checkpoint carries)."""
+
+    name: str
+    dtype: type
+    per_link: bool
+    default: object
+    checkpoint: str
+    doc: str
+
+
+LAW_PARAMETERS = (
+    LawParameter("law_id", np.int8, True, PAPER_LAW, "fixed", "the link's law, a code of LAWS"),
+    LawParameter("breakable", np.bool_, True, True, "fixed", "False for glued platen links"),
+    LawParameter("tensile", np.float64, True, None, "fixed", "Pa, tensile strength T (eq. 9)"),
+    LawParameter("cohesion", np.float64, True, None, "fixed", "Pa, cohesion c (eq. 13)"),
+    LawParameter("beta", np.float64, True, None, "fixed", "softening factor (eq. 10)"),
+    LawParameter("kappa", float, False, None, "deck", "Pa, K_n = kappa A / D_eq"),
+    LawParameter("xi", float, False, None, "deck", "K_s / K_n"),
+    LawParameter("tan_i", float, False, None, "deck", "tan(phi_i), internal friction"),
+    LawParameter("tan_c", float, False, None, "deck", "tan(phi_c), contact friction"),
+    LawParameter("alpha", float, False, 1.0, "deck", "unloading factor (Fig. 3)"),
+    LawParameter("efac", float, False, 1.0, "deck", "interaction surface factor e (contacts)"),
+    LawParameter("g_shear", float, False, 0.0, "deck",
+                 "J/m^2, shear rupture after this sliding dissipation per surface; 0 never"),
+)
+LINK_PARAMETERS = tuple(p for p in LAW_PARAMETERS if p.per_link)
+UNIFORM_PARAMETERS = tuple(p for p in LAW_PARAMETERS if not p.per_link)
+# per-link parameters that the kernel reads from Law when all links share the value
+SHORTCUT_PARAMETERS = tuple(p for p in LINK_PARAMETERS if p.dtype is np.float64)
+
+
+def link_parameter_arrays(m: int, **given) -> dict:
+    """The per-link parameter arrays of m links: ``given`` ones (converted to their dtype),
+    the others at their default."""
+    out = {}
+    for p in LINK_PARAMETERS:
+        if p.name in given:
+            value = given.pop(p.name)
+        elif p.default is None:
+            raise TypeError(f"link parameter {p.name} has no default: give it")
+        else:
+            value = p.default
+        a = np.array(value, p.dtype)  # a copy: the links own their arrays
+        out[p.name] = np.full(m, a, p.dtype) if a.ndim == 0 else a
+        if out[p.name].shape != (m,):
+            raise ValueError(f"link parameter {p.name}: shape {a.shape}, expected ({m},)")
+    if given:
+        raise TypeError(f"not link parameters: {sorted(given)}")
+    return out
+
+
+def uniform_parameters(**given) -> dict:
+    """The uniform law parameters (``State.law``): ``given`` ones, the others at their default."""
+    out = {}
+    for p in UNIFORM_PARAMETERS:
+        value = given.pop(p.name, p.default)
+        if value is None:
+            raise TypeError(f"law parameter {p.name} has no default: give it")
+        out[p.name] = p.dtype(value)
+    if given:
+        raise TypeError(f"not uniform law parameters: {sorted(given)}")
+    return out
+
+
+def shortcuts(links) -> dict:
+    """The kernel's ``Law`` fields of the per-link float parameters: ``per_link`` False and
+    each one's value when every link has the same values (the paper's law), else True."""
+    arrays = [getattr(links, p.name) for p in SHORTCUT_PARAMETERS]
+    same = all(len(a) == 0 or bool(np.all(a == a[0])) for a in arrays)
+    out = {p.name: float(a[0]) if len(a) else 0.0 for p, a in zip(SHORTCUT_PARAMETERS, arrays)}
+    out["per_link"] = not same
+    return out
+
+
+class _Links:
     @property
     def m(self) -> int:
         return len(self.i)
+
+
+# the link arrays: pair and history (each (m,) unless shown), then the per-link parameters
+_LINK_STATE = (
+    ("i", "(m,) int32, element a"),
+    ("j", "(m,) int32, element b (i < j)"),
+    ("d_eq", "(m,) float64, m, equilibrium distance = initial distance"),
+    ("area", "(m,) float64, m^2, interaction surface e pi min(R)^2 (eq. 8)"),
+    ("state", "(m,) int8: laws.INTACT, SOFTENING, BROKEN"),
+    ("fs", "(m, 3) float64, N, shear force on b"),
+    ("d_min", "(m,) float64, m, most compressed distance reached"),
+    ("soft", "(m,) float64, m, largest extension on the softening branch (0: none)"),
+    ("fn", "(m,) float64, N, normal force of the last step (compression > 0)"),
+    ("slip_work", "(m,) float64, J, energy dissipated by sliding"),
+    ("rupture_work", "(m,) float64, J, energy released at rupture"),
+    ("fvec", "(m, 3) float64, N, force of a on b of the last step"),
+    ("broken_step", "(m,) int64, step at which the link broke; -1 while cohesive"),
+    ("rupture_mode", "(m,) int8: 0 cohesive, 1 tension, 2 shear (it was sliding on its "
+                     "Mohr-Coulomb limit when it broke)"),
+)
+Links = make_dataclass(
+    "Links", [(name, np.ndarray) for name, _ in _LINK_STATE]
+    + [(p.name, np.ndarray) for p in LINK_PARAMETERS], bases=(_Links,))
+Links.__module__ = __name__
+Links.__doc__ = ("The cohesive links (m, fixed set made at t = 0): "
+                 + "; ".join(f"{n}: {d}" for n, d in _LINK_STATE) + "; and per link "
+                 + "; ".join(f"{p.name}: {p.doc}" for p in LINK_PARAMETERS) + ".")
 
 
 @dataclass
@@ -102,33 +206,19 @@ class Clock:
 
 
 @dataclass
-class LawParams:
-    """Global parameters of the interaction law (per-link T, c and beta are in Links; the
-    values here are the deck's means)."""
-
-    xi: float            # K_s / K_n
-    kappa: float         # K_n = kappa A / D_eq, Pa
-    tensile_strength: float  # T, Pa
-    cohesion: float      # c, Pa
-    tan_internal: float  # tan(phi_i)
-    tan_contact: float   # tan(phi_c)
-    beta: float
-    alpha: float
-    energy_factor: float = 1.0
-
-
-@dataclass
 class State:
     elements: Elements
     links: Links
     contacts: Contacts
-    law: LawParams
+    law: dict  # the uniform law parameters by name (UNIFORM_PARAMETERS), from the deck
     clock: Clock = field(default_factory=Clock)
 
 
 # checkpoint content (state.h5): what a checksum cannot tell -------------------------------
 
-_CODES = {"links/state": 3, "links/rupture_mode": 3}  # values 0 .. k-1 (laws.INTACT..BROKEN)
+# values 0 .. k-1 (laws.INTACT..BROKEN; rupture modes; KINDS; LAWS)
+_CODES = {"links/state": 3, "links/rupture_mode": 3, "elements/kind": len(KINDS),
+          "links/law_id": len(LAWS)}
 _MAY_BE_INFINITE = {"simulation/bc_params"}  # a ramp's end time is inf (never NaN)
 
 
