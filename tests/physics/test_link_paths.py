@@ -62,12 +62,14 @@ def _random_state(material, seed):
     scale = np.where(u < 0.08, far, np.where(u < 0.2, 1.5, 0.3))[:, None] * x_p.mean()
     e.pos += rng.normal(size=e.pos.shape) * scale
     e.vel[:] = rng.normal(scale=0.05 * x_p.mean() / sim.dt, size=e.vel.shape)
-    lk.state[:] = rng.choice([INTACT, INTACT, INTACT, SOFTENING, BROKEN], size=m)
-    soft = lk.state == SOFTENING
-    lk.soft[soft] = x_p[soft] * rng.uniform(1.0, 1.5, size=soft.sum())
-    lk.d_min[:] = lk.d_eq - x_p * rng.uniform(0.0, 1.0, size=m) * (rng.random(m) < 0.5)
-    lk.fs[:] = rng.normal(scale=lk.cohesion[:, None] * lk.area[:, None]
-                          * rng.choice([0.01, 0.01, 0.01, 2.0], size=m)[:, None], size=(m, 3))
+    # each link in one case: 0 sound, 1 compacted (alpha line), 2 softened, 3 broken,
+    # 4 loaded in shear far past its limit
+    case = rng.integers(0, 5, size=m)
+    lk.state[:] = np.select([case == 2, case == 3], [SOFTENING, BROKEN], INTACT)
+    lk.soft[:] = np.where(case == 2, x_p * rng.uniform(1.0, 1.5, size=m), 0.0)
+    lk.d_min[:] = lk.d_eq - np.where(case == 1, x_p * rng.uniform(0.0, 1.0, size=m), 0.0)
+    shear = np.where(case == 4, 2.0, 0.01) * lk.cohesion * lk.area
+    lk.fs[:] = rng.normal(size=(m, 3)) * shear[:, None]
     g_shear = sim.law.g_shear
     if g_shear > 0:  # some links close to their shear fracture energy
         lk.slip_work[:] = g_shear * lk.area * rng.uniform(0.5, 1.0, size=m)
