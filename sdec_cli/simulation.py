@@ -22,16 +22,10 @@ from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
 from sdec_cli.programmes.registry import REGISTRY
-from sdec_cli.state import (BOTTOM, LINK_PARAMETERS, SPECIMEN, TOP, Clock, Contacts, Elements,
-                            State, checkpoint_problem, shortcuts)
+from sdec_cli.state import (BOTTOM, LINK_PARAMETERS, SPECIMEN, STATE_FORMAT, TOP, Clock,
+                            Contacts, Elements, State, checkpoint_problem, shortcuts)
 
 
-# version of the checkpoint layout (state.h5): 2 since the links are in partition order, 3
-# since boundary conditions are data, links carry their own strengths and the file carries
-# its checksum and the digest of its deck, 4 since the pairs are in leaf order
-# (partition.pair_order) and elements/leaf_force holds the leaf's part of the pair forces, 5
-# since elements carry a kind (elements/kind) and links a law id (links/law_id)
-STATE_FORMAT = 5
 # Verlet skin of the contact list, in mean specimen radii: rebuilt when the two largest
 # displacements since the last rebuild add up to 0.9 of it (no pair can have approached by
 # more; until the leaf kernel, when one element had moved 0.45 of it).  Quasistatic runs never

@@ -93,6 +93,15 @@ LAW_PARAMETERS = (
     LawParameter("g_shear", float, False, 0.0, "deck",
                  "J/m^2, shear rupture after this sliding dissipation per surface; 0 never"),
 )
+
+# version of the checkpoint layout (state.h5; a newly declared array is a new layout): 2 since
+# the links are in partition order, 3 since boundary conditions are data, links carry their
+# own strengths and the file carries its checksum and the digest of its deck, 4 since the
+# pairs are in leaf order (partition.pair_order) and elements/leaf_force holds the leaf's part
+# of the pair forces, 5 since elements carry a kind (elements/kind) and links a law id
+# (links/law_id)
+STATE_FORMAT = 5
+
 LINK_PARAMETERS = tuple(p for p in LAW_PARAMETERS if p.per_link)
 UNIFORM_PARAMETERS = tuple(p for p in LAW_PARAMETERS if not p.per_link)
 # per-link parameters that the kernel reads from Law when all links share the value

@@ -34,7 +34,8 @@ def _blocks(pos, vel, dt, L, law):
     for l0 in range(0, m, B):
         n = min(B, m - l0)
         forces.link_block(l0, n, buf, pos, vel, dt, L.i, L.j, L.d_eq, L.area, L.state, fsf,
-                          L.d_min, L.soft, L.law_id, L.breakable, L.tensile, L.cohesion, L.beta, law)
+                          L.d_min, L.soft, L.law_id, L.breakable, L.tensile, L.cohesion,
+                          L.beta, law)
         for k in range(n):
             for r in range(forces._ROWS):
                 out[l0 + k, r] = buf[r * B + k]
