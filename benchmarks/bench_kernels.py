@@ -42,8 +42,8 @@ def common_case_pass():
         for l0 in range(0, m, forces.BLOCK):
             n = min(forces.BLOCK, m - l0)
             forces.link_block(l0, n, buf, B.pos, B.vel, dt, L.i, L.j, L.d_eq, L.area, L.state,
-                              fsf, L.d_min, L.soft, L.law_id, L.breakable, L.tensile,
-                              L.cohesion, L.beta, law)
+                              fsf, L.d_min, L.soft, L.breakable, L.tensile, L.cohesion, L.beta,
+                              law)
             for k in range(n):
                 ok += buf[forces._OK * forces.BLOCK + k]
         return ok / m  # the share of links in their common case

@@ -6,13 +6,15 @@ both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
 (:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
 pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
 thread.  The links go by blocks of ``BLOCK`` (:func:`link_block`, :func:`_link_range`: their
-common case vectorised, the whole law :func:`link_one` for the others, the same bits).  The
-``link_forces`` wrapper (:func:`link_one` on every link, no scatter) is the scalar reference
-of tests and benchmarks.  The arrays come grouped in the
+common case vectorised, the whole law :func:`link_one` for the others, the same bits) when
+every link is of the paper's law; else :func:`law_leaves` takes each link through the law of
+its law id (:func:`link_law`, a closed switch).  The ``link_forces`` wrapper
+(:func:`link_law` on every link, no scatter) is the scalar reference of tests and
+benchmarks.  The arrays come grouped in the
 named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
 and are unpacked here, so the compiled loops see plain arrays.  Imports numba (flags via ``_jit``;
 its extension API for the stack buffer of a block),
-numpy and :mod:`sdec_cli.laws`.
+numpy, :mod:`sdec_cli.laws` and the law codes of :mod:`sdec_cli.state`.
 """
 
 from __future__ import annotations
@@ -282,12 +284,12 @@ def react_one(p, pi, pfvec, force):
 
 
 @njit_inline
-def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, law_id,
-               breakable, tensile, cohesion, beta, law):
+def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft, breakable,
+               tensile, cohesion, beta, law):
     """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
 
-    The arithmetic of :func:`link_one` (the paper's law; a link of another law is never in
-    the common case) (through :func:`sdec_cli.laws.shear_trial` and
+    The arithmetic of :func:`link_one` (the paper's law: it runs only when every link is of
+    that law, ``law.paper_only``) (through :func:`sdec_cli.laws.shear_trial` and
     :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
@@ -326,7 +328,7 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
         glued = not breakable[l]
         f_n = kn * (de - d) if glued else f_n
         dm = dm0 if glued else dm
-        ok = (ok | glued) & (law_id[l] == PAPER_LAW)
+        ok = ok | glued
         uk = np.uint64(k)
         buf[_F0 * BLOCK + uk] = f0
         buf[_F1 * BLOCK + uk] = f1
@@ -343,21 +345,20 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
 def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step):
     """Links l_start .. l_end-1 block by block: the common case of the block
     (:func:`link_block`), each link's results stored from the buffer, or the whole law
-    (:func:`link_law`) for a link not in its common case, then the forces onto the elements
+    (:func:`link_one`) for a link not in its common case, then the forces onto the elements
     in link order (``ff``: the leaf's forces, flat; ``scatter``: both elements, else a only).
     Unsigned indices: no wraparound test at each access."""
     pos, vel, radius = B.pos, B.vel, B.radius
     li, lj, d_eq, area, state, fs, d_min, soft = (L.i, L.j, L.d_eq, L.area, L.state, L.fs,
                                                   L.d_min, L.soft)
     fn, slip_work, rupture_work, fvec = L.fn, L.slip_work, L.rupture_work, L.fvec
-    law_id, breakable, tensile, cohesion, beta = (L.law_id, L.breakable, L.tensile,
-                                                  L.cohesion, L.beta)
+    breakable, tensile, cohesion, beta = L.breakable, L.tensile, L.cohesion, L.beta
     broken_step, rupture_mode = L.broken_step, L.rupture_mode
     nb = 0
     for l0 in range(l_start, l_end, BLOCK):
         n = min(BLOCK, l_end - l0)
         link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, soft,
-                   law_id, breakable, tensile, cohesion, beta, law)
+                   breakable, tensile, cohesion, beta, law)
         for k in range(n):
             l = np.uint64(l0 + k)
             uk = np.uint64(k)
@@ -371,9 +372,9 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
                 fvf[3 * l + 2] = buf[_V2 * BLOCK + uk]
                 d_min[l] = buf[_DM * BLOCK + uk]
             else:
-                nb += link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
-                               soft, fn, slip_work, rupture_work, fvec, law_id, breakable,
-                               tensile, cohesion, beta, broken_step, rupture_mode, law, step)
+                nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
+                               soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
+                               cohesion, beta, broken_step, rupture_mode, law, step)
         for k in range(n):
             l = np.uint64(l0 + k)
             a = np.uint64(3 * li[l])
@@ -391,6 +392,37 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
     return nb
 
 
+@njit_inline
+def _law_range(l_start, l_end, scatter, B, L, dt, law, step):
+    """Links l_start .. l_end-1 one by one, each through the law of its law id
+    (:func:`link_law`) and its force onto its elements in link order (the additions of
+    :func:`_link_range`, in the same order: the same bits): the link pass of a state with links
+    of another law than the paper's (``law.paper_only`` False), scalar."""
+    nb = 0
+    for l in range(l_start, l_end):
+        nb += link_law(l, B.pos, B.vel, B.radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                       L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec, L.law_id,
+                       L.breakable, L.tensile, L.cohesion, L.beta, L.broken_step,
+                       L.rupture_mode, law, step)
+        if scatter:
+            scatter_one(l, L.i, L.j, L.fvec, B.leaf_force)
+        else:
+            react_one(l, L.i, L.fvec, B.leaf_force)
+    return nb
+
+
+@njit_loop
+def law_leaves(c0, c1, ptr, B, L, dt, law, step):
+    """:func:`link_leaves` for a state with links of another law than the paper's: each link
+    through the law of its law id (:func:`_law_range`).  A function of its own: inside
+    link_leaves this loop cost the paper's pass 1-1.5 % of the step."""
+    nb = 0
+    for c in range(c0, c1):
+        nb += _law_range(ptr[2 * c], ptr[2 * c + 1], True, B, L, dt, law, step)
+        nb += _law_range(ptr[2 * c + 1], ptr[2 * c + 2], False, B, L, dt, law, step)
+    return nb
+
+
 @njit_loop
 def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     """The links of leaves c0 .. c1-1 in order (``ptr``: their ranges, partition.pair_order),
@@ -398,8 +430,12 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     its i for a cut one); returns how many broke.
 
     A function of its own, called once per thread from the step kernel's parallel loop; the
-    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`).
+    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`) when every link is
+    of the paper's law (``law.paper_only``), else one by one through the law-id switch
+    (:func:`law_leaves`): the vectorised common case is the paper's.
     """
+    if not law.paper_only:
+        return law_leaves(c0, c1, ptr, B, L, dt, law, step)
     fsf = L.fs.reshape(L.fs.shape[0] * 3)
     fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
     ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)

@@ -106,11 +106,12 @@ class Leaves(NamedTuple):
 # the step's damping (lambda), Verlet trigger (m: rebuild when the two largest displacements
 # add up to more) and has_ext (any non-zero ext_force); per_link (False: every per-link float
 # parameter, state.SHORTCUT_PARAMETERS, is uniform and its value is here, read instead of the
-# array); then the solo rule: thread 0 goes on alone once the team has waited more than
-# solo_share of its time in a window of solo_after time-stamp cycles per thread (see advance)
+# array); paper_only (every link is of the paper's law, state.PAPER_LAW); then the solo rule:
+# thread 0 goes on alone once the team has waited more than solo_share of its time in a
+# window of solo_after time-stamp cycles per thread (see advance)
 Law = namedtuple(
     "Law", [p.name for p in UNIFORM_PARAMETERS] + ["damping", "trigger", "has_ext", "per_link"]
-    + [p.name for p in SHORTCUT_PARAMETERS] + ["solo_share", "solo_after"],
+    + [p.name for p in SHORTCUT_PARAMETERS] + ["paper_only", "solo_share", "solo_after"],
     defaults=(SOLO_WAIT_SHARE, SOLO_AFTER_CYCLES))
 
 

@@ -142,12 +142,14 @@ def uniform_parameters(**given) -> dict:
 
 
 def shortcuts(links) -> dict:
-    """The kernel's ``Law`` fields of the per-link float parameters: ``per_link`` False and
-    each one's value when every link has the same values (the paper's law), else True."""
+    """The kernel's ``Law`` fields that tell what all links share: ``per_link`` False and
+    each per-link float parameter's value when every link has the same values (the paper's
+    law), else True; ``paper_only``: every link is of the paper's law (PAPER_LAW)."""
     arrays = [getattr(links, p.name) for p in SHORTCUT_PARAMETERS]
     same = all(len(a) == 0 or bool(np.all(a == a[0])) for a in arrays)
     out = {p.name: float(a[0]) if len(a) else 0.0 for p, a in zip(SHORTCUT_PARAMETERS, arrays)}
     out["per_link"] = not same
+    out["paper_only"] = bool(np.all(links.law_id == PAPER_LAW))
     return out
 
 

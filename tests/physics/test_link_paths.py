@@ -34,8 +34,7 @@ def _blocks(pos, vel, dt, L, law):
     for l0 in range(0, m, B):
         n = min(B, m - l0)
         forces.link_block(l0, n, buf, pos, vel, dt, L.i, L.j, L.d_eq, L.area, L.state, fsf,
-                          L.d_min, L.soft, L.law_id, L.breakable, L.tensile, L.cohesion,
-                          L.beta, law)
+                          L.d_min, L.soft, L.breakable, L.tensile, L.cohesion, L.beta, law)
         for k in range(n):
             for r in range(forces._ROWS):
                 out[l0 + k, r] = buf[r * B + k]
@@ -138,3 +137,37 @@ def test_link_block_gives_the_bits_of_link_one_wherever_it_says_so(material, see
     # and never where the law does something else
     assert not ok[broke_now | cases["softening envelope"] | (was == BROKEN) & ~glued].any()
     assert not ok[cases["sliding"]].any()
+
+
+def test_a_link_of_another_law_is_never_taken_as_the_papers():
+    """The law-id switch (forces.link_law): with every link in the block's common case, the
+    links given a law id that no law has yet are left as they were by the step's link pass
+    and by the scalar reference, the others get their force."""
+    from sdec_cli import partition
+    from sdec_cli.state import LAWS, shortcuts
+
+    sim = _random_state({}, 3)
+    lk = sim.state.links
+    lk.state[:] = INTACT
+    lk.soft[:] = 0.0
+    lk.fs[:] = 0.0
+    other = np.zeros(lk.m, bool)
+    other[::3] = True
+    lk.law_id[other] = len(LAWS)
+    sim.law = sim.law._replace(**shortcuts(lk))
+    assert not sim.law.paper_only
+    b, links, _, g = sim.kernel_args()
+    before = links._make(np.copy(x) for x in links)
+    buf = _blocks(b.pos, b.vel, sim.dt, links, sim.law)
+    assert (buf[other, forces._OK] != 0).mean() > 0.5  # the block alone would take them
+    ref = links._make(np.copy(x) for x in links)
+    forces.link_forces(b, ref, sim.dt, sim.law, 5)
+    fast = b._replace(leaf_force=np.zeros_like(b.leaf_force))
+    forces.link_leaves(0, partition.LEAVES, g.links, fast, links, sim.dt, sim.law, 5)
+    for got in (ref, links):
+        for name in ("fn", "fs", "fvec", "d_min", "state", "soft"):
+            a, w = getattr(got, name), getattr(before, name)
+            assert np.array_equal(a[other], w[other]), name
+        assert np.any(got.fvec[~other] != before.fvec[~other], axis=1).mean() > 0.5
+    for name in links._fields:  # the scalar pass of a mixed state gives the reference's bits
+        assert np.array_equal(getattr(links, name), getattr(ref, name)), name
