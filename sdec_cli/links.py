@@ -154,8 +154,8 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakabl
 
 
 def build_links(pos, radius, group, material, volume: float, interior_mask=None, seed: int = 0):
-    """Links (with their per-link law parameters), the uniform law parameters (by name,
-    state.UNIFORM_PARAMETERS) and the build report for a packing and a deck's [material]."""
+    """Links (with their per-link law parameters), the uniform law parameters (a
+    state.UniformLaw) and the build report for a packing and a deck's [material]."""
     gamma = material.interaction_range
     i, j = _pairs(pos, radius, group, gamma)
     d = pos[j] - pos[i]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from numba import get_num_threads
@@ -368,11 +368,11 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     for name, value in vars(links).items():
         if isinstance(value, np.ndarray):
             setattr(links, name, np.ascontiguousarray(value[order]))
-    kn = law["kappa"] * links.area / links.d_eq
+    kn = law.kappa * links.area / links.d_eq
     dt_crit, dt_bound = integrate.critical_timestep(pos, mass, group, links.i, links.j, kn,
-                                                    law["xi"] * kn, law["alpha"])
+                                                    law.xi * kn, law.alpha)
     if not math.isfinite(dt_crit):  # no links at all: bound by 12 contacts per element
-        kn_c = law["kappa"] * law["efac"] * math.pi * radius / 2.0
+        kn_c = law.kappa * law.efac * math.pi * radius / 2.0
         dt_crit = dt_bound = float(2.0 / np.sqrt(np.max(2.0 * 12.0 * kn_c / mass)))
     if deck.run.timestep > 0:
         if deck.run.timestep > dt_crit:
@@ -386,7 +386,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
     dynamic = not REGISTRY[deck.loading.programme].quasistatic
     skin = (DYNAMIC_VERLET_SKIN if dynamic else VERLET_SKIN) * r_mean
-    kernel_law = integrate.Law(**law, damping=float(deck.damping), trigger=0.9 * skin,
+    kernel_law = integrate.Law(**asdict(law), damping=float(deck.damping), trigger=0.9 * skin,
                                has_ext=False, **shortcuts(links))
     sim = Simulation(state=state, law=kernel_law, dt=dt, dt_crit=dt_crit,
                      dt_crit_bound=dt_bound,

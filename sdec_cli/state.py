@@ -128,7 +128,7 @@ def link_parameter_arrays(m: int, **given) -> dict:
     return out
 
 
-def uniform_parameters(**given) -> dict:
+def uniform_parameters(**given) -> "UniformLaw":
     """The uniform law parameters (``State.law``): ``given`` ones, the others at their default."""
     out = {}
     for p in UNIFORM_PARAMETERS:
@@ -138,7 +138,7 @@ def uniform_parameters(**given) -> dict:
         out[p.name] = p.dtype(value)
     if given:
         raise TypeError(f"not uniform law parameters: {sorted(given)}")
-    return out
+    return UniformLaw(**out)
 
 
 def shortcuts(links) -> dict:
@@ -151,6 +151,12 @@ def shortcuts(links) -> dict:
     out["per_link"] = not same
     out["paper_only"] = bool(np.all(links.law_id == PAPER_LAW))
     return out
+
+
+# the uniform law parameters by name (UNIFORM_PARAMETERS), the deck's values: State.law
+UniformLaw = make_dataclass("UniformLaw", [(p.name, p.dtype) for p in UNIFORM_PARAMETERS],
+                            frozen=True)
+UniformLaw.__module__ = __name__
 
 
 class _Links:
@@ -221,7 +227,7 @@ class State:
     elements: Elements
     links: Links
     contacts: Contacts
-    law: dict  # the uniform law parameters by name (UNIFORM_PARAMETERS), from the deck
+    law: UniformLaw  # the uniform law parameters (UNIFORM_PARAMETERS), from the deck
     clock: Clock = field(default_factory=Clock)
 
 

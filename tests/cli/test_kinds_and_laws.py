@@ -96,4 +96,4 @@ def test_the_kernel_tuples_come_from_the_declarations():
     with pytest.raises(TypeError, match="tensile"):
         link_parameter_arrays(4, cohesion=1.0, beta=0.5)
     law = uniform_parameters(kappa=1, xi=0.2, tan_i=0.1, tan_c=0.5)
-    assert law["alpha"] == 1.0 and law["g_shear"] == 0.0 and type(law["kappa"]) is float
+    assert law.alpha == 1.0 and law.g_shear == 0.0 and type(law.kappa) is float
