@@ -6,13 +6,15 @@ both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
 (:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
 pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
 thread.  The links go by blocks of ``BLOCK`` (:func:`link_block`, :func:`_link_range`: their
-common case vectorised, the whole law :func:`link_one` for the others, the same bits).  The
-``link_forces`` wrapper (:func:`link_one` on every link, no scatter) is the scalar reference
-of tests and benchmarks.  The arrays come grouped in the
+common case vectorised, the whole law :func:`link_one` for the others, the same bits) when
+every link is of the paper's law; else :func:`law_leaves` takes each link through the law of
+its law id (:func:`link_law`, a closed switch).  The ``link_forces`` wrapper
+(:func:`link_law` on every link, no scatter) is the scalar reference of tests and
+benchmarks.  The arrays come grouped in the
 named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
 and are unpacked here, so the compiled loops see plain arrays.  Imports numba (flags via ``_jit``;
 its extension API for the stack buffer of a block),
-numpy and :mod:`sdec_cli.laws`.
+numpy, :mod:`sdec_cli.laws` and the law codes of :mod:`sdec_cli.state`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from numba.np.arrayobj import make_array, populate_array
 from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
                            limit_shear, link_update, pair_geometry, shear_trial)
+from sdec_cli.state import PAPER_LAW
 
 # The links go through the loop in blocks of BLOCK: first the common case of every link of the
 # block (cohesive, breakable, on an elastic or compression branch, below its shear limit) in
@@ -71,13 +74,34 @@ if not numba.config.DISABLE_JIT:
 
 
 @njit_inline
+def link_value(values, l, uniform, per_link):
+    """Per-link law parameter of link l (state.SHORTCUT_PARAMETERS): its entry in ``values``,
+    or, ``per_link`` False (every link has the same), ``uniform``, its value in the Law (no
+    load per link)."""
+    return values[l] if per_link else uniform
+
+
+@njit_inline
+def link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
+             slip_work, rupture_work, fvec, law_id, breakable, tensile, cohesion, beta,
+             broken_step, rupture_mode, law, step):
+    """The whole law of link l, by its law id (a closed switch over state.LAWS: a new law
+    is its own function, called here); returns 1 if the link broke now, else 0."""
+    if law_id[l] == PAPER_LAW:
+        return link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+                        fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
+                        broken_step, rupture_mode, law, step)
+    return 0
+
+
+@njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
              rupture_mode, law, step):
-    """Update link l at the current positions; returns 1 if it broke now, else 0.
+    """Update link l (the paper's law, state.PAPER_LAW) at the current positions; returns 1
+    if it broke now, else 0.
 
-    ``law`` (integrate.Law): with ``per_link`` T, c and beta come from the link's arrays, else
-    from ``law`` (the paper's law: the same values, without the loads); ``g_shear > 0``: the
+    ``law`` (integrate.Law): T, c and beta through :func:`link_value`; ``g_shear > 0``: the
     link also breaks once its sliding has dissipated ``g_shear`` per unit surface.  (Calls with
     more than 30 arguments compile to a ``*args`` call that numba cannot inline: the scalars
     travel in ``law``.)"""
@@ -96,14 +120,9 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         rsum = radius[a] + radius[b]
         if rsum < de:
             d0 = rsum
-    if law.per_link:
-        t_l = tensile[l]
-        c_l = cohesion[l]
-        b_l = beta[l]
-    else:
-        t_l = law.tensile
-        c_l = law.cohesion
-        b_l = law.beta
+    t_l = link_value(tensile, l, law.tensile, law.per_link)
+    c_l = link_value(cohesion, l, law.cohesion, law.per_link)
+    b_l = link_value(beta, l, law.beta, law.per_link)
     fs0 = fs[l, 0]
     fs1 = fs[l, 1]
     fs2 = fs[l, 2]
@@ -179,19 +198,18 @@ def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state
 
 @njit_loop
 def link_forces(B, L, dt, law, step):
-    """The whole law (:func:`link_one`) on every link, one after the other, no scatter;
+    """The whole law (:func:`link_law`) on every link, one after the other, no scatter;
     returns the number that broke: the reference of the step's link pass
     (:func:`link_leaves`) in tests, and a benchmark.  Serial: as a parallel loop (prange)
     numba 0.68 lost some of the writes to ``state`` (links that began softening or broke
     kept their old state)."""
     pos, vel, radius = B.pos, B.vel, B.radius
-    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
-     tensile, cohesion, beta, broken_step, rupture_mode) = L
     nbroke = 0
-    for l in range(li.shape[0]):
-        nbroke += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
-                           fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                           broken_step, rupture_mode, law, step)
+    for l in range(L.i.shape[0]):
+        nbroke += link_law(l, pos, vel, radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                           L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec,
+                           L.law_id, L.breakable, L.tensile, L.cohesion, L.beta,
+                           L.broken_step, L.rupture_mode, law, step)
     return nbroke
 
 
@@ -270,7 +288,8 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
                tensile, cohesion, beta, law):
     """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
 
-    The arithmetic of :func:`link_one` (through :func:`sdec_cli.laws.shear_trial` and
+    The arithmetic of :func:`link_one` (the paper's law: it runs only when every link is of
+    that law, ``law.paper_only``) (through :func:`sdec_cli.laws.shear_trial` and
     :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
@@ -290,9 +309,9 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
         de = d_eq[l]
         ar = area[l]
         kn = kappa * ar / de
-        t_l = tensile[l] if per_link else law.tensile
-        c_l = cohesion[l] if per_link else law.cohesion
-        b_l = beta[l] if per_link else law.beta
+        t_l = link_value(tensile, l, law.tensile, per_link)
+        c_l = link_value(cohesion, l, law.cohesion, per_link)
+        b_l = link_value(beta, l, law.beta, per_link)
         was = state[l]
         s = soft[l]
         d, nx, ny, nz, _, f0, f1, f2 = shear_trial(
@@ -330,8 +349,11 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
     in link order (``ff``: the leaf's forces, flat; ``scatter``: both elements, else a only).
     Unsigned indices: no wraparound test at each access."""
     pos, vel, radius = B.pos, B.vel, B.radius
-    (li, lj, d_eq, area, state, fs, d_min, soft, fn, slip_work, rupture_work, fvec, breakable,
-     tensile, cohesion, beta, broken_step, rupture_mode) = L
+    li, lj, d_eq, area, state, fs, d_min, soft = (L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                                                  L.d_min, L.soft)
+    fn, slip_work, rupture_work, fvec = L.fn, L.slip_work, L.rupture_work, L.fvec
+    breakable, tensile, cohesion, beta = L.breakable, L.tensile, L.cohesion, L.beta
+    broken_step, rupture_mode = L.broken_step, L.rupture_mode
     nb = 0
     for l0 in range(l_start, l_end, BLOCK):
         n = min(BLOCK, l_end - l0)
@@ -370,6 +392,37 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
     return nb
 
 
+@njit_inline
+def _law_range(l_start, l_end, scatter, B, L, dt, law, step):
+    """Links l_start .. l_end-1 one by one, each through the law of its law id
+    (:func:`link_law`) and its force onto its elements in link order (the additions of
+    :func:`_link_range`, in the same order: the same bits): the link pass of a state with links
+    of another law than the paper's (``law.paper_only`` False), scalar."""
+    nb = 0
+    for l in range(l_start, l_end):
+        nb += link_law(l, B.pos, B.vel, B.radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
+                       L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec, L.law_id,
+                       L.breakable, L.tensile, L.cohesion, L.beta, L.broken_step,
+                       L.rupture_mode, law, step)
+        if scatter:
+            scatter_one(l, L.i, L.j, L.fvec, B.leaf_force)
+        else:
+            react_one(l, L.i, L.fvec, B.leaf_force)
+    return nb
+
+
+@njit_loop
+def law_leaves(c0, c1, ptr, B, L, dt, law, step):
+    """:func:`link_leaves` for a state with links of another law than the paper's: each link
+    through the law of its law id (:func:`_law_range`).  A function of its own: inside
+    link_leaves this loop cost the paper's pass 1-1.5 % of the step."""
+    nb = 0
+    for c in range(c0, c1):
+        nb += _law_range(ptr[2 * c], ptr[2 * c + 1], True, B, L, dt, law, step)
+        nb += _law_range(ptr[2 * c + 1], ptr[2 * c + 2], False, B, L, dt, law, step)
+    return nb
+
+
 @njit_loop
 def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     """The links of leaves c0 .. c1-1 in order (``ptr``: their ranges, partition.pair_order),
@@ -377,8 +430,12 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
     its i for a cut one); returns how many broke.
 
     A function of its own, called once per thread from the step kernel's parallel loop; the
-    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`).
+    links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`) when every link is
+    of the paper's law (``law.paper_only``), else one by one through the law-id switch
+    (:func:`law_leaves`): the vectorised common case is the paper's.
     """
+    if not law.paper_only:
+        return law_leaves(c0, c1, ptr, B, L, dt, law, step)
     fsf = L.fs.reshape(L.fs.shape[0] * 3)
     fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
     ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)
