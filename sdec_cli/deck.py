@@ -334,7 +334,12 @@ def _check_value(dotted: str, value: Any, tp: type, nullable: bool, meta: dict,
         p = Path(value)
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
-        if not p.is_file():
+        if p.is_dir():
+            problems.append(f"file {_fmt(value)} is a folder, expected a file (looked for {p})")
+        elif p.exists() and not p.is_file():
+            problems.append(f"file {_fmt(value)} is not a regular file (a pipe or a device?), "
+                            f"expected a file (looked for {p})")
+        elif not p.is_file():
             problems.append(f"file {_fmt(value)} does not exist (looked for {p})")
         else:
             value = str(p.resolve())
@@ -677,6 +682,9 @@ def read_toml(path: str | os.PathLike) -> dict:
         raise DeckError(Problem("", f"deck file does not exist", name))
     if p.is_dir():
         raise DeckError(Problem("", "is a folder, expected a TOML deck file", name))
+    if not p.is_file():  # a FIFO, a device, a socket: reading could wait forever or never end
+        raise DeckError(Problem("", "is not a regular file (a pipe or a device?), expected a "
+                                "TOML deck file", name))
     try:
         with open(p, "rb") as f:
             data = f.read(MAX_DECK_BYTES + 1)

@@ -36,7 +36,7 @@ def _bounds(samples: int, iterations: int, passes: int, subset: int) -> None:
                                ("--passes", passes, MAX_ROUNDS),
                                ("--subset", subset, MAX_SAMPLES)):
         if value > limit:
-            raise UsageError(f"{name} {value:.3g}: expected at most {limit}")
+            raise UsageError(f"{name} {value}: expected at most {limit}")
 
 
 def _targets(targets, deck: Deck) -> Targets:

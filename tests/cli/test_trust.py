@@ -205,7 +205,7 @@ def test_absurd_sizes_are_refused_at_once(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     t0 = time.monotonic()
     cases = [
-        (["calibrate", TINY, "--samples", "99999999999999999999"], "--samples 1e+20"),
+        (["calibrate", TINY, "--samples", "99999999999999999999"], "--samples 99999999999999999999"),
         (["calibrate", TINY, "--iterations", "1000000"], "--iterations 1e+06"),
         (["calibrate", TINY, "--workers", "1000000"], "--workers 1e+06"),
         (["batch", TINY, "--grid", "run.seed=" + ",".join(map(str, range(1, 1001))), "--grid",
@@ -509,3 +509,16 @@ def test_outputs_that_cannot_fit_on_the_disk_are_refused_before_the_build(tmp_pa
     r = sdec(["run", TINY, "-o", out, "--set", "output.snapshot_every=10"])
     assert r.exit_code == 2 and "output.snapshot_every" in r.output and "MiB free" in r.output
     assert not out.exists()
+
+
+def test_a_pipe_or_a_device_as_the_deck_or_an_input_file_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "deck.fifo"
+    os.mkfifo(fifo)  # reading it would wait for a writer forever
+    r = sdec(["check", "--no-build", fifo])
+    assert r.exit_code == 2 and "not a regular file" in r.output, r.output
+    deck = tmp_path / "d.toml"
+    deck.write_text(Path(TINY).read_text() + '\n')
+    r = sdec(["check", "--no-build", deck, "--set", 'specimen.packing_file="/dev/zero"'])
+    assert r.exit_code == 2 and "not a regular file" in r.output, r.output
+    r = sdec(["check", "--no-build", deck, "--set", f'specimen.packing_file="{tmp_path}"'])
+    assert r.exit_code == 2 and "is a folder" in r.output, r.output
