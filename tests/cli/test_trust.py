@@ -205,8 +205,9 @@ def test_absurd_sizes_are_refused_at_once(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     t0 = time.monotonic()
     cases = [
-        (["calibrate", TINY, "--samples", "99999999999999999999"], "--samples 99999999999999999999"),
-        (["calibrate", TINY, "--iterations", "1000000"], "--iterations 1e+06"),
+        (["calibrate", TINY, "--samples", "99999999999999999999"],
+         "--samples 99999999999999999999: expected at most 10000"),
+        (["calibrate", TINY, "--iterations", "1000000"], "--iterations 1000000"),
         (["calibrate", TINY, "--workers", "1000000"], "--workers 1e+06"),
         (["batch", TINY, "--grid", "run.seed=" + ",".join(map(str, range(1, 1001))), "--grid",
           "material.poisson_ratio=" + ",".join(f"0.{k}" for k in range(1, 1001))],
