@@ -208,7 +208,7 @@ def enospc(*args, **kwargs):
 
 
 def hostile_dev_zero(tmp_path, monkeypatch):
-    return ["run", "/dev/zero", "-o", tmp_path / "out"], ["/dev/zero", "larger than 1 MiB"]
+    return ["run", "/dev/zero", "-o", tmp_path / "out"], ["/dev/zero", "not a regular file"]
 
 
 def hostile_huge_deck(tmp_path, monkeypatch):
