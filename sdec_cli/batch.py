@@ -3,8 +3,7 @@
 This module owns the batch: the jobs made from ``--grid`` (a Cartesian product) or ``--table``
 (one CSV row per job), their validation through the deck schema before anything runs, the
 folder name of each job, the batch folder (``batch.toml``, ``jobs.csv``, ``results.csv``,
-``batch.log``), the decision which jobs are already finished, the executors (serial in this
-process, a Dask LocalCluster, or an existing scheduler) and the progress lines.
+``batch.log``), the decision which jobs are already finished and the progress lines.
 
 A job is the pure call ``runner.run_deck(deck, job folder, overrides, quiet=True)`` made by
 :func:`run_job` inside the worker; it never raises, it reports.  A job is *finished* when its
@@ -13,8 +12,9 @@ today (``run.threads`` and the sdec version aside): a rerun skips it, an interru
 job is run again from the start.  Folder names are unique (case-insensitively) among the jobs
 and duplicate jobs are refused, so two jobs never share a folder.
 
-Dask is optional (``pip install 'sdec[cluster]'``); without it, or with ``--workers 0``, the
-jobs run one after the other in this process.
+Where the jobs run (and what ``--workers`` means) is :mod:`sdec_cli.executors`, shared with
+``sdec calibrate``; without Dask, or with ``--workers 1``, the jobs run one after the other in
+this process.
 """
 
 from __future__ import annotations
@@ -33,13 +33,11 @@ from pathlib import Path
 
 from sdec_cli.deck import load_deck, parse_override, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
-from sdec_cli.scheduler import check_workers, close_dask, cores, dask_client
+from sdec_cli.executors import check_workers, make_executor
 
-CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 MAX_JOBS = 100_000  # jobs of one batch (a grid's product or a table's rows), checked first
 MAX_TABLE_BYTES = 64 << 20  # a --table larger than this is refused before it is read
 PROGRESS_S = 2.0  # a line at least this often while the jobs are validated
-WORKERS_TIMEOUT = 60.0  # s, for a reached scheduler to show one worker
 MAX_NAME = 80  # characters of a job folder name before it is shortened with a hash
 RUN_COLUMNS = ("steps", "stepping_wall_time_s")  # of the summary's [run], in results.csv
 IGNORED_FOR_MATCH = {("sdec_version",), ("run", "threads")}  # do not change the results
@@ -282,76 +280,6 @@ def _strip(d: dict) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# executors
-
-class Serial:
-    description = "serial, in this process"
-
-    def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
-        for job, args in tasks:
-            report = run_job(*args)
-            if report["message"].startswith("stopped by SIG"):  # a signal inside the step loop
-                report["stopped"] = True
-                finished(job, report)
-                raise KeyboardInterrupt
-            finished(job, report)
-
-    def close(self) -> None:
-        pass
-
-
-class DaskPool:
-    def __init__(self, client, cluster, description: str):
-        self.client, self.cluster, self.description = client, cluster, description
-        self.stopped = False  # by a signal: close at once
-
-    def map(self, tasks: list[tuple[Job, tuple]], finished) -> None:
-        import uuid
-
-        from distributed import as_completed
-
-        tag = uuid.uuid4().hex[:8]
-        futures = {}
-        for job, args in tasks:
-            fut = self.client.submit(run_job, *args, pure=False, retries=0,
-                                     key=f"sdec-batch-{tag}-job{job.id}")
-            futures[fut] = job
-        try:
-            for fut in as_completed(list(futures), loop=self.client.loop):
-                job = futures.pop(fut)
-                try:
-                    report = fut.result()
-                except Exception as exc:  # noqa: BLE001 - e.g. the worker died
-                    report = {"ok": False, "exit_code": 1, "values": {}, "wall_s": math.nan,
-                              "message": f"the Dask task failed: {type(exc).__name__}: {exc}"}
-                finished(job, report)
-        except BaseException as exc:
-            self.stopped = isinstance(exc, KeyboardInterrupt)
-            self.client.cancel(list(futures))
-            raise
-
-    def close(self) -> None:
-        close_dask(self.client, self.cluster, now=self.stopped)
-
-
-def make_pool(workers: int | None, scheduler: str | None, pending: int, say):
-    """Serial for ``--workers 0``, without Dask, or for a single job with no workers asked."""
-    if pending == 0 or (scheduler is None and (workers == 0 or
-                                               (workers is None and pending == 1))):
-        return Serial()
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        if scheduler is not None:
-            raise UsageError("--scheduler needs Dask: pip install 'sdec[cluster]'") from None
-        say("Dask is not installed (pip install 'sdec[cluster]'): the jobs run serially")
-        return Serial()
-    n = max(1, min(workers or cores(), pending))
-    return DaskPool(*dask_client(scheduler, n, CONNECT_TIMEOUT, "--workers 0 runs serially",
-                                 WORKERS_TIMEOUT))
-
-
-# --------------------------------------------------------------------------------------------
 # the batch folder
 
 def _csv(header: list[str], rows: list[list]) -> str:
@@ -439,8 +367,6 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
 
     if bool(grids) == bool(table):
         raise UsageError("give either --grid KEY=V1,V2,... (one or more) or --table FILE.csv")
-    if workers is not None and workers < 0:
-        raise UsageError("--workers must be >= 0")
     check_workers(workers)
     base = list(overrides)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-batch")
@@ -459,7 +385,7 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
             todo.append(job)
     left = len(todo)
     failed: list[Job] = []
-    pool = make_pool(workers, scheduler, len(todo), log)
+    pool = make_executor(workers, scheduler, len(todo), log, "jobs")
     try:
         folders.batch_folder(out, table)  # again: the folder may have changed meanwhile
         lock = folders.open_batch_folder(out)  # one batch per folder, held to the end
@@ -491,6 +417,18 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
             log(line)
         write_results(out, jobs, keys)
 
+    def done(index: int, report: dict) -> None:
+        stopped = pool.in_process and report["message"].startswith("stopped by SIG")
+        report["stopped"] = stopped  # a signal inside this process's step loop
+        finished(todo[index], report)
+        if stopped:
+            raise KeyboardInterrupt
+
+    def lost(index: int, attempt: int, exc: BaseException) -> bool:
+        finished(todo[index], {"ok": False, "exit_code": 1, "values": {}, "wall_s": math.nan,
+                               "message": f"the Dask task failed: {type(exc).__name__}: {exc}"})
+        return False  # a job is not retried: its folder tells the rerun where it stopped
+
     try:
         log.attach(out / "batch.log")
         deck_abs = str(Path(deck_path).resolve())
@@ -501,8 +439,9 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
         for job in jobs:
             if job.status == "done":
                 log(f"batch: skipped {job.folder} (finished)")
-        pool.map([(j, (deck_abs, str((out / j.folder).resolve()),
-                       base + j.set_items() + j.extra)) for j in todo], finished)
+        pool.map(run_job, [(f"batch-job{j.id}", (deck_abs, str((out / j.folder).resolve()),
+                                                 base + j.set_items() + j.extra))
+                           for j in todo], done, lost)
     except KeyboardInterrupt:
         error = _interrupted(jobs, out)
         log.file_only(f"error: {error}")

@@ -42,6 +42,8 @@ class _Named(click.Path):
 DECK = _Named("file", dir_okay=False, path_type=str)
 OUTDIR = _Named("folder", file_okay=False)
 SET_HELP = "Override a deck key, e.g. --set material.tensile_strength=6e6 (TOML value)."
+WORKERS_HELP = ("Tasks at a time, each in a local Dask worker process; 1: one after the other "
+                "in this process (default: one worker per core).")
 
 
 class _Group(click.Group):
@@ -123,8 +125,7 @@ def pack(deck, outdir, overrides, force):
 @click.argument("deck", type=DECK)
 @click.option("--samples", type=click.IntRange(1), default=20, show_default=True,
               help="Number of packings (seeds run.seed, run.seed + 1, ...).")
-@click.option("--workers", type=click.IntRange(1), default=None,
-              help="Local Dask workers (default: the number of cores).")
+@click.option("--workers", type=int, default=None, metavar="N", help=WORKERS_HELP)
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A running Dask scheduler, e.g. tcp://127.0.0.1:8786.")
 @click.option("-o", "--outdir", type=OUTDIR, default=None,
@@ -179,8 +180,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
               help=SET_HELP + " Applies to every job.")
 @click.option("-o", "--outdir", type=OUTDIR, default=None,
               help="Batch folder (default: runs/<deck name>-batch).")
-@click.option("--workers", type=click.IntRange(0), default=None,
-              help="Local Dask worker processes (default: the number of cores; 0: serial).")
+@click.option("--workers", type=int, default=None, metavar="N", help=WORKERS_HELP)
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A running Dask scheduler, e.g. tcp://127.0.0.1:8786.")
 @click.option("-q", "--quiet", is_flag=True, help="Only failures on the terminal.")

@@ -45,27 +45,6 @@ def probe_scheduler(scheduler: str, address: str, timeout: float) -> None:
                          "`dask scheduler`")
 
 
-WORKERS_PER_CORE = 4  # local worker processes at most, per core of this machine
-
-
-def cores() -> int:
-    """The cores this process may use."""
-    import os
-
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
-def check_workers(workers: int | None) -> None:
-    """A UsageError for a ``--workers`` no machine of this size can start (each a process)."""
-    limit = WORKERS_PER_CORE * cores()
-    if workers is not None and workers > limit:
-        raise UsageError(f"--workers {workers:.3g}: expected at most {limit} local worker "
-                         f"processes ({WORKERS_PER_CORE} per core of this machine)")
-
-
 # every worker process runs one single-threaded job at a time
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "OPENBLAS_NUM_THREADS": "1"}

@@ -20,9 +20,9 @@ The submodules, each with one concern (imports go down this list, never up):
 
 - :mod:`~sdec_cli.calibrate.samples` - one sample: :func:`run_sample` (a run in memory through
   :func:`sdec_cli.runner.simulate`) and :func:`affine_sample` (build only), pure functions of
-  (deck dict, seed); the by-name trampoline the executors submit.
-- :mod:`~sdec_cli.calibrate.executors` - where the samples run: serial, Dask LocalCluster or
-  an existing scheduler; the retry of a failed task.
+  (deck dict, seed); the by-name trampoline the executors submit, and :class:`SampleRunner`,
+  the samples on an executor of :mod:`sdec_cli.executors` (serial, Dask LocalCluster or an
+  existing scheduler, as for ``sdec batch``) with one retry of a failed sample.
 - :mod:`~sdec_cli.calibrate.procedure` - the identification: :class:`Targets`, the formulas
   (eqs. 20-21, set statistics, secant steps) and :class:`Calibration` (the stages, the rounds,
   the checks of the targets).
@@ -33,7 +33,7 @@ The submodules, each with one concern (imports go down this list, never up):
 
 This package imports :mod:`sdec_cli.runner`, :mod:`~sdec_cli.assembly`, :mod:`~sdec_cli.runlog`,
 :mod:`~sdec_cli.deck`, :mod:`~sdec_cli.writers`, :mod:`~sdec_cli.programmes` and the build
-helpers of :mod:`~sdec_cli.packing` and :mod:`~sdec_cli.links`, never :mod:`sdec_cli.jobs` or
+helpers of :mod:`~sdec_cli.specimen`, :mod:`~sdec_cli.executors` and :mod:`~sdec_cli.links`, never :mod:`sdec_cli.jobs` or
 :mod:`sdec_cli.cli` (which import it).
 """
 

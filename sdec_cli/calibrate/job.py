@@ -9,11 +9,12 @@ import math
 from pathlib import Path
 
 from sdec_cli import __version__
-from sdec_cli.calibrate.executors import make_executor
 from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, SUBSET, Calibration, Targets
 from sdec_cli.calibrate.report import report_text, write_outputs
+from sdec_cli.calibrate.samples import SampleRunner
 from sdec_cli.deck import Deck, load_deck
 from sdec_cli.estimate import check_fits
+from sdec_cli.executors import check_workers, make_executor
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 
 MAX_SAMPLES = 10_000  # packings of one calibration (each one run per stage and round)
@@ -102,13 +103,10 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     """
     from sdec_cli.folders import fresh_folder, record
     from sdec_cli.runlog import RunLog
-    from sdec_cli.scheduler import check_workers
 
     if samples < 1 or iterations < 1 or passes < 1 or subset < 1:
         raise UsageError("samples, iterations, passes and subset must be >= 1")
     _bounds(samples, iterations, passes, subset)
-    if workers is not None and workers < 1:
-        raise UsageError("--workers must be >= 1")
     check_workers(workers)
     if not (0 < elastic_strain < 0.01):
         raise UsageError(f"elastic_strain must be in (0, 0.01), got {elastic_strain!r}")
@@ -124,7 +122,7 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
             raise UsageError(f"output folder {out} exists; use --force to replace it")
     seeds = [deck.run.seed + k for k in range(samples)]
     log = RunLog(None, quiet)
-    executor = make_executor(workers, scheduler, samples, log)
+    executor = SampleRunner(make_executor(workers, scheduler, samples, log, "samples"))
     try:
         fresh_folder(out, "calibration", deck_path, say=log, replace=force)
         log.attach(out / "calibration.log")

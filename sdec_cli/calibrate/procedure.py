@@ -29,7 +29,7 @@
 
 :class:`Calibration` holds the state of one calibration (rounds, parameters, the elastic and
 strength rounds that the reports are made of) and hands each round of samples to an executor
-(:mod:`sdec_cli.calibrate.executors`); it writes nothing.
+(:class:`sdec_cli.calibrate.samples.SampleRunner`); it writes nothing.
 """
 
 from __future__ import annotations

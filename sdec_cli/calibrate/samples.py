@@ -3,7 +3,8 @@
 :func:`run_sample` runs the sample's deck in memory (:func:`sdec_cli.runner.simulate`) and
 returns the plain numbers the identification needs; :func:`affine_sample` only builds the
 packing and its links for the affine estimate.  Both may run in this process or on a Dask
-worker, which reaches them through :func:`call` by name.
+worker, which reaches them through :func:`call` by name; :class:`SampleRunner` hands them to an
+executor of :mod:`sdec_cli.executors` (shared with ``sdec batch``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def _deck_of(resolved: dict, seed: int) -> Deck:
 
 def run_sample(resolved: dict, seed: int) -> dict:
     """Run one sample in memory and return what the calibration needs (plain floats)."""
-    from sdec_cli.packing import specimen_section, specimen_volume
+    from sdec_cli.specimen.geometry import specimen_section, specimen_volume
     from sdec_cli.runner import simulate
 
     deck = _deck_of(resolved, seed)
@@ -85,7 +86,7 @@ def affine_sample(resolved: dict, seed: int) -> dict:
     the deck's E.  Also builds (and caches) the packing for the runs that follow."""
     from sdec_cli import assembly
     from sdec_cli.links import build_links
-    from sdec_cli.packing import specimen_volume
+    from sdec_cli.specimen.geometry import specimen_volume
 
     deck = _deck_of(resolved, seed)
     t0 = time.perf_counter()
@@ -125,3 +126,26 @@ def call(name: str, resolved: dict, seed: int) -> dict:
     (so a worker imports this module, and a test may replace the function here)."""
     return globals()[name](resolved, seed)
 
+
+
+class SampleRunner:
+    """The samples on an executor of :mod:`sdec_cli.executors`, as the procedure asks for
+    them: ``run(fn, tasks, done, failed)`` with ``tasks`` a list of (seed, resolved deck dict),
+    ``done(index, seed, result)`` and ``failed(index, seed, attempt, exc)``, which raises to
+    stop; a failed sample is submitted once more."""
+
+    def __init__(self, executor):
+        self.executor = executor
+        self.description = executor.description
+
+    def run(self, fn: str, tasks: list[tuple[int, dict]], done, failed) -> None:
+        def retry(index: int, attempt: int, exc: BaseException) -> bool:
+            failed(index, tasks[index][0], attempt, exc)
+            return attempt < 2
+
+        self.executor.map(call, [(f"{fn}-seed{seed}", (fn, resolved, seed))
+                                 for seed, resolved in tasks],
+                          lambda index, result: done(index, tasks[index][0], result), retry)
+
+    def close(self) -> None:
+        self.executor.close()

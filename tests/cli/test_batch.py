@@ -40,7 +40,7 @@ def rows(path: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def grid_batch(tmp_path_factory):
     out = tmp_path_factory.mktemp("batch") / "grid"
-    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     return out, r
 
@@ -81,7 +81,7 @@ def test_rerun_skips_finished_jobs_and_redoes_interrupted_or_changed(grid_batch,
     out = tmp_path / "again"
     shutil.copytree(src, out)
     stamp = {f: (out / f / "summary.toml").stat().st_mtime_ns for f in FOLDERS}
-    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     assert r.stderr.count("skipped") == 4 and "batch: done" not in r.stderr
     assert all((out / f / "summary.toml").stat().st_mtime_ns == stamp[f] for f in FOLDERS)
@@ -89,14 +89,14 @@ def test_rerun_skips_finished_jobs_and_redoes_interrupted_or_changed(grid_batch,
     # an interrupted job (no summary.toml) is run again, the others are kept
     (out / FOLDERS[2] / "summary.toml").unlink()
     (out / FOLDERS[2] / "history.csv").write_text("damaged")
-    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     assert r.stderr.count("skipped") == 3 and f"batch: done   {FOLDERS[2]}" in r.stderr
     assert (out / FOLDERS[2] / "summary.toml").is_file()
     assert (out / FOLDERS[0] / "summary.toml").stat().st_mtime_ns == stamp[FOLDERS[0]]
     # a job whose resolved deck changed is not finished
     r = run(["batch", TINY, *GRID, "--set", "run.max_steps=200", "--set",
-             "output.snapshot_every=0", "-o", str(out), "--workers", "0"])
+             "output.snapshot_every=0", "-o", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     assert "skipped" not in r.stderr and r.stderr.count("batch: done") == 4
     assert {x["run.steps"] for x in rows(out / "results.csv")} == {"200"}
@@ -105,7 +105,7 @@ def test_rerun_skips_finished_jobs_and_redoes_interrupted_or_changed(grid_batch,
 def test_an_invalid_override_fails_the_batch_up_front(tmp_path):
     out = tmp_path / "never"
     r = run(["batch", TINY, "--grid", "material.tensile_strength=4e6,-1,abc", "--grid",
-             "run.seed=1,2", *SHORT, "-o", str(out), "--workers", "0"])
+             "run.seed=1,2", *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 2, r.output
     assert "Traceback" not in r.output
     # every bad job is named: tensile strength -1 (jobs 3, 4), "abc" (jobs 5, 6)
@@ -120,7 +120,7 @@ def test_an_invalid_override_fails_the_batch_up_front(tmp_path):
                  ["--grid", "run.max_steps=100,200"],  # also given by --set
                  ["--grid", "run.seed=1", "--table", TINY],  # both
                  []):  # neither
-        r = run(["batch", TINY, *args, *SHORT, "-o", str(out), "--workers", "0"])
+        r = run(["batch", TINY, *args, *SHORT, "-o", str(out), "--workers", "1"])
         assert r.exit_code == 2, (args, r.output)
         assert not out.exists()
     # 5e6 and 5000000.0 are one value: the same job
@@ -140,7 +140,7 @@ def test_a_job_failing_at_run_time_is_reported_and_the_others_finish(monkeypatch
 
     monkeypatch.setattr(runner, "run_deck", flaky)
     out = tmp_path / "flaky"
-    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 1, r.output
     assert f"batch: failed {FOLDERS[2]}" in r.stderr and "energy blow-up" in r.stderr
     assert "3 of 4 jobs done, 1 failed" in r.output and FOLDERS[2] in r.output.splitlines()[-1]
@@ -150,7 +150,7 @@ def test_a_job_failing_at_run_time_is_reported_and_the_others_finish(monkeypatch
     assert res[2]["result.peak_stress_Pa"] == "" and float(res[3]["result.peak_stress_Pa"]) > 0
     # the rerun runs only the failed job
     monkeypatch.setattr(runner, "run_deck", real)
-    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "0", "--quiet"])
+    r = run(["batch", TINY, *GRID, *SHORT, "-o", str(out), "--workers", "1", "--quiet"])
     assert r.exit_code == 0, r.output
     assert [x["status"] for x in rows(out / "results.csv")] == ["done"] * 4
     assert "skipped" not in r.stderr  # --quiet
@@ -183,7 +183,7 @@ def test_table_of_jobs(tmp_path):
     table = tmp_path / "jobs.csv"
     table.write_text("run.seed, material.tensile_strength\n1,5e6\n2,\n")
     out = tmp_path / "table"
-    r = run(["batch", TINY, "--table", str(table), *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, "--table", str(table), *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 0, r.output
     res = rows(out / "results.csv")
     assert [x["folder"] for x in res] == ["seed-1_tensile_strength-5e6", "seed-2"]
@@ -196,7 +196,7 @@ def test_table_of_jobs(tmp_path):
     assert [d["run"]["seed"] for d in resolved] == [1, 2]
     bad = tmp_path / "bad.csv"
     bad.write_text("run.seed,run.seed\n1,2\n3\n")
-    r = run(["batch", TINY, "--table", str(bad), "-o", str(tmp_path / "no"), "--workers", "0"])
+    r = run(["batch", TINY, "--table", str(bad), "-o", str(tmp_path / "no"), "--workers", "1"])
     assert r.exit_code == 2 and "line 3" in r.output and "own deck key" in r.output
     assert not (tmp_path / "no").exists()
 
@@ -205,7 +205,7 @@ def test_an_existing_folder_that_is_not_a_batch_is_refused(tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    r = run(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", str(out), "--workers", "0"])
+    r = run(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", str(out), "--workers", "1"])
     assert r.exit_code == 2 and "not a batch folder" in r.output
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
 

@@ -91,7 +91,7 @@ def test_a_folder_holding_a_jobs_csv_is_not_taken_for_a_batch(tmp_path):
     (mine / "jobs.csv").write_text("my own data\n")
     (mine / "results.csv").write_text("precious\n")
     before = listing(tmp_path)
-    r = sdec(["batch", TINY, "--grid", "run.seed=1,2", *SHORT, "-o", mine, "--workers", "0"])
+    r = sdec(["batch", TINY, "--grid", "run.seed=1,2", *SHORT, "-o", mine, "--workers", "1"])
     assert r.exit_code == 2 and str(mine) in r.output and MARKER in r.output
     assert listing(tmp_path) == before
 
@@ -100,20 +100,20 @@ def test_a_folder_holding_a_jobs_csv_is_not_taken_for_a_batch(tmp_path):
 def test_a_folder_of_another_kind_is_not_a_batch(tmp_path, kind):
     out = tmp_path / "x"
     folders.fresh_folder(out, kind).release()
-    r = sdec(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", out, "--workers", "0"])
+    r = sdec(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", out, "--workers", "1"])
     assert r.exit_code == 2 and f"sdec {kind} folder, not a batch folder" in r.output
 
 
 def test_a_batch_holds_a_lock_and_is_marked(tmp_path):
     out = tmp_path / "b"
-    r = sdec(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", out, "--workers", "0"])
+    r = sdec(["batch", TINY, "--grid", "run.seed=1", *SHORT, "-o", out, "--workers", "1"])
     assert r.exit_code == 0, r.output
     assert 'kind = "batch"' in (out / MARKER).read_text()
     assert {"batch.toml", "jobs.csv", "results.csv", "batch.log"} <= folders.read_manifest(out)
     lock = FolderLock(out)  # as a running batch holds it
     try:
         before = listing(out)
-        r = sdec(["batch", TINY, "--grid", "run.seed=1,2", *SHORT, "-o", out, "--workers", "0"])
+        r = sdec(["batch", TINY, "--grid", "run.seed=1,2", *SHORT, "-o", out, "--workers", "1"])
         assert r.exit_code == 2 and "in use by another sdec process" in r.output
         assert listing(out) == before
     finally:
@@ -245,7 +245,7 @@ def test_a_batch_whose_checkpoints_cannot_fit_on_the_disk_is_refused(tmp_path, m
 def test_large_studies_tell_their_validation(tmp_path, monkeypatch):
     monkeypatch.setattr(bt, "PROGRESS_S", 0.0)
     out = tmp_path / "b"
-    r = sdec(["batch", TINY, "--grid", "run.seed=1,2,3", *SHORT, "-o", out, "--workers", "0"])
+    r = sdec(["batch", TINY, "--grid", "run.seed=1,2,3", *SHORT, "-o", out, "--workers", "1"])
     assert r.exit_code == 0, r.output
     for k in (1, 2):
         assert f"batch: validating the jobs: {k} of 3 checked" in r.stderr
@@ -332,7 +332,7 @@ def test_calibrate_exits_3_when_its_targets_are_not_reached(tmp_path):
 @pytest.mark.slow
 def test_an_interrupted_batch_job_gives_a_hint_that_works_and_a_rerun_resumes(tmp_path):
     out = tmp_path / "b"
-    args = ["batch", TINY, "--grid", "run.seed=1,2", *LONG, "-o", out, "--workers", "0"]
+    args = ["batch", TINY, "--grid", "run.seed=1,2", *LONG, "-o", out, "--workers", "1"]
     proc = start(args)
     assert wait_for(out / "seed-1" / "run.log", "progress", proc), proc.communicate()
     time.sleep(0.5)
@@ -349,7 +349,7 @@ def test_an_interrupted_batch_job_gives_a_hint_that_works_and_a_rerun_resumes(tm
     assert hint.startswith("sdec run ") and "--set run.seed=1" in hint
     assert "--set loading.stop_strain=0.05" in hint and f"-o {out / 'seed-1'}" in hint
     # the batch continues the interrupted job from its checkpoint
-    r = sdec(args[:-2] + ["--workers", "0"])
+    r = sdec(args[:-2] + ["--workers", "1"])
     assert r.exit_code == 0, r.output
     assert "resuming from step" in (out / "seed-1" / "run.log").read_text()
 
