@@ -56,7 +56,7 @@ LIMITS = {"cylinder-2000": 2.0, "hopkinson-6200": 5.0, "cylinder-100000": 60.0}
 def run_case(name: str) -> dict:
     sys.path.append(str(ROOT))  # after PYTHONPATH: PYTHONPATH=/other/tree measures that tree
     import sdec_cli
-    from sdec_cli.packing import build_packing
+    from sdec_cli.specimen.growth import build_packing
 
     build_packing(_spec(200, 0.006, 0.008, 0.4e-3, 0.8e-3, "uniform", 0.5), seed=0)  # warm-up
     spec = CASES[name]()

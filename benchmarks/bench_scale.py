@@ -39,7 +39,7 @@ def main():
     from sdec_cli import integrate
     from sdec_cli.deck import load_deck
     from sdec_cli.assembly import get_packing
-    from sdec_cli.packing import specimen_volume
+    from sdec_cli.specimen.geometry import specimen_volume
     from sdec_cli.simulation import build
 
     n = args.elements

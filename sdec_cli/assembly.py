@@ -18,7 +18,7 @@ from sdec_cli._jit import cache_base
 from sdec_cli.deck import Deck, check_built, section_dict
 from sdec_cli.errors import DeckError, Problem, SdecError
 
-PACKING_ALGORITHM = "fcc-forcebiased-fire-2-h5v2"  # part of the cache key: bump when packing.py
+PACKING_ALGORITHM = "fcc-forcebiased-fire-2-h5v2"  # part of the cache key: bump when specimen/
 # or the packing file layout changes (h5v2: packing.h5 carries its checksum)
 
 
@@ -41,18 +41,18 @@ def packing_key(deck: Deck) -> str:
 
 def get_packing(deck: Deck, log=None):
     """The deck's packing: from specimen.packing_file, the cache, or built and cached."""
-    from sdec_cli import packing as pk
+    from sdec_cli.specimen import files, growth
     from sdec_cli.writers import atomic_path
 
     gamma = deck.material.interaction_range
     if deck.specimen.packing_file:
-        packing = pk.read_packing_h5(deck.specimen.packing_file)
+        packing = files.read_packing_h5(deck.specimen.packing_file)
         _check_packing_geometry(deck, packing)
         return packing, "file"
     path = cache_dir() / f"{packing_key(deck)}.h5"
     if path.is_file():
         try:
-            cached = pk.read_packing_h5(path)
+            cached = files.read_packing_h5(path)
             _check_packing_geometry(deck, cached)
             return cached, "cache"
         except SdecError:
@@ -61,13 +61,13 @@ def get_packing(deck: Deck, log=None):
     if log:
         log(f"packing {deck.specimen.elements or 'the'} elements (seed {deck.run.seed}; "
             "cached afterwards)...")
-    packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=gamma)
+    packing = growth.build_packing(deck.specimen, deck.run.seed, gamma=gamma)
     if log:
         log(f"packing built in {time.perf_counter() - t0:.2f} s")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(path) as tmp:
-            pk.write_packing_h5(tmp, packing)
+            files.write_packing_h5(tmp, packing)
     except (OSError, RuntimeError):
         pass  # a cache that cannot be written (read-only, full, not a folder) is not an error
     return packing, "built"
@@ -138,7 +138,7 @@ def _interior_mask(deck: Deck, packing) -> np.ndarray:
 
 
 def build_simulation(deck: Deck, log=None):
-    from sdec_cli import packing as pk
+    from sdec_cli.specimen.geometry import specimen_volume
     from sdec_cli.simulation import build
 
     from sdec_cli.programmes import prepare_packing
@@ -151,7 +151,7 @@ def build_simulation(deck: Deck, log=None):
         n_spec = int(np.sum(packing.group == 0))
         interior = np.concatenate([interior[:n_spec],
                                    np.zeros(len(tested.radius) - n_spec, bool)])
-    sim = build(deck, tested, pk.specimen_volume(deck.specimen), interior)
+    sim = build(deck, tested, specimen_volume(deck.specimen), interior)
     check_built(deck, sim.dt, sim.dt_crit)  # the numbers that need the time step
     return tested, origin, sim
 

@@ -54,7 +54,8 @@ def _mib(nbytes: float) -> str:
 
 def estimate(deck) -> Estimate:
     """The estimate of a validated deck (no packing read or built)."""
-    from sdec_cli.packing import mean_element_volume, specimen_section, specimen_volume
+    from sdec_cli.specimen.geometry import (mean_element_volume, specimen_section,
+                                            specimen_volume)
 
     s, m, ld = deck.specimen, deck.material, deck.loading
     volume = specimen_volume(s)

@@ -71,7 +71,7 @@ def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
 
 def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bool) -> str:
     from sdec_cli import folders
-    from sdec_cli import packing as pk
+    from sdec_cli.specimen import files, growth
     from sdec_cli.writers import atomic_path, write_toml_atomic
 
     deck = load_deck(deck_path, overrides)
@@ -83,7 +83,7 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
         folders.check_replaceable(out, "pack", deck_path, inputs)
     folders.check_writable(out)  # before the build: an unwritable -o is told at once
     t0 = time.perf_counter()
-    packing = pk.build_packing(deck.specimen, deck.run.seed, gamma=deck.material.interaction_range)
+    packing = growth.build_packing(deck.specimen, deck.run.seed, gamma=deck.material.interaction_range)
     elapsed = time.perf_counter() - t0
     q = {k: v for k, v in packing.quality.items() if isinstance(v, (int, float, str))}
     q["build_time_s"] = elapsed
@@ -93,9 +93,9 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     name = "packing.h5"
     written = ("packing.h5", "packing.vtu", "size_histogram.csv", "quality.toml")
     try:
-        for name, write in (("packing.h5", pk.write_packing_h5),
-                            ("packing.vtu", pk.write_packing_vtu),
-                            ("size_histogram.csv", pk.write_histogram_csv)):
+        for name, write in (("packing.h5", files.write_packing_h5),
+                            ("packing.vtu", files.write_packing_vtu),
+                            ("size_histogram.csv", files.write_histogram_csv)):
             with atomic_path(out / name) as tmp:
                 write(tmp, packing)
         name = "quality.toml"

@@ -32,7 +32,7 @@ from sdec_cli import integrate, portable
 from sdec_cli.cracks import crack_table
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row, force_imbalance, element_stress
-from sdec_cli.packing import platen_strip
+from sdec_cli.specimen.lattice import platen_strip
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # platen layers span |x| <= this many mean radii of the loaded line

@@ -39,7 +39,7 @@ import numpy as np
 from sdec_cli import integrate, portable
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row
-from sdec_cli.packing import specimen_section
+from sdec_cli.specimen.geometry import specimen_section
 from sdec_cli.state import BOTTOM, TOP
 
 VELOCITY_COLUMNS = ("time_s", "v_input_m_per_s", "v_output_m_per_s")

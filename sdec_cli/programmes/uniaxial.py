@@ -20,7 +20,7 @@ import numpy as np
 
 from sdec_cli import integrate, portable
 from sdec_cli.observables import balance_row, force_imbalance
-from sdec_cli.packing import specimen_section
+from sdec_cli.specimen.geometry import specimen_section
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "gauge_opening_m",

@@ -9,7 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from sdec_cli.packing import read_packing_h5, write_packing_h5
+from sdec_cli.specimen.files import read_packing_h5, write_packing_h5
 
 HERE = Path(__file__).resolve().parent
 base = read_packing_h5(HERE / "other_specimen.h5")

@@ -245,13 +245,13 @@ def hostile_disk_full_at_run_start(tmp_path, monkeypatch):
 
 
 def hostile_disk_full_in_pack(tmp_path, monkeypatch):
-    from sdec_cli import packing
+    from sdec_cli.specimen import files
 
     def half_written(path, pk):
         Path(path).write_bytes(b"")  # what a full disk leaves
         enospc()
 
-    monkeypatch.setattr(packing, "write_packing_vtu", half_written)
+    monkeypatch.setattr(files, "write_packing_vtu", half_written)
     return (["pack", TINY, "-o", tmp_path / "out"],
             ["cannot write", "packing.vtu", "No space left on device", "nothing was kept"])
 
@@ -297,12 +297,12 @@ def test_hostile_input(make, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("command", ["run", "pack"])
 def test_unwritable_output_is_told_before_the_build(command, tmp_path, monkeypatch):
-    from sdec_cli import packing
+    from sdec_cli.specimen import growth
 
     def no_build(*a, **k):
         raise AssertionError("the packing was built before the output folder was checked")
 
-    monkeypatch.setattr(packing, "build_packing", no_build)
+    monkeypatch.setattr(growth, "build_packing", no_build)
     monkeypatch.setenv("SDEC_CACHE", str(tmp_path / "cache"))
     (tmp_path / "file").write_text("x")
     r = sdec([command, TINY, "-o", tmp_path / "file" / "out"])
@@ -485,14 +485,12 @@ def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path
     import time
 
     pytest.importorskip("distributed")
-    from sdec_cli import batch
-    from sdec_cli.calibrate import executors
+    from sdec_cli import executors
 
     mode, address = fake_server
     limit = 10.0
     if mode == "silent":  # says nothing: only the timeout ends it (shortened for the test)
         monkeypatch.setattr(executors, "CONNECT_TIMEOUT", 2.0)
-        monkeypatch.setattr(batch, "CONNECT_TIMEOUT", 2.0)
         limit = 6.0
     before = listing(tmp_path)
     t0 = time.monotonic()
@@ -512,7 +510,7 @@ def test_a_batch_job_that_cannot_fit_is_refused_before_any_runs(tmp_path, monkey
 
     monkeypatch.setattr(estimate, "available_memory", lambda: 1024.0 * 2**20)
     r = sdec(["batch", TINY, "--grid", "specimen.elements=300,2000000", "--set",
-              "specimen.diameter=0.2", "--set", "specimen.height=0.2", "--workers", "0",
+              "specimen.diameter=0.2", "--set", "specimen.height=0.2", "--workers", "1",
               "-o", tmp_path / "b", "--quiet"])
     assert r.exit_code == 2, r.output
     assert "job 2" in r.output and "more than the 1024 MiB available" in r.output, r.output

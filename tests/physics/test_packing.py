@@ -9,19 +9,12 @@ import pytest
 from sdec_cli import grow
 from sdec_cli.errors import DeckError, PackingError
 from sdec_cli.neighbours import find_pairs
-from sdec_cli.packing import (
-    Packing,
-    bond_order,
-    build_packing,
-    mean_element_volume,
-    packing_quality,
-    read_packing_h5,
-    specimen_section,
-    specimen_volume,
-    write_histogram_csv,
-    write_packing_h5,
-    write_packing_vtu,
-)
+from sdec_cli.specimen.files import read_packing_h5, write_histogram_csv, write_packing_h5, \
+    write_packing_vtu
+from sdec_cli.specimen.geometry import Packing, mean_element_volume, specimen_section, \
+    specimen_volume
+from sdec_cli.specimen.growth import build_packing
+from sdec_cli.specimen.quality import bond_order, packing_quality
 
 
 def spec(**kw):
@@ -176,7 +169,7 @@ def test_count_from_sizes_keeps_the_deck_radii():
 
 @pytest.mark.parametrize("law", ["uniform", "fuller"])
 def test_mean_element_volume_matches_sampling(law):
-    from sdec_cli.packing import _inverse_cdf
+    from sdec_cli.specimen.geometry import _inverse_cdf
 
     u = (np.arange(200000) + 0.5) / 200000
     r = _inverse_cdf(law, 0.45e-3, 2.35e-3, u)

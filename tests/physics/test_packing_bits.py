@@ -16,7 +16,7 @@ import pytest
 
 from sdec_cli import grow
 from sdec_cli.deck import load_deck
-from sdec_cli.packing import build_packing
+from sdec_cli.specimen.growth import build_packing
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "regression"))
