@@ -1,6 +1,7 @@
 """The import graph of sdec_cli, read from the sources with ``ast`` (nothing is imported): no
-cycle among the modules, and the layering rules of the "must not import" column of
-docs/architecture.md (kernels, deck, the numba-free driver modules, the calibrate package).
+cycle among the modules, and every rule of the "must not import" column of
+docs/architecture.md's module table, read from the doc itself (each word of the column has one
+meaning here; a word it does not know fails), and a row for every module.
 
 Every ``import`` / ``from ... import`` counts, at module level and inside functions alike: a
 lazy import still ties the two modules together.  An import of ``sdec_cli.x.y`` is an edge to
@@ -10,6 +11,7 @@ that module only (not to its parent packages, which Python initialises first any
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -122,37 +124,160 @@ def test_no_import_cycle():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-KERNELS = ("laws", "forces", "integrate", "neighbours", "grow", "partition")
-NO_NUMBA = ("runner", "programmes", "calibrate", "plot", "jobs", "cli")
+# --------------------------------------------------------------------------------------------
+# the "must not import" column of docs/architecture.md's module table, read and checked row by
+# row: the doc and the test cannot drift apart
+
+DOC = PACKAGE.parent / "docs" / "architecture.md"
+# what a word of the column forbids: third-party packages (or stdlib modules) by top-level name
+IO_PACKAGES = {"h5py", "meshio", "tomli_w", "tomllib", "csv", "json", "pickle", "shutil",
+               "click", "matplotlib"}
+IO_MODULES = {"writers", "runlog", "folders", "integrity", "cracks", "plot"}
+PHYSICS_MODULES = {"simulation", "links", "observables", "kernel_shares", "governor", "loop",
+                   "assembly", "runner", "programmes", "specimen", "calibrate", "batch"}
 
 
-def _modules(*names: str) -> list[str]:
-    """The sdec_cli modules called ``names``, a package with all its submodules."""
-    mods = package_modules()
-    return sorted(m for m in mods for n in names
-                  if m == f"sdec_cli.{n}" or m.startswith(f"sdec_cli.{n}."))
+def _doc_names(cell: str) -> list[str]:
+    """The module names of a table cell: `a.py`, `pkg/` (a package), `pkg/b.py`."""
+    names = []
+    for ref in re.findall(r"`([^`]+)`", cell):
+        ref = ref.strip()
+        if ref.endswith(".py") or ref.endswith("/"):
+            name = ref.removesuffix(".py").removesuffix("/").replace("/", ".")
+            name = name.removesuffix(".__init__")
+            names.append(name if name.split(".")[0] == "sdec_cli" else f"sdec_cli.{name}")
+    return names
 
 
-RULES = [  # (modules, third-party packages, sdec_cli modules they must not import directly)
-    pytest.param(_modules(*KERNELS), {"click", "h5py", "meshio"}, {"sdec_cli.deck"},
-                 id="kernels: no click, h5py, meshio, deck"),
-    pytest.param(_modules("deck"), {"numba", "click", "h5py", "meshio"}, set(),
-                 id="deck: no numba, click, h5py, meshio"),
-    pytest.param(_modules(*NO_NUMBA), {"numba"}, set(),
-                 id="runner, programmes, calibrate, plot, jobs, cli: no numba"),
-    pytest.param(_modules("calibrate"), set(),
-                 {"sdec_cli.jobs", "sdec_cli.cli"} | {f"sdec_cli.{k}" for k in KERNELS},
-                 id="calibrate: no jobs, cli, kernels"),
-]
+def module_table(text: str | None = None) -> list[tuple[list[str], bool, str]]:
+    """(module names, kernel?, "must not import" cell) of every row of the table "Modules"."""
+    text = DOC.read_text() if text is None else text
+    section = text.split("\n## Modules\n", 1)[1].split("\n## ", 1)[0]
+    rows = []
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) != 3 or not cells[0].startswith("`"):
+            continue
+        rows.append((_doc_names(cells[0]), "[kernel]" in cells[0], cells[2]))
+    return rows
 
 
-@pytest.mark.parametrize("modules, packages, internal", RULES)
-def test_must_not_import(modules, packages, internal):
-    assert modules
+def _members(name: str, modules) -> set[str]:
+    """``name`` and, for a package, all its submodules."""
+    return {m for m in modules if m == name or m.startswith(name + ".")}
+
+
+def forbidden(cell: str, rows, modules) -> tuple[set[str], set[str]]:
+    """(third-party or stdlib top-level names, sdec_cli modules) that ``cell`` forbids; a
+    word it does not know is an error (so that the column holds only what is checked)."""
+    kernels = set().union(*(_members(n, modules) for names, k, _ in rows if k for n in names))
+    cell = re.sub(r"\([^)]*\)", "", cell)  # a parenthesis explains, it forbids nothing more
+    external: set[str] = set()
+    internal: set[str] = set()
+    for word in (w.strip() for w in cell.split(",")):
+        if word in ("—", ""):
+            continue
+        if word.startswith("as `"):  # as another row
+            (other,) = _doc_names(word)
+            (same,) = [c for names, _, c in rows if other in names]
+            e, i = forbidden(same, rows, modules)
+            external |= e
+            internal |= i
+        elif word in ("numba", "click", "h5py", "meshio", "matplotlib"):
+            external.add(word)
+        elif word in ("numba kernels directly", "the numba kernels directly"):
+            internal |= kernels
+        elif word == "deck":
+            internal.add("sdec_cli.deck")
+        elif word == "I/O":
+            external |= IO_PACKAGES
+            internal |= set().union(*(_members(f"sdec_cli.{m}", modules) for m in IO_MODULES))
+        elif word == "physics":
+            internal |= kernels | set().union(*(_members(f"sdec_cli.{m}", modules)
+                                                for m in PHYSICS_MODULES))
+        elif word in ("anything of sdec", "anything"):
+            internal |= set(modules)
+            if word == "anything":  # pure data: the standard library's dataclasses at most
+                external.add("*")
+        elif re.fullmatch(r"`[\w/.]+`", word):
+            (name,) = _doc_names(word) or [f"sdec_cli.{word.strip('`')}"]
+            internal |= _members(name, modules)
+        else:
+            raise AssertionError(f"docs/architecture.md: 'must not import' word {word!r} "
+                                 "has no meaning in tests/unit/test_imports.py")
+    return external, internal
+
+
+ALLOWED_PURE = {"__future__", "dataclasses", "typing"}  # what "anything (pure data)" allows
+
+
+def table_violations(rows, edges, external) -> dict[str, list[str]]:
+    modules = set(edges)
+    # the most specific row of a module decides (calibrate/samples.py over calibrate/)
+    owner: dict[str, tuple[int, str]] = {}
+    for names, _, cell in rows:
+        for name in names:
+            for m in _members(name, modules):
+                if m not in owner or len(name) > owner[m][0]:
+                    owner[m] = (len(name), cell)
+    bad = {}
+    for m, (_, cell) in sorted(owner.items()):
+        packages, internal = forbidden(cell, rows, modules)
+        internal = internal - {"sdec_cli"}  # the root package: Python imports it first anyway
+        if "*" in packages:
+            wrong = sorted((external[m] - ALLOWED_PURE) | (edges[m] & internal - {m}))
+        else:
+            wrong = sorted((external[m] & packages) | (edges[m] & internal - {m}))
+        if wrong:
+            bad[m] = wrong
+    return bad
+
+
+def test_every_module_has_a_row():
+    rows = module_table()
+    modules = set(package_modules())
+    covered = set().union(*(_members(n, modules) for names, _, _ in rows for n in names))
+    named = {n for names, _, _ in rows for n in names}
+    assert not named - modules, f"rows for modules that do not exist: {sorted(named - modules)}"
+    assert not modules - covered, ("modules without a row in docs/architecture.md's table: "
+                                   f"{sorted(modules - covered)}")
+
+
+def test_every_must_not_import_rule_of_the_table_holds():
+    rows = module_table()
+    assert len(rows) > 30
     edges, external = import_graph()
-    bad = {m: sorted((external[m] & packages) | (edges[m] & internal)) for m in modules}
-    bad = {m: v for m, v in bad.items() if v}
-    assert not bad, f"forbidden imports: {bad}"
+    bad = table_violations(rows, edges, external)
+    assert not bad, f"forbidden imports (docs/architecture.md, 'must not import'): {bad}"
+
+
+def test_the_table_reader_can_fail():
+    """A hand-made table and graph: each kind of word of the column catches its import."""
+    text = ("x\n## Modules\n\n| module | owns | must not import |\n|---|---|---|\n"
+            "| `a.py` | | numba, `b` |\n| `k.py` [kernel] | | I/O, deck |\n"
+            "| `b.py` | | numba kernels directly |\n| `p/` | | physics |\n"
+            "| `p/q.py` | | as `a.py` |\n| `e.py` | | anything of sdec |\n"
+            "| `deck.py` | | — |\n| `r.py` | | anything (pure data) |\n\n## Next\n")
+    rows = module_table(text)
+    assert [r[0] for r in rows][:2] == [["sdec_cli.a"], ["sdec_cli.k"]] and rows[1][1]
+    mods = ["a", "k", "b", "p", "p.q", "e", "deck", "r", "writers"]
+    edges = {f"sdec_cli.{m}": set() for m in mods}
+    external = {f"sdec_cli.{m}": set() for m in mods}
+    assert table_violations(rows, edges, external) == {}
+    edges["sdec_cli.a"] = {"sdec_cli.b"}
+    edges["sdec_cli.k"] = {"sdec_cli.deck", "sdec_cli.writers"}
+    external["sdec_cli.k"] = {"h5py", "numpy"}
+    edges["sdec_cli.b"] = {"sdec_cli.k"}
+    edges["sdec_cli.p"] = {"sdec_cli.k"}
+    external["sdec_cli.p.q"] = {"numba"}
+    edges["sdec_cli.e"] = {"sdec_cli.deck"}
+    external["sdec_cli.r"] = {"dataclasses", "numpy"}
+    assert table_violations(rows, edges, external) == {
+        "sdec_cli.a": ["sdec_cli.b"], "sdec_cli.k": ["h5py", "sdec_cli.deck", "sdec_cli.writers"],
+        "sdec_cli.b": ["sdec_cli.k"], "sdec_cli.p": ["sdec_cli.k"], "sdec_cli.p.q": ["numba"],
+        "sdec_cli.e": ["sdec_cli.deck"], "sdec_cli.r": ["numpy"]}
+    with pytest.raises(AssertionError, match="no meaning"):
+        forbidden("numba, whatever else", rows, set(edges))
 
 
 def test_lammps_is_for_the_benchmark_only():
