@@ -52,6 +52,12 @@ def test_run_folder_contract(tiny_run):
     assert summary["packing"]["elements"] == 300
     assert summary["run"]["threads"] == cores
     assert "Traceback" not in (tiny_run / "run.log").read_text()
+    # the performance line: the kernel's parts (sampled) and the rebuilds make the stepping
+    # time, which is timed on its own; output and other are the rest of the loop
+    r = summary["run"]
+    kernel = sum(r[f"share_{p}"] for p in ("links", "contacts", "integration", "rebuilds"))
+    assert kernel * r["loop_wall_time_s"] == pytest.approx(r["stepping_wall_time_s"], rel=1e-6)
+    assert r["share_output"] > 0 and r["share_other"] >= 0
 
 
 def test_resolved_deck_reruns(tiny_run, tmp_path):

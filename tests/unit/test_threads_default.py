@@ -1,14 +1,7 @@
-"""run.threads: 0 uses every core numba sees, a count is capped at it (no size rule); an
-OpenMP setting that would give the step's team fewer threads than it asks for (a hang: every
-thread of sdec_cli.team must run at once) is overridden or obeyed."""
-
-import os
-import subprocess
-import sys
-from pathlib import Path
+"""run.threads: 0 uses every core numba sees, a count is capped at it (no size rule).  The
+OpenMP settings that would shrink the step's team: tests/physics/test_threads_openmp.py."""
 
 import numba
-import pytest
 
 from sdec_cli._jit import use_threads
 
@@ -21,28 +14,3 @@ def test_zero_means_every_core_and_a_count_is_capped():
         assert use_threads(n + 5) == n
     finally:
         numba.set_num_threads(n)
-
-
-STEP = """
-import sys
-sys.path[:0] = [{root!r}, {here!r}]
-from test_engine import make_sim
-sim = make_sim([[0, 0, 0], [0.1, 0, 0]], [1e-3, 1e-3], [0, 0])  # run.threads = 0
-sim.advance(10)
-print(sim.threads, sim.step)
-"""
-
-
-@pytest.mark.parametrize("env, threads", [({"OMP_DYNAMIC": "true"}, "2"),
-                                          ({"OMP_THREAD_LIMIT": "1"}, "1")])
-def test_openmp_settings_that_shrink_the_team_do_not_hang_the_step(env, threads):
-    root = Path(__file__).resolve().parents[2]
-    code = STEP.format(root=str(root), here=str(root / "tests" / "physics"))
-    env = dict(os.environ, NUMBA_NUM_THREADS="2", **env)
-    try:
-        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              env=env, timeout=300)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"{env}: the step hangs")
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.split() == [threads, "10"]
