@@ -94,12 +94,18 @@ def test_a_known_split_comes_out(sim, monkeypatch):
 @pytest.mark.parametrize("kind", ["contacts", "links"])
 def test_a_specimen_with_one_kind_of_pair(sims, kind, monkeypatch):
     """The real kernel on a specimen with contacts only, or links only: the other kind's
-    share is about nothing.  Each pass is the fastest of 5 of 500 steps (a busy machine)."""
-    real = kernel_shares.seconds_alone
-    monkeypatch.setattr(kernel_shares, "seconds_alone", lambda sim, steps, links, contacts:
-                        min(real(sim, 500, links, contacts) for _ in range(5)))
-    sims[kind].set_threads(1)
-    split = kernel_shares.sample(sims[kind], 1.0)
+    share is about nothing.  Each pass is the fastest of 7 of 1000 steps, the three passes
+    taken in turn (a busy machine slows some of them, not the fastest of each)."""
+    sim = sims[kind]
+    sim.set_threads(1)
+    passes = [(False, False), (True, False), (False, True)]
+    best = dict.fromkeys(passes, float("inf"))
+    for _ in range(7):
+        for p in passes:
+            best[p] = min(best[p], kernel_shares.seconds_alone(sim, 1000, *p))
+    monkeypatch.setattr(kernel_shares, "seconds_alone",
+                        lambda sim, steps, links, contacts: best[(links, contacts)])
+    split = kernel_shares.sample(sim, 1.0)
     other = "links" if kind == "contacts" else "contacts"
     assert split[other] < 0.15 and split[kind] > 0.5, split
 
