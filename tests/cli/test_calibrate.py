@@ -363,6 +363,8 @@ def test_a_failed_sample_is_retried_once_serial(monkeypatch, serial_elastic, tmp
     assert (out / "samples.csv").read_bytes() == (serial_elastic / "samples.csv").read_bytes()
 
 
+@pytest.mark.slow
+@pytest.mark.dask
 def test_a_failed_sample_is_retried_once_dask(monkeypatch, serial_elastic, tmp_path):
     distributed = pytest.importorskip("distributed")
     calls = _fail_once(monkeypatch, 1)

@@ -104,6 +104,7 @@ def test_the_likely_cause_of_a_blow_up_is_named():
     assert "above the critical step" in sim.likely_cause()
 
 
+@pytest.mark.slow
 def test_results_go_to_stdout_and_progress_to_stderr(tmp_path):
     import subprocess
     import sys

@@ -222,6 +222,7 @@ def test_a_calibration_folder_that_is_not_one_is_refused(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["calibration.toml"]
 
 
+@pytest.mark.slow
 def test_the_command_line_never_shows_a_traceback(gauge_run, tmp_path):
     """The real console script (not CliRunner), on a binary history."""
     import os

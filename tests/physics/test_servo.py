@@ -51,6 +51,7 @@ def test_platen_moves_back_after_the_peak_and_the_post_peak_is_followed(gauge_ru
     assert np.all(np.diff(g[ipk:]) > -0.05 * g[ipk])  # the crack does not close again
 
 
+@pytest.mark.slow
 def test_lateral_control_in_compression():
     deck = load_deck(TINY, ['loading.control="lateral"', "loading.stop_post_peak=0.7",
                             "output.history_every=10"])

@@ -58,6 +58,7 @@ def test_hydrostatic_phase_strains_as_elasticity_says(runs):
     assert row["kinetic_to_elastic"] < 1e-3  # quasistatic
 
 
+@pytest.mark.slow
 def test_confinement_raises_the_strength(runs):
     """sigma_1 = sigma_c + k sigma_3 with k well above 1 (concrete 3-5)."""
     sc = runs[0.0]["result"]["peak_axial_stress_Pa"]
@@ -67,6 +68,7 @@ def test_confinement_raises_the_strength(runs):
     assert abs(runs[5e6]["result"]["final_energy_error"]) < 0.02  # applied forces counted
 
 
+@pytest.mark.slow
 def test_confined_modulus_is_fitted_on_the_added_deviator(runs):
     """E and nu of a triaxial test come from 10-40 % of the deviator added by the axial phase
     (not of sigma_1, which starts at the pressure): the window lies above p and the confined E
