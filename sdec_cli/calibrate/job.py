@@ -13,9 +13,9 @@ from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, SUBSET, Calibration, Ta
 from sdec_cli.calibrate.report import report_text, write_outputs
 from sdec_cli.calibrate.samples import SampleRunner
 from sdec_cli.deck import Deck, load_deck
+from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.estimate import check_fits
 from sdec_cli.executors import check_workers, make_executor
-from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 
 MAX_SAMPLES = 10_000  # packings of one calibration (each one run per stage and round)
 MAX_ROUNDS = 1_000  # --iterations and --passes
