@@ -15,7 +15,7 @@ import click
 
 from sdec_cli import __version__
 from sdec_cli.errors import SdecError
-from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES
+from sdec_cli.programmes.registry import NAMES as PROGRAMME_NAMES, VARIANTS
 
 
 class _Named(click.Path):
@@ -97,7 +97,7 @@ def check(deck, overrides, no_build):
 
 
 @cli.command()
-@click.argument("programme", type=click.Choice(PROGRAMME_NAMES + ("cyclic",)))
+@click.argument("programme", type=click.Choice(PROGRAMME_NAMES + tuple(VARIANTS)))
 def new(programme):
     """Print a commented template deck for PROGRAMME on stdout (cyclic: compression with
     unloading-reloading cycles)."""

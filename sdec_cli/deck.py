@@ -23,18 +23,18 @@ import re
 import tomllib
 import types
 import typing
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, make_dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from sdec_cli import __version__
-from sdec_cli.errors import DeckError, Problem
-
-from sdec_cli.programmes.registry import NAMES as PROGRAMMES, REGISTRY
+from sdec_cli.errors import DeckError, Problem, g3
+from sdec_cli.programmes import loading_keys, programme_class
+from sdec_cli.programmes.base import with_file
+from sdec_cli.programmes.registry import NAMES as PROGRAMMES
 
 MAX_DECK_BYTES = 1 << 20  # a deck is a small text file; anything larger is refused unread
 MAX_SEED = 2**32 - 1  # numpy's seed range
-QUASISTATIC_SPEED = 0.01  # a quasistatic platen moves at most this fraction of sqrt(E/rho)
 MAX_RADIUS_SPREAD = 1000  # radius_max / radius_min at most (element volumes stay representable)
 MAX_ELEMENTS = 20_000_000  # specimen elements at most (packing.MAX_ELEMENTS, which imports numba)
 
@@ -123,69 +123,20 @@ class Material:
                                       gt=0, le=1e5)
 
 
-@dataclass(frozen=True)
-class Loading:
-    """The loading programme (docs/model.md)."""
+def _loading_class():
+    """The ``[loading]`` section: ``programme``, then every programme's keys (declared by the
+    programmes, :func:`sdec_cli.programmes.loading_keys`), one flat table."""
+    specs = [("programme", str, key(PROGRAMMES[0], "what is done to the specimen",
+                                    choices=PROGRAMMES))]
+    for name, k in loading_keys().items():
+        specs.append((name, k.type, field(default=k.default, metadata=k.metadata())))
+    cls = make_dataclass("Loading", specs, frozen=True)
+    cls.__module__, cls.__qualname__ = __name__, "Loading"
+    cls.__doc__ = "The loading programme (docs/model.md)."
+    return cls
 
-    programme: str = key("compression", "what is done to the specimen", choices=PROGRAMMES)
-    strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic) "
-                             "or target of the synthetic pulse (hopkinson)", "1/s", gt=0,
-                             le=1e6)
-    ramp_time: float = key(1e-4, "duration of the constant-acceleration phase", "s", ge=0,
-                           le=10)
-    hold_time: float = key(0.0, "duration of the final hold at constant position after the "
-                           "stop strain is reached", "s", ge=0, le=10)
-    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this", gt=0,
-                             le=1)
-    stop_post_peak: float = key(0.5, "stop when the stress falls below this fraction of the "
-                                "peak after the peak; 0 never", ge=0, lt=1)
-    damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
-                                "0.4 quasistatic, 0 for hopkinson", ge=0, lt=1)
-    control: str = key("platen", "what the servo holds to a constant rate: platen (the platen "
-                       "moves at strain_rate: the first version), gauge (tension: the axial "
-                       "opening over gauge_length, wherever the crack forms) or lateral "
-                       "(compression: the radial strain at mid-height), as laboratories run "
-                       "post-peak tests", choices=("platen", "gauge", "lateral"))
-    gauge_length: float = key(0.0, "control = gauge: length of the gauge; the opening is the "
-                              "largest elongation over any window of this length along the "
-                              "axis; 0 is a quarter of the height", "m", ge=0, le=10)
-    control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
-                              "(gauge opening / gauge_length, or radial strain); 0 derives it: "
-                              "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",
-                              ge=0, le=1e6)
-    control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
-                             "platen velocity by the servo", ge=1, le=10000)
-    control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
-                              "four transit times of an elastic wave over the height (triaxial "
-                              "force control: two)", "s", ge=0, le=10)
-    cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
-                              "magnitude has grown by this much, then reload; 0 monotonic",
-                              ge=0, le=1)
-    cycle_unload_to: float = key(0.1, "cyclic loading: unload until the stress is this fraction "
-                                 "of the stress at the reversal", ge=0, lt=1)
-    confining_pressure: float = key(0.0, "triaxial: the confining pressure sigma_3 on the lateral "
-                                    "surface and, in the hydrostatic phase, on the top platen",
-                                    "Pa", ge=0, le=1e12)
-    hydrostatic_time: float = key(1e-4, "triaxial: time over which the pressure rises to "
-                                  "confining_pressure; the axial loading follows after a hold "
-                                  "of half that time", "s", gt=0, le=10)
-    duration: float = key(200e-6, "physical time simulated (hopkinson)", "s", gt=0, le=0.01)
-    velocity_file: str = key("", "CSV of measured face velocities (hopkinson): columns time_s, "
-                             "v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse", file=True)
-    pulse_rise_time: float = key(20e-6, "rise time of the synthetic pulse (hopkinson)", "s",
-                                 gt=0, le=0.01)
-    pulse_duration: float = key(0.0, "length of the synthetic pulse, rise included (hopkinson); "
-                                "0 lasts the whole run", "s", ge=0, le=0.01)
-    bars: bool = key(False, "hopkinson: couple the specimen to elastic input and output bars "
-                     "(reflected and transmitted waves computed) instead of prescribing the "
-                     "face velocities")
-    bar_young_modulus: float = key(200e9, "Young's modulus E_B of the bars", "Pa", ge=1e8,
-                                   le=1e13)
-    bar_density: float = key(7800.0, "density rho_B of the bars", "kg/m^3", ge=100, le=1e5)
-    bar_diameter: float = key(0.04, "diameter of the bars", "m", gt=0, le=10)
-    incident_strain_file: str = key("", "CSV of the incident strain pulse eps_i(t) at the input "
-                                    "face (bars = true): columns time_s, incident_strain; "
-                                    "empty: synthetic pulse for the strain rate", file=True)
+
+Loading = _loading_class()
 
 
 @dataclass(frozen=True)
@@ -250,7 +201,7 @@ class Deck:
         """The damping coefficient in force: the deck's, or the programme's default."""
         if self.loading.damping is not None:
             return self.loading.damping
-        return 0.4 if REGISTRY[self.loading.programme].quasistatic else 0.0
+        return programme_class(self.loading.programme).default_damping()
 
 
 _SECTION_TYPES = {"specimen": Specimen, "material": Material, "loading": Loading, "run": Run,
@@ -298,9 +249,7 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _g3(value: float) -> str:
-    """A number in a message: 3 significant digits."""
-    return f"{float(f'{value:.3g}'):g}"
+_g3 = g3
 
 
 def _check_value(dotted: str, value: Any, tp: type, nullable: bool, meta: dict,
@@ -401,26 +350,15 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         for k in ("width", "depth"):
             if getattr(s, k) is None:
                 out.append(Problem(f"specimen.{k}", 'is required for shape = "box"', file))
-    if deck.run.mass_scaling != 1.0 and not REGISTRY.get(
-            deck.loading.programme, REGISTRY["compression"]).quasistatic:
-        out.append(Problem("run.mass_scaling", "must be 1 for hopkinson: the dynamic test "
-                           "needs the true inertia", file))
-    ld = deck.loading
-    if ld.control == "gauge" and ld.programme != "tension":
-        out.append(Problem("loading.control", f"\"gauge\" is a tension control, got programme "
-                           f"{ld.programme!r}; use \"lateral\" in compression", file))
-    if ld.control == "lateral" and ld.programme != "compression":
-        out.append(Problem("loading.control", f"\"lateral\" is a compression control, got "
-                           f"programme {ld.programme!r}; use \"gauge\" in tension", file))
-    if ld.cycle_strain > 0 and (ld.control != "platen" or ld.programme != "compression"):
-        out.append(Problem("loading.cycle_strain", "cycles are for compression under platen "
-                           f"control, got programme {ld.programme!r}, control {ld.control!r}",
-                           file))
-    if ld.gauge_length > deck.specimen.height:
-        out.append(Problem("loading.gauge_length", f"{ld.gauge_length:g} m is longer than the "
-                           f"specimen ({deck.specimen.height:g} m)", file))
     m = deck.material
-    out += _physics_checks(deck, file)
+    programme = programme_class(deck.loading.programme)
+    out += with_file(programme.check(deck), file)
+    if m.strength_spread > 0 and m.strength_distribution == "none":
+        out.append(Problem("material.strength_spread", f"{_g3(m.strength_spread)} has no "
+                           "effect with material.strength_distribution = \"none\": set "
+                           "strength_distribution = \"weibull\" or \"lognormal\", or remove "
+                           "strength_spread", file))
+    out += with_file(programme.keys_without_effect(deck), file)
     if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
         out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
                            f"0.25, got {m.poisson_ratio:g}; use stiffness_law = \"paper\" or "
@@ -440,233 +378,21 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
     return out
 
 
-# the numbers against the physics they drive
-DYNAMIC_SPEED = 0.05  # a Hopkinson face moves at most this fraction of sqrt(E/rho)
-# control_rate at most this times its derived value (the servo caps the platen at 40 times
-# the nominal speed: programmes/uniaxial.SERVO_SPEED_LIMIT)
-CONTROL_RATE_FACTOR = 10.0
-MAX_HYDROSTATIC_STRAIN = 0.5  # the hydrostatic phase's axial strain, in stop_strain
-MAX_CYCLES = 1000  # cycle_strain at least stop_strain / MAX_CYCLES
-MAX_PRESSURE = 0.05  # confining_pressure at most this fraction of young_modulus
-SERVO_STEPS = 4  # the servo sets the platen at least this many times per time constant
-CYCLE_STEPS = 10  # a cycle spans at least this many settings of the servo
 MIN_TIMESTEP = 1e-3  # run.timestep at least this fraction of the critical step
-MIN_TRANSITS = 10  # a quasistatic loading lasts at least this many elastic transits
-MIN_ROWS = 10  # a quasistatic loading spans at least this many history rows
-MAX_RAMP = 10.0  # ramp_time at most this many loading times
-
-
-def loading_time(deck: Deck) -> float:
-    """Seconds until the controlled measure reaches loading.stop_strain at its full rate
-    (platen: the axial strain at strain_rate; gauge: the opening strain at control_rate;
-    lateral: the radial strain / nu at control_rate / nu), or the duration (dynamic)."""
-    ld = deck.loading
-    entry = REGISTRY.get(ld.programme)
-    if entry is not None and not entry.quasistatic:
-        return ld.duration
-    if ld.control == "platen" or not ld.control_rate:
-        return ld.stop_strain / ld.strain_rate
-    nu = max(deck.material.poisson_ratio, 0.05) if ld.control == "lateral" else 1.0
-    return ld.stop_strain * nu / ld.control_rate
-
-
-def _physics_checks(deck: Deck, file: str) -> list[Problem]:
-    """Rates against the wave speed, times against the loading and the transit of a wave,
-    pressures against the modulus, counts against each other; keys without effect."""
-    out: list[Problem] = []
-    s, m, ld, r = deck.specimen, deck.material, deck.loading, deck.run
-    entry = REGISTRY.get(ld.programme)
-    if entry is None:
-        return out
-
-    def bad(dotted: str, msg: str) -> None:
-        out.append(Problem(dotted, msg, file))
-
-    g = _g3
-    h = s.height
-    wave = math.sqrt(m.young_modulus / m.density)  # elastic wave speed sqrt(E/rho), m/s
-    transit = h / wave  # one elastic transit over the height, s
-    speed = ld.strain_rate * h
-    if entry.quasistatic:
-        # the wave of the scaled masses and of the surfaces times e (the stiffness scales
-        # with e; above 1 the deck's wave is the slower one)
-        slow = wave * math.sqrt(min(m.energy_factor, 1.0) / r.mass_scaling)
-        limit = QUASISTATIC_SPEED * slow
-        slower = "run.mass_scaling" if r.mass_scaling > 1 else "material.energy_factor"
-        if speed > QUASISTATIC_SPEED * wave:
-            bad("loading.strain_rate", f"{g(ld.strain_rate)} 1/s moves the platen at "
-                f"{g(speed)} m/s (strain_rate x height), above {QUASISTATIC_SPEED:.0%} of the "
-                f"elastic wave speed sqrt(E/rho) = {g(wave)} m/s (limit "
-                f"{g(QUASISTATIC_SPEED * wave)} m/s): not quasistatic; expected at most "
-                f"{g(QUASISTATIC_SPEED * wave / h)} 1/s")
-        elif speed > limit:
-            bad(slower, f"mass_scaling {g(r.mass_scaling)} and energy_factor "
-                f"{g(m.energy_factor)} slow the elastic wave to sqrt(e E / (rho x "
-                f"mass_scaling)) = {g(slow)} m/s, and the platen at {g(speed)} m/s "
-                f"(loading.strain_rate x height) is above {QUASISTATIC_SPEED:.0%} of it: not "
-                "quasistatic; expected a lower strain_rate, less mass scaling or a larger "
-                "energy_factor")
-        loading = loading_time(deck)  # s at the full rate
-        slow_transit = h / slow
-        if loading < MIN_TRANSITS * slow_transit and not out:
-            why = (f"the loading (stop_strain at its rate: {g(loading)} s) lasts fewer than "
-                   f"{MIN_TRANSITS} elastic transits over the height ({g(slow_transit)} s each "
-                   f"at sqrt(e E / (rho x mass_scaling)) = {g(slow)} m/s): not quasistatic")
-            if loading >= MIN_TRANSITS * transit:  # the scaling makes it too short
-                value = r.mass_scaling if slower == "run.mass_scaling" else m.energy_factor
-                room = loading / (MIN_TRANSITS * transit)
-                bad(slower, f"{g(value)}: {why}; expected mass_scaling / energy_factor at "
-                    f"most {g(room * room)}")
-            else:
-                bad("loading.stop_strain", f"{g(ld.stop_strain)}: {why}; expected stop_strain "
-                    f"at least {g(MIN_TRANSITS * slow_transit * ld.strain_rate)} or a lower "
-                    "strain_rate")
-        servo = ld.control != "platen" or ld.programme == "triaxial"
-        derived = ld.strain_rate * (max(m.poisson_ratio, 0.05) if ld.control == "lateral"
-                                    else 1.0)  # the programme's control_rate for 0
-        most = min(CONTROL_RATE_FACTOR * derived, limit / h)
-        if ld.control != "platen" and ld.control_rate > most:
-            bad("loading.control_rate", f"{g(ld.control_rate)} 1/s is above "
-                f"{CONTROL_RATE_FACTOR:g} times the rate derived from strain_rate "
-                f"({g(derived)} 1/s; the servo cannot drive the platen faster than 40 times "
-                f"its nominal speed) or 1% of the elastic wave speed over the height "
-                f"({g(limit / h)} 1/s); expected 0 (derived) to {g(most)} 1/s")
-        if ld.ramp_time > MAX_RAMP * loading:
-            bad("loading.ramp_time", f"{g(ld.ramp_time)} s is more than {MAX_RAMP:g} times "
-                f"the loading (stop_strain at its rate: {g(loading)} s): the platen would "
-                f"crawl to the stop strain far below its speed; expected 0 to "
-                f"{g(MAX_RAMP * loading)} s")
-        if servo and ld.control_time > 0 and not transit <= ld.control_time <= loading:
-            bad("loading.control_time", f"{g(ld.control_time)} s is outside one elastic "
-                f"transit over the height (height / sqrt(E/rho) = {g(transit)} s: a faster "
-                f"servo acts before the specimen can answer) to the loading time "
-                f"(stop_strain at its rate: {g(loading)} s: a slower one never catches up); "
-                f"expected 0 (derived) or {g(transit)} to {g(loading)} s")
-        if ld.cycle_strain > 0 and not (ld.stop_strain / MAX_CYCLES <= ld.cycle_strain
-                                        < ld.stop_strain):
-            bad("loading.cycle_strain", f"{g(ld.cycle_strain)} makes "
-                + ("no cycle" if ld.cycle_strain >= ld.stop_strain else
-                   f"more than {MAX_CYCLES} cycles")
-                + f" before loading.stop_strain = {g(ld.stop_strain)}; expected 0 (monotonic) "
-                f"or {g(ld.stop_strain / MAX_CYCLES)} to below {g(ld.stop_strain)}")
-        if ld.programme == "triaxial":
-            if ld.confining_pressure > MAX_PRESSURE * m.young_modulus:
-                bad("loading.confining_pressure", f"{g(ld.confining_pressure)} Pa is above "
-                    f"{MAX_PRESSURE:.0%} of material.young_modulus ({g(m.young_modulus)} Pa): "
-                    f"expected 0 to {g(MAX_PRESSURE * m.young_modulus)} Pa")
-            compliance = (1 - 2 * m.poisson_ratio) / m.young_modulus  # axial strain per Pa
-            squeeze = ld.confining_pressure * compliance
-            if ld.confining_pressure <= MAX_PRESSURE * m.young_modulus and \
-                    squeeze > MAX_HYDROSTATIC_STRAIN * ld.stop_strain:
-                bad("loading.confining_pressure", f"{g(ld.confining_pressure)} Pa squeezes "
-                    f"the specimen by p (1 - 2 nu) / E = {g(squeeze)} before the axial "
-                    f"loading, more than half loading.stop_strain ({g(ld.stop_strain)}): the "
-                    f"run would stop as it starts; expected at most "
-                    f"{g(MAX_HYDROSTATIC_STRAIN * ld.stop_strain / compliance)} Pa or a "
-                    "larger stop_strain")
-            if ld.confining_pressure > 0 and ld.hydrostatic_time < transit:
-                bad("loading.hydrostatic_time", f"{g(ld.hydrostatic_time)} s is shorter than "
-                    f"one elastic transit over the height ({g(transit)} s): the pressure would "
-                    f"strike as a shock; expected {g(transit)} to 10 s")
-    else:
-        synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
-        if synthetic and speed > DYNAMIC_SPEED * wave:
-            bad("loading.strain_rate", f"{g(ld.strain_rate)} 1/s moves the face at {g(speed)} "
-                f"m/s (strain_rate x height), above {DYNAMIC_SPEED:.0%} of the elastic wave "
-                f"speed sqrt(E/rho) = {g(wave)} m/s; expected at most "
-                f"{g(DYNAMIC_SPEED * wave / h)} 1/s")
-        if synthetic and ld.pulse_rise_time > ld.duration:
-            bad("loading.pulse_rise_time", f"{g(ld.pulse_rise_time)} s is longer than the run "
-                f"(loading.duration = {g(ld.duration)} s): the pulse never reaches its rate; "
-                f"expected at most {g(ld.duration)} s")
-    return out + _keys_without_effect(deck, file)
-
-
-def _keys_without_effect(deck: Deck, file: str) -> list[Problem]:
-    """A key of the programme given another value than its default, where it needs another
-    key to have an effect (what to set is told)."""
-    m, ld = deck.material, deck.loading
-    entry = REGISTRY.get(ld.programme)
-    if entry is None:
-        return []
-    out = []
-    if m.strength_spread > 0 and m.strength_distribution == "none":
-        out.append(Problem("material.strength_spread", f"{_g3(m.strength_spread)} has no "
-                           "effect with material.strength_distribution = \"none\": set "
-                           "strength_distribution = \"weibull\" or \"lognormal\", or remove "
-                           "strength_spread", file))
-    synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
-    needs = {  # key: (in effect, what to set)
-        "gauge_length": (ld.control == "gauge", 'loading.control = "gauge"'),
-        "control_rate": (ld.control != "platen", 'loading.control = "gauge" or "lateral"'),
-        "control_time": (ld.control != "platen" or ld.programme == "triaxial",
-                         'loading.control = "gauge" or "lateral"'),
-        "control_every": (ld.control != "platen" or ld.cycle_strain > 0
-                          or ld.programme == "triaxial",
-                          'loading.control = "gauge" or "lateral", or loading.cycle_strain'),
-        "cycle_unload_to": (ld.cycle_strain > 0, "loading.cycle_strain > 0"),
-        "hydrostatic_time": (ld.confining_pressure > 0, "loading.confining_pressure > 0"),
-        "bar_young_modulus": (ld.bars, "loading.bars = true"),
-        "bar_density": (ld.bars, "loading.bars = true"),
-        "bar_diameter": (ld.bars, "loading.bars = true"),
-        "pulse_rise_time": (synthetic, "no measured file (the synthetic pulse)"),
-        "pulse_duration": (synthetic, "no measured file (the synthetic pulse)"),
-    }
-    for f in fields(Loading):
-        value = getattr(ld, f.name)
-        if f.name == "programme" or value == f.default:
-            continue
-        shown = f"{_fmt(value) if not isinstance(value, float) else _g3(value)}"
-        # the keys of other programmes stay allowed: one deck (a calibrated one) runs
-        # several programmes by --set loading.programme
-        if f.name in entry.keys and f.name in needs and not needs[f.name][0]:
-            out.append(Problem(f"loading.{f.name}", f"{shown} has no effect here: it needs "
-                               f"{needs[f.name][1]}; set that or remove it", file))
-    return out
 
 
 def check_built(deck: Deck, dt: float, dt_crit: float) -> None:
     """The checks that need the built specimen's time step (before anything is written):
-    the explicit step against the critical one, the servo's settings per time constant, the
-    servo's settings per cycle, the history rows over the loading.  Raises DeckError with
-    every problem."""
+    the explicit step against the critical one, then the programme's
+    (``Programme.check_built``: a servo's settings, the history rows over the loading).
+    Raises DeckError with every problem."""
     out = []
     ld, g = deck.loading, _g3
     if 0 < deck.run.timestep < MIN_TIMESTEP * dt_crit:
         out.append(Problem("run.timestep", f"{g(deck.run.timestep)} s is below "
                            f"{MIN_TIMESTEP:g} of the critical time step {g(dt_crit)} s; expected "
                            f"0 (derived) or {g(MIN_TIMESTEP * dt_crit)} to {g(dt_crit)} s"))
-    entry = REGISTRY.get(ld.programme)
-    servo = entry is not None and entry.quasistatic and (
-        ld.control != "platen" or ld.programme == "triaxial")
-    interval = ld.control_every * dt  # s between two settings of the servo
-    if servo:
-        wave = math.sqrt(deck.material.young_modulus / deck.material.density)
-        tau = ld.control_time or (2.0 if ld.programme == "triaxial" else 4.0) * \
-            deck.specimen.height / wave
-        if interval * SERVO_STEPS > tau:
-            which = "loading.control_time" if ld.control_time else "loading.control_every"
-            out.append(Problem(which, f"the servo sets the platen every control_every x "
-                               f"time step = {ld.control_every} x {g(dt)} s = {g(interval)} s, "
-                               f"more than 1/{SERVO_STEPS} of its time constant {g(tau)} s: "
-                               f"it would overshoot; expected control_every at most "
-                               f"{max(1, int(tau / (SERVO_STEPS * dt)))} or control_time at "
-                               f"least {g(SERVO_STEPS * interval)} s"))
-    if ld.cycle_strain > 0 and ld.strain_rate * interval * CYCLE_STEPS > ld.cycle_strain:
-        out.append(Problem("loading.cycle_strain", f"{g(ld.cycle_strain)} is less than "
-                           f"{CYCLE_STEPS} settings of the servo (strain_rate x control_every x "
-                           f"time step = {g(ld.strain_rate * interval)} each): the cycles "
-                           f"cannot be followed; expected at least "
-                           f"{g(CYCLE_STEPS * ld.strain_rate * interval)}"))
-    if entry is not None and entry.quasistatic:  # (hopkinson tells when its rows are sparse)
-        span = loading_time(deck) / dt
-        rows = span / deck.output.history_every
-        if rows < MIN_ROWS:
-            out.append(Problem("output.history_every", f"{deck.output.history_every} steps "
-                               f"of {g(dt)} s give {g(rows)} history rows over the "
-                               f"loading ({g(span)} steps): "
-                               f"too few to measure it; expected at most "
-                               f"{max(1, int(span / MIN_ROWS))}"))
+    out += programme_class(ld.programme).check_built(deck, dt)
     if out:
         raise DeckError(out)
 
@@ -694,8 +420,8 @@ def read_toml(path: str | os.PathLike) -> dict:
         raise DeckError(Problem("", f"is larger than {MAX_DECK_BYTES >> 20} MiB; expected a "
                                 "TOML deck (a small text file)", name))
     if not data.strip():
-        raise DeckError(Problem("", "the deck is empty; `sdec new compression` prints a "
-                                "template", name))
+        raise DeckError(Problem("", f"the deck is empty; `sdec new {PROGRAMMES[0]}` prints "
+                                "a template", name))
     if b"\x00" in data:
         raise DeckError(Problem("", "is a binary file, not a TOML deck", name))
     try:
@@ -860,7 +586,10 @@ def _key_comment(f, tp) -> str:
 
 def template(programme: str) -> str:
     """A commented deck for a programme that passes ``sdec check``."""
+    from sdec_cli.programmes.registry import REGISTRY
+
     entry = REGISTRY[programme]
+    reads = programme_class(programme).keys
     values = {sec: dict(v) for sec, v in entry.template.items()}
     values.setdefault("loading", {})["programme"] = programme
     lines = [f"# sdec deck: {programme} (generated by `sdec new {programme}`)",
@@ -872,7 +601,7 @@ def template(programme: str) -> str:
         hints = _hints(cls)
         for f in fields(cls):
             value = values.get(section, {}).get(f.name, f.default)
-            if section == "loading" and f.name != "programme" and f.name not in entry.keys:
+            if section == "loading" and f.name != "programme" and f.name not in reads:
                 continue  # a key of another programme
             comment = _key_comment(f, hints[f.name])
             if value is None:
@@ -885,6 +614,8 @@ def template(programme: str) -> str:
 
 def reference_markdown() -> str:
     """docs/deck.md, generated from the schema."""
+    from sdec_cli.programmes import programme_classes
+
     out = ["# Deck reference", "",
            "<!-- generated by `python -m sdec_cli.deck` from sdec_cli/deck.py: do not edit -->",
            "", "A deck is a TOML file with the sections below; every key is optional and SI "
@@ -906,7 +637,7 @@ def reference_markdown() -> str:
             default = "(none)" if f.default is None else f"`{_toml_value(f.default)}`"
             doc = meta["doc"]
             if section == "loading" and f.name != "programme":
-                users = [e.name for e in REGISTRY.values() if f.name in e.keys]
+                users = [c.name for c in programme_classes() if f.name in c.keys]
                 doc += " *(read by: " + ", ".join(users) + ")*"
             out.append(f"| `{f.name}` | {default} | {meta.get('unit') or ''} | {allowed} | "
                        f"{doc} |")
@@ -916,52 +647,24 @@ def reference_markdown() -> str:
             '`"box"` needs `width` and `depth`.',
             "- `specimen.radius_max / 1000 <= specimen.radius_min <= specimen.radius_max`, and "
             "the largest element must fit in the specimen (which holds at most 20 000 000 "
-            "elements).",
-            "- Quasistatic programmes: the platen speed `loading.strain_rate x specimen.height` "
-            "must not exceed 1 % of the elastic wave speed `sqrt(young_modulus / density)`, "
-            "nor of the slower wave `sqrt(e E / (density x run.mass_scaling))` of scaled "
-            "masses and of an `energy_factor` e below 1. The loading time (`stop_strain` at "
-            "its rate: `strain_rate`, or under a servo `control_rate` of the gauge strain or "
-            f"of the radial strain / nu) lasts at least {MIN_TRANSITS} transits of that wave "
-            f"over the height; `loading.ramp_time` is at most {MAX_RAMP:g} loading times; "
-            f"`loading.control_rate` at most {CONTROL_RATE_FACTOR:g} times its derived value "
-            "(`strain_rate`, `poisson_ratio x strain_rate`: the servo moves the platen at "
-            "most 40 times its nominal speed).",
-            "- Servo (`control = \"gauge\"` or `\"lateral\"`, triaxial force control): a "
-            "`loading.control_time` given lies between one elastic transit over the height "
-            "(`height / sqrt(E / rho)`) and the loading time; after the build, the servo must "
-            f"set the platen at least {SERVO_STEPS} times per time constant "
-            f"(`control_every x time step <= control_time / {SERVO_STEPS}`, the derived "
-            "time constant included).",
-            f"- After the build: the loading time of a quasistatic programme spans at least "
-            f"{MIN_ROWS} rows of `history.csv` (`output.history_every` steps each).",
-            f"- `loading.cycle_strain`: 0, or from `stop_strain / {MAX_CYCLES}` to below "
-            f"`stop_strain`, and at least {CYCLE_STEPS} settings of the servo "
-            "(`strain_rate x control_every x time step`) once the time step is known.",
-            f"- Triaxial: `loading.confining_pressure` at most {MAX_PRESSURE:.0%} of "
-            "`young_modulus`, and its hydrostatic strain `p (1 - 2 nu) / E` at most half "
-            "`stop_strain`; with a pressure, `hydrostatic_time` at least one elastic transit.",
-            f"- Hopkinson (synthetic pulse): the face speed `strain_rate x height` at most "
-            f"{DYNAMIC_SPEED:.0%} of the elastic wave speed; `pulse_rise_time` at most "
-            "`duration`.",
-            f"- `run.timestep`, when given, at least {MIN_TIMESTEP:g} of the critical step "
+            "elements)."]
+    rules = [line for c in programme_classes() for line in c.rules_doc]
+    out += list(dict.fromkeys(rules))  # a line several programmes inherit, once
+    files = [f"`{f.name}`" for cls in (Specimen, Loading) for f in fields(cls)
+             if f.metadata.get("file")]
+    dynamic = [f"`{c.name}`" for c in programme_classes() if not c.quasistatic]
+    out += [f"- `run.timestep`, when given, at least {MIN_TIMESTEP:g} of the critical step "
             "(checked after the build) and at most the critical step.",
             "- A key given another value than its default must have an effect: "
             "`material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
             "`\"lognormal\"`; of the `[loading]` keys a programme reads (*read by* above; the "
-            "keys of other programmes are allowed, so that one deck runs several), "
-            "`gauge_length` needs `control = \"gauge\"`, `control_rate` a servo "
-            "(`control = \"gauge\"` or `\"lateral\"`), `control_time` a servo or the "
-            "triaxial programme, `control_every` those or cycles, `cycle_unload_to` "
-            "`cycle_strain > 0`, `hydrostatic_time` a confining pressure, `bar_*` `bars = "
-            "true`, `pulse_rise_time` and `pulse_duration` the synthetic pulse (no measured "
-            "file).",
+            "keys of other programmes are allowed, so that one deck runs several), a key "
+            "that needs another one (*needs* in the rules above) is refused without it.",
             "- `--set section={key=value, ...}` (a whole table) changes the keys it names and "
             "keeps the others of the deck.",
-            "- Files (`packing_file`, `velocity_file`, `incident_strain_file`) are relative to the deck's folder and "
-            "must exist.",
+            f"- Files ({', '.join(files)}) are relative to the deck's folder and must exist.",
             "- `loading.damping` defaults to 0.4 for quasistatic programmes and 0 for "
-            "`hopkinson`; the resolved deck states the value used.", ""]
+            f"dynamic ones ({', '.join(dynamic)}); the resolved deck states the value used.", ""]
     return "\n".join(out)
 
 

@@ -57,3 +57,8 @@ class MissingFeatureError(SdecError):
     """A part of sdec the deck needs does not exist yet (exit 1, nothing made up)."""
 
     exit_code = 1
+
+
+def g3(value: float) -> str:
+    """A number in a message: 3 significant digits."""
+    return f"{float(f'{value:.3g}'):g}"

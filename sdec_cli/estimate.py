@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from sdec_cli import portable
 from sdec_cli.errors import DeckError, Problem
-from sdec_cli.programmes.registry import REGISTRY
+from sdec_cli.programmes import programme_class
 
 LINKS_PER_ELEMENT = 6.0     # at gamma = GAMMA_REF (measured: 5.5-5.9 in the example decks)
 GAMMA_REF = 1.4
@@ -72,12 +72,7 @@ def estimate(deck) -> Estimate:
     memory = n * (BYTES_PER_ELEMENT + BYTES_PER_LINK * per_element)
     dt = deck.run.timestep or (deck.run.timestep_safety * DT_FACTOR * s.radius_min * scale
                                * math.sqrt(m.density * deck.run.mass_scaling / m.young_modulus))
-    if REGISTRY[ld.programme].quasistatic:
-        physical = ld.stop_strain / ld.strain_rate + ld.ramp_time + ld.hold_time
-        if ld.programme == "triaxial":
-            physical += 1.5 * ld.hydrostatic_time
-    else:
-        physical = ld.duration
+    physical = programme_class(ld.programme).physical_duration(deck)
     steps = int(min(deck.run.max_steps, math.ceil(physical / dt)))
     return Estimate(n, links, memory, dt, steps, steps * links / LINK_UPDATES_PER_S,
                     output_bytes(deck.output, n, links, steps))

@@ -1,11 +1,12 @@
 """``sdec plot RUN_DIR``: PNG figures of a run folder (stress-strain, damage, energy).
 
-Uniaxial runs: ``stress_strain.png``, ``damage.png``, ``energy.png``, and under crack-opening
-control (``loading.control = "gauge"``) ``sigma_w.png``: the stress against the crack opening
-w (the gauge opening less its elastic part).  Hopkinson runs: ``forces.png`` (face forces and
-broken links against time, the paper's Fig. 14), ``stress_strain.png`` (eqs. 26-27, Fig. 15),
-``damage.png`` (broken fraction against the stress), ``energy.png``, and ``waves.png`` in
-bar-coupled mode.  With ``cracks.csv``: ``cracks.png``, where the cracks are.
+Which figures a run gets is its programme's (``Programme.figures_for``): the figures drawn
+here (``stress_strain.png``, ``damage.png``, ``energy.png``, and under crack-opening control,
+``loading.control = "gauge"``, ``sigma_w.png``: the stress against the crack opening w, the
+gauge opening less its elastic part), or the programme's own (``Programme.draw_figure``: the
+face forces and bar waves of a dynamic test, in ``sdec_cli/programmes/``), with the sign that
+makes its loading positive (``Programme.plot_sign``).  With ``cracks.csv``: ``cracks.png``,
+where the cracks are.
 
 matplotlib is an optional extra (``pip install 'sdec[plot]'``); without it the command says so
 and exits 2.  Reads only the run folder's ``history.csv``, ``summary.toml`` (or, before the run
@@ -22,6 +23,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+from sdec_cli.cracks import MODE_NAMES, SHEAR, TENSION
 from sdec_cli.errors import UsageError
 from sdec_cli.writers import HISTORY, read_csv_rows, read_history, read_text
 
@@ -39,19 +41,15 @@ def _pyplot():
 
 
 # what each figure reads from history.csv (its first column marks it); a history without them
-# is refused before any figure is drawn (a run folder keeps exactly what it had)
+# is refused before any figure is drawn (a run folder keeps exactly what it had).  These are
+# the figures any programme may list (Programme.figures); a programme's own figures are
+# declared and drawn by the programme (Programme.figure_columns, draw_figure)
 FIGURES = {
     "stress_strain": ("axial_strain", "radial_strain", "axial_stress_Pa"),
     "damage": ("links_broken", "links_intact", "links_softening", "axial_strain"),
     "sigma_w": ("gauge_opening_m", "axial_stress_Pa"),
-    "hopkinson": ("force_input_N", "force_output_N", "time_s", "links_broken", "strain",
-                  "stress_Pa", "broken_fraction"),
-    "waves": ("eps_incident", "eps_reflected", "eps_transmitted", "time_s"),
     "energy": ("external_work_J", "time_s"),
 }
-UNIAXIAL = ("stress_strain", "damage", "energy")
-PROGRAMME_FIGURES = {"compression": UNIAXIAL, "tension": UNIAXIAL, "triaxial": UNIAXIAL,
-                     "hopkinson": ("hopkinson", "energy"), "brazilian": ("energy",)}
 CRACK_COLUMNS = ("x_m", "y_m", "z_m", "mode")
 
 
@@ -91,7 +89,7 @@ def _brief(value) -> str:
     return repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
 
 
-def _num(table: dict, key: str) -> float | None:
+def summary_number(table: dict, key: str) -> float | None:
     """A number of a summary table, or None (absent, or not a number)."""
     v = table.get(key)
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
@@ -118,7 +116,7 @@ def _crack_map(plt, run_dir: Path, rows: list[dict], title: str) -> str:
     """Where the cracks are: x-z and y-z views, coloured by mode (tension, shear)."""
     fig, axes = plt.subplots(1, 2, figsize=(8, 5), sharey=True)
     for ax, horiz in zip(axes, ("x_m", "y_m")):
-        for mode, colour in (("tension", "tab:blue"), ("shear", "tab:red")):
+        for mode, colour in ((MODE_NAMES[TENSION], "tab:blue"), (MODE_NAMES[SHEAR], "tab:red")):
             sel = [r for r in rows if r["mode"] == mode]
             ax.scatter([float(r[horiz]) * 1e3 for r in sel], [float(r["z_m"]) * 1e3 for r in sel],
                        s=4, c=colour, label=f"{mode} ({len(sel)})")
@@ -127,7 +125,7 @@ def _crack_map(plt, run_dir: Path, rows: list[dict], title: str) -> str:
     axes[0].set_ylabel("z [mm]")
     axes[0].legend(loc="upper right", fontsize=8)
     fig.suptitle(f"{title}: {len(rows)} cracks (broken links)")
-    return _save(fig, run_dir / "cracks.png")
+    return save_figure(fig, run_dir / "cracks.png")
 
 
 def _read_cracks(path: Path) -> list[dict]:
@@ -145,52 +143,45 @@ def _read_cracks(path: Path) -> list[dict]:
 def plot_run(run_dir: Path) -> list[str]:
     """Every figure of a run folder; everything is read and checked before the first figure is
     drawn, so a folder that cannot give them all is refused (UsageError) untouched."""
+    from sdec_cli.programmes import programme_class, programme_of_history, programme_figures
+
     hist_path = run_dir / "history.csv"
     if not hist_path.exists():
         raise UsageError(f"{run_dir} has no history.csv: not an sdec run folder")
     res, programme, control = _run_facts(run_dir)
     h = read_history(hist_path)
-    figures = list(PROGRAMME_FIGURES.get(programme, ()))
-    if programme not in PROGRAMME_FIGURES:  # neither summary nor deck: what the columns allow
-        programme = _programme_of(h)
-        figures = [f for f in PROGRAMME_FIGURES.get(programme, ("energy",))
-                   if FIGURES[f][0] in h]
+    columns = {**FIGURES, **programme_figures()}
+    cls = programme_class(programme, strict=False)
+    if cls is None:  # neither summary nor deck: what the columns allow
+        cls = programme_of_history(h)
+        programme = cls.name if cls else None
+        figures = [f for f in (cls.figures if cls else ("energy",)) if columns[f][0] in h]
         if not figures:
             raise UsageError(f"{hist_path} has none of the columns sdec plots ("
-                             + ", ".join(FIGURES[f][0] for f in FIGURES)
+                             + ", ".join(c[0] for c in columns.values())
                              + f"): expected {HISTORY}")
-    if control == "gauge":
-        figures.append("sigma_w")
-    if programme == "hopkinson" and "eps_incident" in h:  # bar-coupled
-        figures.append("waves")
-    _require(hist_path, h, [c for f in figures for c in FIGURES[f]], HISTORY)
+        if cls is not None:
+            figures += cls.figures_for(res, control, h)[len(cls.figures):]
+        elif control == "gauge":
+            figures.append("sigma_w")
+    else:
+        figures = cls.figures_for(res, control, h)
+    _require(hist_path, h, [c for f in figures for c in columns[f]], HISTORY)
     cracks = _read_cracks(run_dir / "cracks.csv") if (run_dir / "cracks.csv").exists() else None
     plt = _pyplot()
-    sgn = -1.0 if programme in ("compression", "triaxial") else 1.0  # loading direction > 0
+    sgn = cls.plot_sign if cls else 1.0  # loading direction > 0
     title = f"{run_dir.name} ({programme})" if programme else run_dir.name
     draw = {"stress_strain": lambda: _stress_strain(plt, h, run_dir, sgn, title),
             "damage": lambda: _damage(plt, h, run_dir, sgn, title),
             "sigma_w": lambda: _sigma_w(plt, h, res, run_dir, sgn, title),
-            "hopkinson": lambda: _hopkinson_figures(plt, h, run_dir, res),
-            "waves": lambda: _waves(plt, h, run_dir, res),
             "energy": lambda: _energy(plt, h, run_dir, title)}
     written = []
     for f in figures:
-        out = draw[f]()
+        out = draw[f]() if f in draw else cls.draw_figure(f, plt, h, run_dir, res)
         written += out if isinstance(out, list) else [out]
     if cracks is not None:
         written.append(_crack_map(plt, run_dir, cracks, title))
     return written
-
-
-def _programme_of(h: dict) -> str | None:
-    """The programme a history comes from, by its columns (for a folder without summary.toml
-    and deck.resolved.toml)."""
-    if "force_input_N" in h:
-        return "hopkinson"
-    if "axial_strain" in h:
-        return "compression" if min(h.get("axial_stress_Pa", [0.0])) < 0 else "tension"
-    return None
 
 
 def _stress_strain(plt, h: dict, run_dir: Path, sgn: float, title: str) -> str:
@@ -205,7 +196,7 @@ def _stress_strain(plt, h: dict, run_dir: Path, sgn: float, title: str) -> str:
     ax.set_xlabel("strain (loading direction > 0) [1e-3]")
     ax.set_ylabel("axial stress (loading direction > 0) [MPa]")
     ax.set_title(f"{title}: stress-strain")
-    return _finish(fig, ax, run_dir / "stress_strain.png")
+    return finish_figure(fig, ax, run_dir / "stress_strain.png")
 
 
 def _damage(plt, h: dict, run_dir: Path, sgn: float, title: str) -> str:
@@ -219,14 +210,14 @@ def _damage(plt, h: dict, run_dir: Path, sgn: float, title: str) -> str:
     ax.set_xlabel("axial strain (loading direction > 0) [1e-3]")
     ax.set_ylabel("fraction of links")
     ax.set_title(f"{title}: damage")
-    return _finish(fig, ax, run_dir / "damage.png")
+    return finish_figure(fig, ax, run_dir / "damage.png")
 
 
 def _sigma_w(plt, h: dict, res: dict, run_dir: Path, sgn: float, title: str) -> str:
     """Crack-opening control: the stress against the crack opening w, the gauge opening less
     its elastic part sigma L_g / E (E and L_g from summary.toml, as its sigma-w area)."""
     sig = [sgn * v for v in h["axial_stress_Pa"]]
-    e, gauge = _num(res, "young_modulus_Pa"), _num(res, "gauge_length_m")
+    e, gauge = summary_number(res, "young_modulus_Pa"), summary_number(res, "gauge_length_m")
     if e and gauge and e > 0:
         w = [g - s * gauge / e for g, s in zip(h["gauge_opening_m"], sig)]
         xlabel = "crack opening w = gauge opening - sigma L_g / E [um]"
@@ -238,14 +229,14 @@ def _sigma_w(plt, h: dict, res: dict, run_dir: Path, sgn: float, title: str) -> 
     ipk = max(range(len(mpa)), key=mpa.__getitem__)
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.plot(w_um[:ipk + 1], mpa[:ipk + 1], c="0.6", label="before the peak")
-    area = _num(res, "sigma_w_area_J_per_m2")
+    area = summary_number(res, "sigma_w_area_J_per_m2")
     ax.plot(w_um[ipk:], mpa[ipk:], c="C0", label="after the peak" + (
         f" (area {area:.3g} J/m$^2$)" if area is not None else ""))
     ax.plot([w_um[ipk]], [mpa[ipk]], "k^", label=f"peak {mpa[ipk]:.2f} MPa")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("axial stress, tension > 0 [MPa]")
     ax.set_title(f"{title}: sigma-w (crack-opening control)")
-    return _finish(fig, ax, run_dir / "sigma_w.png")
+    return finish_figure(fig, ax, run_dir / "sigma_w.png")
 
 
 def _energy(plt, h: dict, run_dir: Path, title: str) -> str:
@@ -260,17 +251,17 @@ def _energy(plt, h: dict, run_dir: Path, title: str) -> str:
     ax.set_xlabel("time [ms]")
     ax.set_ylabel("energy [J]")
     ax.set_title(f"{title}: energy balance")
-    return _finish(fig, ax, run_dir / "energy.png", legend_size=8)
+    return finish_figure(fig, ax, run_dir / "energy.png", legend_size=8)
 
 
-def _finish(fig, ax, path: Path, legend_size=None) -> str:
+def finish_figure(fig, ax, path: Path, legend_size=None) -> str:
     """Grid, legend, save: the common tail of the single-axis figures."""
     ax.grid(alpha=0.3)
     ax.legend(fontsize=legend_size)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path) -> str:
+def save_figure(fig, path: Path) -> str:
     from sdec_cli.writers import atomic_path
 
     fig.tight_layout()
@@ -280,74 +271,6 @@ def _save(fig, path: Path) -> str:
 
     plt.close(fig)
     return str(path)
-
-
-def _hopkinson_figures(plt, h: dict, run_dir: Path, res: dict) -> list[str]:
-    """Fig. 14 (face forces, broken links), Fig. 15 (eqs. 26-27), damage vs stress, waves."""
-    name = _rate_name(run_dir, res)
-    t_us = [x * 1e6 for x in h["time_s"]]
-    out = []
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    ax.plot(t_us, [f / 1e3 for f in h["force_input_N"]], label="F_input")
-    ax.plot(t_us, [f / 1e3 for f in h["force_output_N"]], label="F_output")
-    if "force_incident_N" in h:
-        ax.plot(t_us, [f / 1e3 for f in h["force_incident_N"]], ls=":", c="gray",
-                label="F_I (incident)")
-    ax.set_xlabel("time [us]")
-    ax.set_ylabel("face force, compression > 0 [kN]")
-    ax.grid(alpha=0.3)
-    ax2 = ax.twinx()
-    ax2.plot(t_us, h["links_broken"], c="k", ls="--", lw=1, label="broken links")
-    ax2.set_ylabel("broken links")
-    lines = ax.get_lines() + ax2.get_lines()
-    ax.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="center right")
-    ax.set_title(f"{name}: face forces (Fig. 14)")
-    out.append(_save(fig, run_dir / "forces.png"))
-
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot([-e * 1e3 for e in h["strain"]], [s / 1e6 for s in h["stress_Pa"]])
-    peak, at = _num(res, "peak_stress_Pa"), _num(res, "strain_at_peak")
-    if peak is not None and at is not None:
-        ax.plot([at * 1e3], [peak / 1e6], "o", c="C3", label=f"peak {peak / 1e6:.1f} MPa")
-        ax.legend(fontsize=8)
-    ax.set_xlabel("strain, eq. 26 integrated, compression > 0 [1e-3]")
-    ax.set_ylabel("stress (F_input + F_output) / 2 S_s, compression > 0 [MPa]")
-    ax.set_title(f"{name}: stress-strain (Fig. 15)")
-    ax.grid(alpha=0.3)
-    out.append(_save(fig, run_dir / "stress_strain.png"))
-
-    # broken fraction against the stress on the rising branch (damage at equal stress)
-    stress = h["stress_Pa"]
-    ipk = max(range(len(stress)), key=lambda k: stress[k]) if stress else 0
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot([s / 1e6 for s in stress[:ipk + 1]], h["broken_fraction"][:ipk + 1],
-            label="rising branch")
-    ax.plot([s / 1e6 for s in stress[ipk:]], h["broken_fraction"][ipk:], ls="--",
-            label="after the peak")
-    ax.set_xlabel("stress, compression > 0 [MPa]")
-    ax.set_ylabel("broken fraction of the breakable links")
-    ax.set_title(f"{name}: damage against stress")
-    out.append(_finish(fig, ax, run_dir / "damage.png", legend_size=8))
-    return out
-
-
-def _waves(plt, h: dict, run_dir: Path, res: dict) -> str:
-    """Bar-coupled Hopkinson: the incident, reflected and transmitted strains at the faces."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    t_us = [x * 1e6 for x in h["time_s"]]
-    for key, label in (("eps_incident", "incident"), ("eps_reflected", "reflected"),
-                       ("eps_transmitted", "transmitted")):
-        ax.plot(t_us, [e * 1e6 for e in h[key]], label=label)
-    ax.set_xlabel("time [us]")
-    ax.set_ylabel("bar strain at the faces, compression > 0 [1e-6]")
-    ax.set_title(f"{_rate_name(run_dir, res)}: bar waves (eqs. 22-25)")
-    return _finish(fig, ax, run_dir / "waves.png", legend_size=8)
-
-
-def _rate_name(run_dir: Path, res: dict) -> str:
-    rate = _num(res, "target_strain_rate_per_s")
-    return f"{run_dir.name}" + (f" ({rate:g} 1/s)" if rate else "")
 
 
 # --------------------------------------------------------------------------------------------
@@ -480,7 +403,7 @@ def plot_batch(folder: Path, x: str | None = None, y: str | None = None) -> str:
     if others:
         ax.legend(fontsize=8)
     safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", f"{y}_vs_{x}")
-    return _save(fig, folder / f"{safe}.png")
+    return save_figure(fig, folder / f"{safe}.png")
 
 
 def _value_text(key: str, value: str) -> str:

@@ -30,7 +30,8 @@ from sdec_cli.estimate import check_disk, check_fits
 from sdec_cli.loop import Run
 from sdec_cli.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
                              step_kernels_cached)
-from sdec_cli.programmes import check_available, make_programme, validate_inputs
+from sdec_cli.programmes import check_available, make_programme, programme_class, validate_inputs
+from sdec_cli.programmes.base import Programme
 
 # keys a resumed run may change (they do not change the physics)
 RESUMABLE_CHANGES = {("run", "max_steps"), ("run", "checkpoint_every"),
@@ -306,53 +307,18 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
             f"{part} {100 * run['share_' + part]:.0f} %" for part in
             ("links", "contacts", "integration", "rebuilds", "output", "other"))
             + " (links/contacts/integration sampled)")
-    if "peak_stress_Pa" in res:
-        log.result(result_line(res))
-    if "peak_deviator_Pa" in res:
-        log.result(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, "
-                   f"sigma_1 {res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
-                   f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
-    if "crack_fracture_energy_J_per_m2" in res and res.get("programme") == "tension":
-        log.result(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 dissipated "
-                   f"before the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after "
-                   "it (crack)" + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
-                                   if "peak_strain_over_elastic" in res else ""))
+    for line in programme.result_lines(res):
+        log.result(line)
     return summary
 
 
-STRENGTH_NAMES = {"compression": "compressive strength", "tension": "tensile strength",
-                  "triaxial": "peak axial stress under confinement",
-                  "brazilian": "splitting tensile strength",
-                  "hopkinson": "dynamic compressive strength"}
-
-
 def result_line(res: dict) -> str:
-    """The run's final result line, each number said what it is: ``E = 29.6 GPa (Young's
-    modulus, fit over 10-40 % of the peak), nu = 0.270 (Poisson's ratio, same fit); peak stress
-    50.9 MPa (compressive strength) at strain 2.27e-03; post-peak: ...``."""
-    parts = []
-    if "young_modulus_Pa" in res:
-        lo, hi = (100 * f for f in res.get("fit_range_of_peak", (0.1, 0.4)))
-        parts.append(f"E = {_three(res['young_modulus_Pa'] / 1e9)} GPa (Young's modulus, fit "
-                     f"over {lo:.0f}-{hi:.0f} % of the peak)"
-                     + (f", nu = {res['poisson_ratio']:.3f} (Poisson's ratio, same fit)"
-                        if "poisson_ratio" in res else ""))
-    elif "fit_points" in res:  # a fitting programme that had too few rows: say so, not nothing
-        lo, hi = (100 * f for f in res.get("fit_range_of_peak", (0.1, 0.4)))
-        parts.append(f"E and nu not measured ({res['fit_points']} history rows within "
-                     f"{lo:.0f}-{hi:.0f} % of the peak, 3 needed: lower output.history_every)")
-    name = STRENGTH_NAMES.get(res.get("programme"), "magnitude")
-    parts.append(f"peak stress {_three(res['peak_stress_Pa'] / 1e6)} MPa ({name}) at strain "
-                 f"{res['strain_at_peak']:.2e}")
-    if "post_peak" in res:
-        parts.append(f"post-peak: {res['post_peak']}")
-    return "; ".join(parts)
-
-
-def _three(x: float) -> str:
-    """Three significant digits, trailing zeros kept (30.0, 8.24), whole above 100 (1234)."""
-    x = float(f"{x:.3g}")
-    return f"{x:.0f}" if abs(x) >= 100 else f"{x:#.3g}"
+    """The first result line of a summary's ``[result]`` (its programme's,
+    ``Programme.result_lines``), e.g. ``E = 29.6 GPa (Young's modulus, fit over 10-40 % of the
+    peak), nu = 0.270 (Poisson's ratio, same fit); peak stress 50.9 MPa (compressive
+    strength) at strain 2.27e-03; post-peak: ...``."""
+    cls = programme_class(res.get("programme"), strict=False) or Programme
+    return cls.result_lines(res)[0]
 
 
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,

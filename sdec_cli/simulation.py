@@ -21,7 +21,7 @@ from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
 from sdec_cli.links import LinkReport, build_links
 from sdec_cli.neighbours import cell_size, find_pairs
-from sdec_cli.programmes.registry import REGISTRY
+from sdec_cli.programmes import programme_class
 from sdec_cli.state import (BOTTOM, LINK_PARAMETERS, SPECIMEN, STATE_FORMAT, TOP, Clock,
                             Contacts, Elements, State, checkpoint_problem, shortcuts)
 
@@ -121,6 +121,39 @@ class Simulation:
         self.bc.params[group] = prm
         d = np.asarray(direction, float)
         self.bc.dirn[group] = d / portable.norm3(d)
+
+    # named motions of a group (what the programmes use; the kinds are integrate's)
+    def fix(self, group: int) -> None:
+        """The group at rest for good."""
+        self.prescribe(group, integrate.RAMP, [0.0, 0.0, math.inf])
+
+    def ramp_to(self, group: int, speed: float, ramp_time: float) -> None:
+        """The group accelerates uniformly to ``speed`` (m/s along z) over ``ramp_time``,
+        then keeps it (until :meth:`hold`)."""
+        self.prescribe(group, integrate.RAMP, [speed, ramp_time, math.inf])
+
+    def set_speed(self, group: int, speed: float) -> None:
+        """A servo's setting: the (ramped) group moves at ``speed`` from now on, no ramp; a
+        stop time set by :meth:`hold` stays."""
+        self.bc.params[group, 0] = speed
+        self.bc.params[group, 1] = 0.0
+
+    def hold(self, group: int, time: float) -> None:
+        """The (ramped) group stops at ``time`` and stays at rest (a hold phase)."""
+        self.bc.params[group, 2] = time
+
+    def follow_table(self, group: int, column: int) -> None:
+        """The group's speed interpolated in column ``column`` of the table (:meth:`set_table`)."""
+        self.prescribe(group, integrate.TABLE, [column])
+
+    def bar_input(self, group: int, impedance: float, column: int) -> None:
+        """The group is the face of an elastic input bar of ``impedance`` (kg/s) whose incident
+        force is column ``column`` of the table."""
+        self.prescribe(group, integrate.BAR_INPUT, [impedance, column])
+
+    def bar_output(self, group: int, impedance: float) -> None:
+        """The group is the face of an elastic output bar of ``impedance`` (kg/s)."""
+        self.prescribe(group, integrate.BAR_OUTPUT, [impedance])
 
     def set_table(self, table) -> None:
         """The table read by TABLE and BAR_INPUT groups (column 0: time, increasing)."""
@@ -384,7 +417,7 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
         dt = deck.run.timestep_safety * dt_crit
     state = State(elements, links, Contacts.empty(pos), law, Clock())
     r_mean = float(radius[spec].mean()) if n_spec else float(radius.mean())
-    dynamic = not REGISTRY[deck.loading.programme].quasistatic
+    dynamic = not programme_class(deck.loading.programme).quasistatic
     skin = (DYNAMIC_VERLET_SKIN if dynamic else VERLET_SKIN) * r_mean
     kernel_law = integrate.Law(**asdict(law), damping=float(deck.damping), trigger=0.9 * skin,
                                has_ext=False, **shortcuts(links))

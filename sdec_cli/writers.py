@@ -639,7 +639,7 @@ def write_state_h5(
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for name, a in prepared.items():
-                kwargs = {"compression": compression} if compression and a.ndim else {}
+                kwargs = dict(compression=compression) if compression and a.ndim else {}
                 f.create_dataset(name, data=a, **kwargs)
             for k, v in attrs_ok.items():
                 f.attrs[k] = v

@@ -46,6 +46,8 @@ from sdec_cli.calibrate.samples import ELASTIC_STRENGTH
 from sdec_cli.deck import Deck, resolved_dict
 from sdec_cli.errors import SdecError
 from sdec_cli.links import paper_kappa
+from sdec_cli.programmes import programme_class
+from sdec_cli.programmes.registry import COMPRESSION, TENSION
 
 ELASTIC_STRAIN = 3e-4
 # compression runs of the identification stop once the stress is back below this fraction of
@@ -280,7 +282,8 @@ class Calibration:
     # -- sample decks ------------------------------------------------------------------------
     def _quasistatic_base(self) -> dict:
         base = resolved_dict(self.deck)
-        if self.deck.loading.programme == "hopkinson":  # quasistatic defaults for the tests
+        # a dynamic programme's deck: quasistatic defaults for the tests
+        if not programme_class(self.deck.loading.programme).quasistatic:
             base["loading"] = resolved_dict(Deck())["loading"]
         return base
 
@@ -295,9 +298,9 @@ class Calibration:
         ld["hold_time"] = 0.0
         if kind == "elastic":
             mat.update(tensile_strength=ELASTIC_STRENGTH, cohesion=ELASTIC_STRENGTH)
-            ld.update(programme="compression", control="platen", stop_strain=self.elastic_strain,
+            ld.update(programme=COMPRESSION, control="platen", stop_strain=self.elastic_strain,
                       stop_post_peak=0.0)
-        elif kind == "tension":
+        elif kind == TENSION:
             # crack-opening control (a snap-back is followed, not avoided), down to 5 % of the
             # peak; the limit on the gauge strain is a safety net: at least 0.01, 15 elastic
             # peak strains and 2.5 times the strain at which a paper link breaks (eqs. 6, 10)
@@ -305,10 +308,10 @@ class Calibration:
             limit = max(TENSION_GAUGE_STRAIN, 15.0 * t.tensile_strength / t.young_modulus)
             if self.law == "paper":
                 limit = max(limit, 2.5 * (p.softening_factor + 1.0) * p.tensile_strength / kappa)
-            ld.update(programme="tension", control="gauge",
+            ld.update(programme=TENSION, control="gauge",
                       stop_post_peak=TENSION_STOP_POST_PEAK, stop_strain=min(0.05, limit))
         else:  # compression: the peak only, so the run stops soon after it
-            ld.update(programme="compression", control="platen",
+            ld.update(programme=COMPRESSION, control="platen",
                       stop_post_peak=max(COMPRESSION_STOP_POST_PEAK, ld["stop_post_peak"]),
                       stop_strain=max(ld["stop_strain"],
                                       4.0 * t.compressive_strength / t.young_modulus))
@@ -350,7 +353,7 @@ class Calibration:
         """One round per (kind, parameters) over ``seeds`` (default: all), the runs not made
         yet submitted together (the workers stay busy), the longest kinds first."""
         seeds = list(self.seeds if seeds is None else seeds)
-        order = {"compression": 0, "tension": 1, "elastic": 2}
+        order = {COMPRESSION: 0, TENSION: 1, "elastic": 2}
         todo = []
         for kind, p in sorted(wanted, key=lambda w: order[w[0]]):
             for s in seeds:
@@ -511,7 +514,7 @@ class Calibration:
                          _safe_log(tens["stats"]["G"]["mean"])])
 
     def _strength_round(self, p: Params, label: str, seeds: list[int]) -> tuple[dict, dict]:
-        tens, comp = self.measure_many([("tension", p), ("compression", p)], label, seeds)
+        tens, comp = self.measure_many([(TENSION, p), (COMPRESSION, p)], label, seeds)
         return tens, comp
 
     def _newton(self, p: Params, tens: dict, comp: dict, prev) -> tuple[Params, tuple, float]:
@@ -627,7 +630,7 @@ def _brief(res: dict) -> str:
     if res.get("elastic"):
         return f": E {res['young_modulus_Pa'] / 1e9:.3f} GPa, nu {res['poisson_ratio']:.4f}"
     text = f" ({res.get('programme')}): peak {res['peak_stress_Pa'] / 1e6:.3f} MPa"
-    if res.get("programme") == "tension":
+    if res.get("programme") == TENSION:
         text += (f", G_f {res['fracture_energy_J_per_m2']:.1f} J/m2, crack "
                  f"{res['crack_fracture_energy_J_per_m2']:.1f} J/m2, peak strain "
                  f"{res['peak_strain_over_elastic']:.2f} sigma/E")
@@ -652,7 +655,7 @@ def _round_stats(kind: str, samples: list[dict], energy_key: str) -> dict:
            "peak_passed": sum(bool(r["peak_passed"]) for r in samples),
            "E": set_statistics(r["young_modulus_Pa"] for r in samples),
            "nu": set_statistics(r["poisson_ratio"] for r in samples)}
-    if kind == "tension":
+    if kind == TENSION:
         out["G"] = set_statistics(r[energy_key] for r in samples)
         out["G_f"] = set_statistics(r["fracture_energy_J_per_m2"] for r in samples)
         out["G_crack"] = set_statistics(r["crack_fracture_energy_J_per_m2"] for r in samples)
@@ -670,7 +673,7 @@ def _stats_text(kind: str, s: dict) -> str:
                 "%)")
     text = (f"{kind} peak_m {s['peak']['mean'] / 1e6:.3f} MPa (std/mean "
             f"{100 * s['peak']['std_of_ratio_to_mean']:.1f} %)")
-    if kind == "tension":
+    if kind == TENSION:
         text += (f", G_f_m {s['G_f']['mean']:.2f} J/m2, crack {s['G_crack']['mean']:.2f} J/m2, "
                  f"peak strain {s['peak_strain_over_elastic']['mean']:.2f} sigma_t/E, followed "
                  f"to 5 % in {s['followed']}, no dynamic drop in {s['no_dynamic_drop']} "

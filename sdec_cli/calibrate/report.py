@@ -18,6 +18,7 @@ from sdec_cli import __version__
 from sdec_cli.calibrate.procedure import ENERGY_PARAMETER, Calibration, set_statistics
 from sdec_cli.deck import resolved_dict
 from sdec_cli.errors import UsageError
+from sdec_cli.programmes.registry import COMPRESSION, TENSION
 
 
 # --------------------------------------------------------------------------------------------
@@ -100,7 +101,7 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
     strength = {}
     if cal.tension_final is not None:
         ts = cal.tension_final
-        strength["tension"] = {
+        strength[TENSION] = {
             "label": ts["label"], "tensile_strength_Pa": _per_seed(ts, "peak_stress_Pa"),
             "strain_at_peak": _per_seed(ts, "strain_at_peak"),
             "fracture_energy_J_per_m2": _per_seed(ts, "fracture_energy_J_per_m2"),
@@ -119,25 +120,25 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
             "samples_without_dynamic_drop": ts["stats"]["no_dynamic_drop"]}
     if cal.compression_final is not None:
         cs = cal.compression_final
-        strength["compression"] = {
+        strength[COMPRESSION] = {
             "label": cs["label"], "compressive_strength_Pa": _per_seed(cs, "peak_stress_Pa"),
             "strain_at_peak": _per_seed(cs, "strain_at_peak"),
             "peak_passed": _per_seed(cs, "peak_passed"), "strength": cs["stats"]["peak"],
             "young_modulus": cs["stats"]["E"], "poisson": cs["stats"]["nu"]}
-    if "tension" in strength and "compression" in strength:
+    if TENSION in strength and COMPRESSION in strength:
         strength["ratio_compression_over_tension"] = (
-            strength["compression"]["strength"]["mean"] / strength["tension"]["strength"]["mean"])
+            strength[COMPRESSION]["strength"]["mean"] / strength[TENSION]["strength"]["mean"])
         strength["paper"] = ("20 samples: sigma_cm 36 MPa, sigma_tm 4.4 MPa; dispersion "
                              "(max - min)/mean 19 % in compression and 31 % in tension, "
                              "std of sigma/sigma_m 0.047 and 0.083")
         strength["dispersions"] = {
             "note": "std/mean is the population standard deviation of sigma/sigma_m; the "
                     "dispersion (max - min)/mean; paper: Hentz et al. 2004, Results: Rupture",
-            "tension_std_over_mean": strength["tension"]["strength"]["std_of_ratio_to_mean"],
-            "tension_dispersion": strength["tension"]["strength"]["dispersion"],
+            "tension_std_over_mean": strength[TENSION]["strength"]["std_of_ratio_to_mean"],
+            "tension_dispersion": strength[TENSION]["strength"]["dispersion"],
             "compression_std_over_mean":
-                strength["compression"]["strength"]["std_of_ratio_to_mean"],
-            "compression_dispersion": strength["compression"]["strength"]["dispersion"],
+                strength[COMPRESSION]["strength"]["std_of_ratio_to_mean"],
+            "compression_dispersion": strength[COMPRESSION]["strength"]["dispersion"],
             "paper_tension_std_over_mean": 0.083, "paper_tension_dispersion": 0.31,
             "paper_compression_std_over_mean": 0.047, "paper_compression_dispersion": 0.19}
     if strength:
@@ -175,7 +176,7 @@ def _flat_means(rnd: dict) -> dict:
     if rnd["kind"] == "elastic":
         return {"young_modulus_mean_Pa": s["E"]["mean"], "poisson_ratio_mean": s["nu"]["mean"]}
     out = {"peak_stress_mean_Pa": s["peak"]["mean"], "peak_dispersion": s["peak"]["dispersion"]}
-    if rnd["kind"] == "tension":
+    if rnd["kind"] == TENSION:
         out.update(fracture_energy_mean_J_per_m2=s["G_f"]["mean"],
                    crack_fracture_energy_mean_J_per_m2=s["G_crack"]["mean"],
                    peak_strain_over_elastic_mean=s["peak_strain_over_elastic"]["mean"],
@@ -349,8 +350,8 @@ def report_text(rec: dict, rows: list[dict]) -> str:
                        f"{f(row['peak_strain_over_elastic'], 1, '.2f'):>10} "
                        f"{str(row['tension_followed_to_5_percent']):>6} "
                        f"{f(row['compressive_strength_Pa'], 1e6):>10}")
-        paper = {"tension": (31, 0.083), "compression": (19, 0.047)}
-        for name, key in (("tension", "tension"), ("compression", "compression")):
+        paper = {TENSION: (31, 0.083), COMPRESSION: (19, 0.047)}
+        for name, key in ((TENSION, TENSION), (COMPRESSION, COMPRESSION)):
             if key in st:
                 s = st[key]["strength"]
                 out.append(f"  sigma_{name[0]}: mean {s['mean'] / 1e6:.3f} MPa, dispersion "
@@ -483,15 +484,15 @@ def plot_calibration(folder: Path) -> list[str]:
     plt.close(fig)
     written.append(str(path))
     st = rec.get("strength", {})
-    if "tension" in st or "compression" in st:
+    if TENSION in st or COMPRESSION in st:
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
-        for key, col, label in (("tension", "tensile_strength_Pa", "sigma_t / sigma_tm"),
-                                ("compression", "compressive_strength_Pa",
+        for key, col, label in ((TENSION, "tensile_strength_Pa", "sigma_t / sigma_tm"),
+                                (COMPRESSION, "compressive_strength_Pa",
                                  "sigma_c / sigma_cm")):
             if key in st:
                 v = np.array(st[key][col])
                 s = st[key]["strength"]
-                ax.plot(k, v / v.mean(), "o" if key == "tension" else "s",
+                ax.plot(k, v / v.mean(), "o" if key == TENSION else "s",
                         label=f"{label}: mean {s['mean'] / 1e6:.2f} MPa, dispersion "
                         f"{100 * s['dispersion']:.1f} %")
         ax.axhline(1.0, color="0.6", lw=0.8)

@@ -1,44 +1,23 @@
 """Loading programmes: what is done to the specimen, what is recorded, when to stop.
 
-A programme sets the platen kinematics of a :class:`~sdec_cli.simulation.Simulation` in its
-constructor ``Programme(deck, sim, spec)`` and provides
-
-* ``columns``: the history.csv column names (units in the names);
-* ``observe() -> dict``: one history row of the current state;
-* ``update(row) -> str``: track the run, return a stop reason or ``""``;
-* ``progress(row) -> float`` (0..1) and ``status(row) -> str``: the progress bar;
-* ``summary(rows) -> dict``: the ``[result]`` table of summary.toml.
-
-Programmes are listed in :mod:`sdec_cli.programmes.registry` (one entry each).  A programme
-module may also provide ``validate_inputs(deck)`` (checks of its input files that
-the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dispatches to it and
-is meant to be called before the run folder is created.  It may also provide
-``prepare_packing(deck, packing) -> packing``: the specimen as the test sees it, made from the
-deck's (cached, checked) packing before the build, data only (positions, radii, groups; e.g. the
-Brazilian disc turned on its side with its own loading strips).  The contract: the specimen
-elements stay first and in their order, then the bottom platen, then the top platen; the
-specimen volume (for the masses) stays the deck's.  :func:`prepare_packing` dispatches to it.
-
-It drives the specimen only through the boundary-condition API of the Simulation
-(``prescribe``, ``set_groups``, ``set_table``, ``state.elements.ext_force``), never through
-the kernel.  Optional: ``control_every`` (steps) and ``control()``, a servo called between
-kernel calls; ``snapshot_extra()`` arrays for the snapshots; ``get_state()/set_state()`` for
-checkpoints.  The step loop lives in :mod:`sdec_cli.runner`.
+The contract every programme follows is :class:`sdec_cli.programmes.base.Programme` (its
+docstring); the programmes are listed in :mod:`sdec_cli.programmes.registry` (one entry each).
+The functions here look a programme up by its name for the rest of sdec, which never names
+one: the class (:func:`programme_class`), the union of the ``[loading]`` keys
+(:func:`loading_keys`, the deck's schema), the run object (:func:`make_programme`), the checks
+of its input files (:func:`validate_inputs`, before the run folder is made), the specimen it
+runs on (:func:`prepare_packing`), the figures only some programmes draw
+(:func:`programme_figures`) and the programme of a history without summary
+(:func:`programme_of_history`).  Importing a programme's class imports no numba.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 
 from sdec_cli.errors import MissingFeatureError
 from sdec_cli.programmes.registry import REGISTRY
-
-
-
-
-def _module(name: str):
-    entry = REGISTRY[name]
-    return importlib.import_module(f"sdec_cli.programmes.{entry.target.split(':')[0]}")
 
 
 def check_available(name: str, strict: bool = True) -> bool:
@@ -52,30 +31,67 @@ def check_available(name: str, strict: bool = True) -> bool:
     return False
 
 
+def programme_class(name, strict: bool = True):
+    """The class of a programme (``Entry.target``); for an unknown name None, or with
+    ``strict`` a MissingFeatureError."""
+    if not isinstance(name, str) or name not in REGISTRY:
+        if strict:
+            check_available(str(name))  # raises
+        return None
+    module, cls = REGISTRY[name].target.split(":")
+    return getattr(importlib.import_module(f"sdec_cli.programmes.{module}"), cls)
+
+
+def programme_classes() -> list:
+    """Every programme's class, in the registry's order."""
+    return [programme_class(name) for name in REGISTRY]
+
+
+@functools.cache
+def loading_keys() -> dict:
+    """Every programme's ``[loading]`` keys, name -> Key: the programmes' keys in the
+    registry's order, a key shared by several programmes once (its first place).  A name
+    declared twice with two declarations is a programming error."""
+    out: dict = {}
+    for cls in programme_classes():
+        for name, key in cls.keys.items():
+            if out.setdefault(name, key) is not key:
+                raise TypeError(f"[loading] key {name} is declared twice ({cls.__name__}): "
+                                "a shared key must be one declaration")
+    return out
+
+
+def programme_figures() -> dict:
+    """The figures of the programmes' own (name -> history columns it reads)."""
+    out: dict = {}
+    for cls in programme_classes():
+        out.update(cls.figure_columns)
+    return out
+
+
+def programme_of_history(history: dict):
+    """The class of the first programme that recognises a history.csv (read as columns), or
+    None."""
+    return next((cls for cls in programme_classes() if cls.from_history(history)), None)
+
+
 def make_programme(deck, sim, geometry):
     """The programme object for ``deck.loading.programme`` (looked up in the registry)."""
-    name = deck.loading.programme
-    check_available(name)
-    cls = getattr(_module(name), REGISTRY[name].target.split(":")[1])
-    return cls(deck, sim, geometry)
+    return programme_class(deck.loading.programme)(deck, sim, geometry)
 
 
 def validate_inputs(deck) -> None:
     """Programme-specific checks of a validated deck (input files...), raising DeckError.
 
     Cheap (no packing, no build): call it right after loading the deck, before anything is
-    written.  Dispatches to the programme module's ``validate_inputs(deck)`` if it has one."""
-    if deck.loading.programme not in REGISTRY:
-        return
-    check = getattr(_module(deck.loading.programme), "validate_inputs", None)
-    if check is not None:
-        check(deck)
+    written."""
+    cls = programme_class(deck.loading.programme, strict=False)
+    if cls is not None:
+        cls.validate_inputs(deck)
 
 
 def prepare_packing(deck, packing):
-    """The packing the programme runs on: the module's ``prepare_packing(deck, packing)`` if it
-    has one, else ``packing`` itself (the same object)."""
-    if deck.loading.programme not in REGISTRY:
-        return packing
-    prepare = getattr(_module(deck.loading.programme), "prepare_packing", None)
-    return packing if prepare is None else prepare(deck, packing)
+    """The packing the programme runs on (``Programme.prepare_packing``; the same object when
+    the programme takes the deck's packing as it is)."""
+    cls = programme_class(deck.loading.programme, strict=False)
+    return packing if cls is None else cls.prepare_packing(deck, packing)

@@ -28,11 +28,9 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate, portable
-from sdec_cli.cracks import crack_table
+from sdec_cli import portable
 from sdec_cli.errors import DeckError, Problem
-from sdec_cli.observables import balance_row, force_imbalance, element_stress
-from sdec_cli.packing import platen_strip
+from sdec_cli.programmes.platen import PlatenProgramme
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # platen layers span |x| <= this many mean radii of the loaded line
@@ -62,6 +60,8 @@ def prepare_packing(deck, packing):
     (x, y, z) of the packed cylinder becomes (x, t/2 - z, D/2 + y): a rotation by 90 degrees
     about x and a shift.  Specimen elements keep their order; the new platens follow (bottom,
     then top)."""
+    from sdec_cli.packing import platen_strip
+
     validate_inputs(deck)
     d, t = float(deck.specimen.diameter), float(deck.specimen.height)
     spec = packing.group == SPECIMEN
@@ -80,13 +80,23 @@ def prepare_packing(deck, packing):
         quality=dict(packing.quality, platen_elements=2 * m))
 
 
-class Brazilian:
+class Brazilian(PlatenProgramme):
+    name = "brazilian"
+    keys = {k: v for k, v in PlatenProgramme.keys.items() if k != "hold_time"}
     columns = COLUMNS
     load_axis = (1.0, 0.0, 0.0)  # the splitting crack opens along x: normals near 0 degrees
+    strength_name = "splitting tensile strength"
+
+    @classmethod
+    def validate_inputs(cls, deck) -> None:
+        validate_inputs(deck)
+
+    @classmethod
+    def prepare_packing(cls, deck, packing):
+        return prepare_packing(deck, packing)
 
     def __init__(self, deck, sim, spec):
-        self.deck = deck
-        self.sim = sim
+        super().__init__(deck, sim, spec)
         self.diameter = float(spec.diameter)
         self.thickness = float(spec.height)
         self.speed = deck.loading.strain_rate * self.diameter
@@ -106,9 +116,8 @@ class Brazilian:
         self.centre = np.flatnonzero(rho < CENTRE_RADIUS * self.diameter)
         self.peak = 0.0
         self.peak_row: dict | None = None
-        self.stop_reason = ""
-        sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
-        sim.prescribe(TOP, integrate.RAMP, [-self.speed, deck.loading.ramp_time, math.inf])
+        sim.fix(BOTTOM)
+        sim.ramp_to(TOP, -self.speed, deck.loading.ramp_time)
 
     def nominal(self, load: float) -> float:
         """The splitting stress of a load: 2 P / (pi D t), Pa."""
@@ -124,12 +133,16 @@ class Brazilian:
 
     def centre_stress(self) -> tuple[float, float]:
         """(sigma_xx, sigma_zz) averaged over the elements near the disc axis, tension > 0."""
+        from sdec_cli.observables import element_stress
+
         if not len(self.centre):
             return 0.0, 0.0
         sig = element_stress(self.sim.state, self.sim.phi_g)[self.centre]
         return float(sig[:, 0, 0].mean()), float(sig[:, 2, 2].mean())
 
     def observe(self) -> dict:
+        from sdec_cli.observables import balance_row, force_imbalance
+
         sim = self.sim
         st = sim.state
         e = st.elements
@@ -201,6 +214,8 @@ class Brazilian:
     def crack_pattern(self, peak_step: int) -> dict:
         """Where the cracks are: the share within +-D/8 of the loaded diameter (|x| < D/8) and
         the mean angle of their normals to x (0 for a clean splitting crack)."""
+        from sdec_cli.cracks import crack_table
+
         t = crack_table(self.sim, self.load_axis)
         n = len(t["step"])
         out = {"broken_links_final": n,

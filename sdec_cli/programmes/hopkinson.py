@@ -36,10 +36,9 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate, portable
-from sdec_cli.errors import DeckError, Problem
-from sdec_cli.observables import balance_row
-from sdec_cli.packing import specimen_section
+from sdec_cli import portable
+from sdec_cli.errors import DeckError, Problem, g3
+from sdec_cli.programmes.base import DAMPING, STRAIN_RATE, Key, Programme, wave_speed
 from sdec_cli.state import BOTTOM, TOP
 
 VELOCITY_COLUMNS = ("time_s", "v_input_m_per_s", "v_output_m_per_s")
@@ -53,6 +52,29 @@ COLUMNS = ("time_s", "step", "v_input_m_per_s", "v_output_m_per_s", "force_input
 BAR_COLUMNS = ("force_incident_N", "eps_incident", "eps_reflected", "eps_transmitted")
 
 STRESS_LEVELS_PA = tuple(float(s) * 1e6 for s in range(10, 210, 10))  # damage at these stresses
+DYNAMIC_SPEED = 0.05  # a face moves at most this fraction of sqrt(E/rho) (synthetic pulse)
+
+KEYS = {
+    "strain_rate": STRAIN_RATE, "damping": DAMPING,
+    "duration": Key(float, 200e-6, "physical time simulated (hopkinson)", "s", gt=0, le=0.01),
+    "velocity_file": Key(str, "", "CSV of measured face velocities (hopkinson): columns "
+                         "time_s, v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse",
+                         file=True),
+    "pulse_rise_time": Key(float, 20e-6, "rise time of the synthetic pulse (hopkinson)", "s",
+                           gt=0, le=0.01),
+    "pulse_duration": Key(float, 0.0, "length of the synthetic pulse, rise included "
+                          "(hopkinson); 0 lasts the whole run", "s", ge=0, le=0.01),
+    "bars": Key(bool, False, "hopkinson: couple the specimen to elastic input and output bars "
+                "(reflected and transmitted waves computed) instead of prescribing the face "
+                "velocities"),
+    "bar_young_modulus": Key(float, 200e9, "Young's modulus E_B of the bars", "Pa", ge=1e8,
+                             le=1e13),
+    "bar_density": Key(float, 7800.0, "density rho_B of the bars", "kg/m^3", ge=100, le=1e5),
+    "bar_diameter": Key(float, 0.04, "diameter of the bars", "m", gt=0, le=10),
+    "incident_strain_file": Key(str, "", "CSV of the incident strain pulse eps_i(t) at the "
+                                "input face (bars = true): columns time_s, incident_strain; "
+                                "empty: synthetic pulse for the strain rate", file=True),
+}
 
 
 # --------------------------------------------------------------------------------------------
@@ -191,11 +213,79 @@ def validate_inputs(deck) -> None:
 # --------------------------------------------------------------------------------------------
 # the programme
 
-class Hopkinson:
-    def __init__(self, deck, sim, spec):
+class Hopkinson(Programme):
+    name = "hopkinson"
+    keys = KEYS
+    quasistatic = False
+    strength_name = "dynamic compressive strength"
+    figures = ("forces", "energy")
+    figure_columns = {"forces": ("force_input_N", "force_output_N", "time_s", "links_broken",
+                                 "strain", "stress_Pa", "broken_fraction"),
+                      "waves": ("eps_incident", "eps_reflected", "eps_transmitted", "time_s")}
+    rules_doc = (f"- Hopkinson (synthetic pulse): the face speed `strain_rate x height` at most "
+                 f"{DYNAMIC_SPEED:.0%} of the elastic wave speed; `pulse_rise_time` at most "
+                 "`duration`; `run.mass_scaling` 1 (the true inertia); `bar_*` need `bars = "
+                 "true`, `pulse_rise_time` and `pulse_duration` the synthetic pulse (no "
+                 "measured file).",)
+
+    @classmethod
+    def validate_inputs(cls, deck) -> None:
         validate_inputs(deck)
-        self.deck = deck
-        self.sim = sim
+
+    @classmethod
+    def physical_duration(cls, deck) -> float:
+        return deck.loading.duration
+
+    @classmethod
+    def physics(cls, deck) -> list[Problem]:
+        """The face speed against the wave speed, the pulse's rise against the run."""
+        out = super().physics(deck)
+        ld = deck.loading
+        wave = wave_speed(deck)
+        speed = ld.strain_rate * deck.specimen.height
+        synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
+        if synthetic and speed > DYNAMIC_SPEED * wave:
+            out.append(Problem("loading.strain_rate", f"{g3(ld.strain_rate)} 1/s moves the face "
+                               f"at {g3(speed)} m/s (strain_rate x height), above "
+                               f"{DYNAMIC_SPEED:.0%} of the elastic wave speed sqrt(E/rho) = "
+                               f"{g3(wave)} m/s; expected at most "
+                               f"{g3(DYNAMIC_SPEED * wave / deck.specimen.height)} 1/s"))
+        if synthetic and ld.pulse_rise_time > ld.duration:
+            out.append(Problem("loading.pulse_rise_time", f"{g3(ld.pulse_rise_time)} s is longer "
+                               f"than the run (loading.duration = {g3(ld.duration)} s): the "
+                               f"pulse never reaches its rate; expected at most "
+                               f"{g3(ld.duration)} s"))
+        return out
+
+    @classmethod
+    def needs(cls, deck) -> dict[str, tuple[bool, str]]:
+        ld = deck.loading
+        synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
+        bars = (ld.bars, "loading.bars = true")
+        pulse = (synthetic, "no measured file (the synthetic pulse)")
+        return {"bar_young_modulus": bars, "bar_density": bars, "bar_diameter": bars,
+                "pulse_rise_time": pulse, "pulse_duration": pulse}
+
+    @classmethod
+    def figures_for(cls, res: dict, control, history: dict) -> list[str]:
+        return super().figures_for(res, control, history) + (
+            ["waves"] if "eps_incident" in history else [])  # bar-coupled
+
+    @classmethod
+    def draw_figure(cls, name: str, plt, history: dict, run_dir, res: dict) -> list[str]:
+        from sdec_cli.programmes import hopkinson_figures
+
+        return hopkinson_figures.draw(name, plt, history, run_dir, res)
+
+    @classmethod
+    def from_history(cls, history: dict) -> bool:
+        return "force_input_N" in history
+
+    def __init__(self, deck, sim, spec):
+        from sdec_cli.packing import specimen_section
+
+        validate_inputs(deck)
+        super().__init__(deck, sim, spec)
         self.height = float(spec.height)
         self.section = specimen_section(spec)
         self.duration = float(deck.loading.duration)
@@ -206,25 +296,26 @@ class Hopkinson:
         self.top_z0 = float(e.pos0[n1:, 2].mean())
         self.breakable = max(int(np.sum(sim.state.links.breakable)), 1)
         self.columns = COLUMNS + (BAR_COLUMNS if self.bars else ())
-        self.stop_reason = ""
         if self.bars:
             self.bar = bar_properties(deck)
             self.table = incident_table(deck)
             z = self.bar["impedance"]
             sim.set_table(self.table)
-            sim.prescribe(BOTTOM, integrate.BAR_INPUT, [z, 1])  # table column 1: F_I
-            sim.prescribe(TOP, integrate.BAR_OUTPUT, [z])
+            sim.bar_input(BOTTOM, z, 1)  # table column 1: F_I
+            sim.bar_output(TOP, z)
         else:
             self.bar = None
             self.table = velocity_table(deck)
             sim.set_table(self.table)
-            sim.prescribe(BOTTOM, integrate.TABLE, [1])  # columns: time, v_input, v_output
-            sim.prescribe(TOP, integrate.TABLE, [2])
+            sim.follow_table(BOTTOM, 1)  # columns: time, v_input, v_output
+            sim.follow_table(TOP, 2)
 
     def incident_force(self, t: float) -> float:
         return float(np.interp(t, self.table[:, 0], self.table[:, 1])) if self.bars else 0.0
 
     def observe(self) -> dict:
+        from sdec_cli.observables import balance_row
+
         sim = self.sim
         st = sim.state
         e = st.elements
@@ -255,14 +346,6 @@ class Hopkinson:
         if row["time_s"] >= self.duration - 0.5 * self.sim.dt:
             return f"loading.duration = {self.duration:g} s reached"
         return ""
-
-    def get_state(self) -> dict:
-        """Checkpoint content (JSON-able): nothing, the kinematics live in sim.bc and
-        the summary is computed from the history rows."""
-        return {}
-
-    def set_state(self, state: dict) -> None:
-        pass
 
     def progress(self, row: dict) -> float:
         return min(1.0, row["time_s"] / self.duration)

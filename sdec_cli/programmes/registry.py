@@ -1,22 +1,18 @@
 """The programme registry: one entry per loading programme, nothing else to edit to add one.
 
 Each :class:`Entry` names the class that runs the programme (``"module:Class"`` inside
-``sdec_cli.programmes``, imported only when a run needs it), the ``[loading]`` keys it reads
-(the ``sdec new`` templates and docs/deck.md show only those), the values its template sets,
-and whether it is quasistatic (default damping 0.4, mass scaling allowed) or dynamic (default
-damping 0).  Pure data: imported by :mod:`sdec_cli.deck`, so it imports nothing.
+``sdec_cli.programmes``, a subclass of :class:`~sdec_cli.programmes.base.Programme` that
+declares its ``[loading]`` keys and its checks), a one-line description and the values its
+``sdec new`` template sets.  Pure data: it imports nothing.
 
-To add a programme: write ``sdec_cli/programmes/<module>.py`` with a class that has the
-methods listed in :mod:`sdec_cli.programmes`, then add one ``Entry`` below.
+To add a programme: write ``sdec_cli/programmes/<module>.py`` with its class (the contract:
+:mod:`sdec_cli.programmes.base`), then add one ``Entry`` below.  ``VARIANTS`` are templates
+of a programme with a few values changed (``sdec new cyclic``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-
-# [loading] keys shared by the quasistatic platen programmes
-_PLATEN = ("strain_rate", "ramp_time", "hold_time", "stop_strain", "stop_post_peak", "damping")
-_CONTROL = ("control", "gauge_length", "control_rate", "control_every", "control_time")
 
 
 @dataclass(frozen=True)
@@ -24,29 +20,21 @@ class Entry:
     name: str
     target: str                 # "module:Class" in sdec_cli.programmes
     doc: str
-    keys: tuple[str, ...]       # [loading] keys the programme reads
-    quasistatic: bool = True
     template: dict = field(default_factory=dict)  # section -> key -> value for `sdec new`
 
 
 ENTRIES = (
-    Entry("compression", "uniaxial:Uniaxial", "quasistatic uniaxial compression between "
-          "glued platens; unloading-reloading cycles with loading.cycle_strain",
-          _PLATEN + _CONTROL + ("cycle_strain", "cycle_unload_to")),
-    Entry("tension", "uniaxial:Uniaxial", "quasistatic uniaxial tension between glued platens",
-          _PLATEN + _CONTROL,
+    Entry("compression", "uniaxial:Compression", "quasistatic uniaxial compression between "
+          "glued platens; unloading-reloading cycles with loading.cycle_strain"),
+    Entry("tension", "uniaxial:Tension", "quasistatic uniaxial tension between glued platens",
           template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}}),
     Entry("triaxial", "triaxial:Triaxial", "triaxial compression: a hydrostatic phase to the "
           "confining pressure (forces on the lateral surface elements), then axial loading at "
-          "constant confinement", _PLATEN + ("control_every", "control_time",
-                                             "confining_pressure", "hydrostatic_time"),
+          "constant confinement",
           template={"loading": {"confining_pressure": 5e6, "stop_strain": 0.01,
                                 "stop_post_peak": 0.5}}),
     Entry("hopkinson", "hopkinson:Hopkinson", "split Hopkinson pressure bar: prescribed face "
           "velocities or elastic bars",
-          ("strain_rate", "damping", "duration", "velocity_file", "pulse_rise_time",
-           "pulse_duration", "bars", "bar_young_modulus", "bar_density", "bar_diameter",
-           "incident_strain_file"), quasistatic=False,
           template={"specimen": {"diameter": 0.036, "height": 0.036, "radius_min": 0.45e-3,
                                  "radius_max": 2.35e-3, "size_law": "fuller",
                                  "elements": 6200, "compacity": 0.64},
@@ -54,10 +42,21 @@ ENTRIES = (
                     "output": {"snapshot_every": 1000, "history_every": 5}}),
     Entry("brazilian", "brazilian:Brazilian", "Brazilian splitting test: a disc (the "
           "cylinder on its side, height = thickness) pressed along a diameter between flat "
-          "platens", ("strain_rate", "ramp_time", "stop_strain", "stop_post_peak", "damping"),
+          "platens",
           template={"specimen": {"diameter": 0.032, "height": 0.016, "elements": 2000},
                     "loading": {"stop_strain": 0.004, "stop_post_peak": 0.3}}),
 )
 
 REGISTRY = {e.name: e for e in ENTRIES}
 NAMES = tuple(REGISTRY)
+
+# `sdec new NAME`: a variant of a programme's template: name -> (programme, title,
+# {key: value text})
+VARIANTS = {
+    "cyclic": ("compression", "cyclic compression, unloading-reloading cycles",
+               {"cycle_strain": "0.0005", "cycle_unload_to": "0.1", "stop_strain": "0.005",
+                "stop_post_peak": "0.2"}),
+}
+
+# the programmes sdec calibrate composes (the energy criterion's tension and compression runs)
+COMPRESSION, TENSION = "compression", "tension"

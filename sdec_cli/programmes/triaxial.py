@@ -19,25 +19,101 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate
-from sdec_cli.errors import DeckError, Problem
-from sdec_cli.programmes.uniaxial import Uniaxial
+from sdec_cli.errors import DeckError, Problem, g3
+from sdec_cli.programmes import servo
+from sdec_cli.programmes.base import Key, wave_speed
+from sdec_cli.programmes.platen import PlatenProgramme
+from sdec_cli.programmes.uniaxial import Compression
 from sdec_cli.state import SPECIMEN, TOP
 
 SURFACE_DEPTH = 0.5  # outer elements: within this many mean radii of the lateral face
+MAX_PRESSURE = 0.05  # confining_pressure at most this fraction of young_modulus
+MAX_HYDROSTATIC_STRAIN = 0.5  # the hydrostatic phase's axial strain, in stop_strain
+
+CONFINING_PRESSURE = Key(float, 0.0, "triaxial: the confining pressure sigma_3 on the lateral "
+                         "surface and, in the hydrostatic phase, on the top platen", "Pa", ge=0,
+                         le=1e12)
+HYDROSTATIC_TIME = Key(float, 1e-4, "triaxial: time over which the pressure rises to "
+                       "confining_pressure; the axial loading follows after a hold of half "
+                       "that time", "s", gt=0, le=10)
 
 
-def validate_inputs(deck) -> None:
-    if deck.specimen.shape != "cylinder":
-        raise DeckError(Problem("specimen.shape", "triaxial needs a cylinder (the confining "
-                                "pressure acts on its lateral face)"))
-    if deck.loading.control != "platen":
-        raise DeckError(Problem("loading.control", "triaxial runs under platen control"))
+class Triaxial(Compression):
+    name = "triaxial"
+    keys = {**PlatenProgramme.keys, "control_every": servo.CONTROL_EVERY,
+            "control_time": servo.CONTROL_TIME, "confining_pressure": CONFINING_PRESSURE,
+            "hydrostatic_time": HYDROSTATIC_TIME}
+    controls = ("platen",)
+    cycles = False
+    servo_always = True  # the force control of the hydrostatic phase
+    servo_transits = 2.0
+    strength_name = "peak axial stress under confinement"
+    rules_doc = (f"- Triaxial: `loading.confining_pressure` at most {MAX_PRESSURE:.0%} of "
+                 "`young_modulus`, and its hydrostatic strain `p (1 - 2 nu) / E` at most half "
+                 "`stop_strain`; with a pressure, `hydrostatic_time` at least one elastic "
+                 "transit; `hydrostatic_time` needs a confining pressure.",)
 
+    @classmethod
+    def validate_inputs(cls, deck) -> None:
+        if deck.specimen.shape != "cylinder":
+            raise DeckError(Problem("specimen.shape", "triaxial needs a cylinder (the "
+                                    "confining pressure acts on its lateral face)"))
+        if deck.loading.control != "platen":
+            raise DeckError(Problem("loading.control", "triaxial runs under platen control"))
 
-class Triaxial(Uniaxial):
+    @classmethod
+    def physical_duration(cls, deck) -> float:
+        return super().physical_duration(deck) + 1.5 * deck.loading.hydrostatic_time
+
+    @classmethod
+    def physics(cls, deck) -> list[Problem]:
+        """The pressure against the modulus and the stop strain, its rise against a transit."""
+        out = super().physics(deck)
+        m, ld = deck.material, deck.loading
+        transit = deck.specimen.height / wave_speed(deck)
+        if ld.confining_pressure > MAX_PRESSURE * m.young_modulus:
+            out.append(Problem("loading.confining_pressure", f"{g3(ld.confining_pressure)} Pa "
+                               f"is above {MAX_PRESSURE:.0%} of material.young_modulus "
+                               f"({g3(m.young_modulus)} Pa): expected 0 to "
+                               f"{g3(MAX_PRESSURE * m.young_modulus)} Pa"))
+        compliance = (1 - 2 * m.poisson_ratio) / m.young_modulus  # axial strain per Pa
+        squeeze = ld.confining_pressure * compliance
+        if ld.confining_pressure <= MAX_PRESSURE * m.young_modulus and \
+                squeeze > MAX_HYDROSTATIC_STRAIN * ld.stop_strain:
+            out.append(Problem("loading.confining_pressure", f"{g3(ld.confining_pressure)} Pa "
+                               f"squeezes the specimen by p (1 - 2 nu) / E = {g3(squeeze)} "
+                               f"before the axial loading, more than half loading.stop_strain "
+                               f"({g3(ld.stop_strain)}): the run would stop as it starts; "
+                               f"expected at most "
+                               f"{g3(MAX_HYDROSTATIC_STRAIN * ld.stop_strain / compliance)} Pa "
+                               "or a larger stop_strain"))
+        if ld.confining_pressure > 0 and ld.hydrostatic_time < transit:
+            out.append(Problem("loading.hydrostatic_time", f"{g3(ld.hydrostatic_time)} s is "
+                               f"shorter than one elastic transit over the height "
+                               f"({g3(transit)} s): the pressure would strike as a shock; "
+                               f"expected {g3(transit)} to 10 s"))
+        return out
+
+    @classmethod
+    def needs(cls, deck) -> dict[str, tuple[bool, str]]:
+        return dict(super().needs(deck), hydrostatic_time=(deck.loading.confining_pressure > 0,
+                                                           "loading.confining_pressure > 0"))
+
+    @classmethod
+    def result_lines(cls, res: dict) -> list[str]:
+        lines = super().result_lines(res)
+        if "peak_deviator_Pa" in res:
+            lines.append(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, "
+                         f"sigma_1 {res['peak_axial_stress_Pa'] / 1e6:.2f} MPa, deviator "
+                         f"{res['peak_deviator_Pa'] / 1e6:.2f} MPa")
+        return lines
+
+    @classmethod
+    def from_history(cls, history: dict) -> bool:
+        return False  # read as a compression (its uniaxial columns)
+
     def __init__(self, deck, sim, spec):
-        validate_inputs(deck)
+        self.validate_inputs(deck)
         ld = deck.loading
         self.pressure = float(ld.confining_pressure)
         self.t_hydro = float(ld.hydrostatic_time)
@@ -47,13 +123,12 @@ class Triaxial(Uniaxial):
         self.fit_offset = self.pressure
         super().__init__(deck, sim, spec)
         self._surface(spec)
-        c = math.sqrt(deck.material.young_modulus / deck.material.density)
-        self.force_time = ld.control_time or 2.0 * spec.height / c
+        self.force_time = ld.control_time or 2.0 * spec.height / wave_speed(deck)
         self.stiffness = deck.material.young_modulus * self.section / spec.height
         self.control_every = int(ld.control_every)
         self.base = {"strain": 0.0, "set": self.pressure == 0}
         if self.pressure > 0:
-            sim.prescribe(TOP, integrate.RAMP, [0.0, 0.0, math.inf])
+            sim.fix(TOP)
         self.control()
 
     def _surface(self, spec):
@@ -89,8 +164,7 @@ class Triaxial(Uniaxial):
             # compressive load the specimen puts on the top platen, N
             load = float(sim.group_force(TOP)[2])
             err = p * self.section - load
-            sim.bc.params[TOP, 0] = -err / (self.stiffness * self.force_time)
-            sim.bc.params[TOP, 1] = 0.0
+            sim.set_speed(TOP, -err / (self.stiffness * self.force_time))
             return
         if not self.base["set"]:
             self.base["strain"] = self.axial_now()[0]
@@ -98,8 +172,7 @@ class Triaxial(Uniaxial):
         if self.hold_from is None:
             ramp = self.deck.loading.ramp_time
             frac = min((t - self.axial_from) / ramp, 1.0) if ramp > 0 else 1.0
-            sim.bc.params[TOP, 0] = -self.speed * frac
-            sim.bc.params[TOP, 1] = 0.0
+            sim.set_speed(TOP, -self.speed * frac)
 
     def observe(self) -> dict:
         row = super().observe()

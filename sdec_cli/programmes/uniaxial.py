@@ -10,6 +10,11 @@ Measured (docs/model.md): axial stress = mean platen force / nominal section
 initial gap; radial strain = mean relative radial displacement of the outer elements (surface
 within 0.3 mean radii of the lateral face, |z - H/2| < H/8); E and nu from a linear fit over
 10-40 % of the peak on the rising branch.
+
+The servo modes (``loading.control``: platen with cycles, gauge, lateral) are the control
+classes of :mod:`sdec_cli.programmes.servo`, the extensometers those of
+:mod:`sdec_cli.programmes.gauges`; :class:`Compression` and :class:`Tension` differ in their
+sign, their servo modes and what their summary and result line tell.
 """
 
 from __future__ import annotations
@@ -18,10 +23,11 @@ import math
 
 import numpy as np
 
-from sdec_cli import integrate, portable
-from sdec_cli.observables import balance_row, force_imbalance
-from sdec_cli.packing import specimen_section
-from sdec_cli.state import BOTTOM, SPECIMEN, TOP
+from sdec_cli import portable
+from sdec_cli.programmes import servo
+from sdec_cli.programmes.gauges import Gauge, LateralRing
+from sdec_cli.programmes.platen import PlatenProgramme
+from sdec_cli.state import BOTTOM, TOP
 
 COLUMNS = ("time_s", "step", "gap_m", "axial_strain", "radial_strain", "gauge_opening_m",
            "platen_velocity_m_per_s", "axial_stress_Pa",
@@ -34,19 +40,29 @@ FIT_RANGE = (0.10, 0.40)
 END_FRACTION = 0.05  # G_f counts dissipation until the stress is below 5 % of the peak
 SECANT_AT = 0.70     # secant modulus at 70 % of the peak on the rising branch
 BAND_SHARE = 0.80    # damage band: the thinnest slab holding 80 % of the broken links
-SERVO_SPEED_LIMIT = 40.0  # |platen speed| <= this times the nominal speed under a servo
 
 
-class Uniaxial:
+class Uniaxial(PlatenProgramme):
     columns = COLUMNS
+    sign = -1.0
+    keys = {**PlatenProgramme.keys, **servo.SERVO_KEYS}
+    figures = ("stress_strain", "damage", "energy")
+    crack_opening = False  # the summary tells the crack opening (sigma-w) after the peak
 
     # stress at which the fit window of the moduli starts counting (Triaxial: the pressure)
     fit_offset = 0.0
 
+    @classmethod
+    def from_history(cls, history: dict) -> bool:
+        """A uniaxial history: axial strain, and a stress whose sign is the programme's."""
+        if "axial_strain" not in history:
+            return False
+        return (min(history.get("axial_stress_Pa", [0.0])) < 0) == (cls.sign < 0)
+
     def __init__(self, deck, sim, spec):
-        self.deck = deck
-        self.sim = sim
-        self.sign = 1.0 if deck.loading.programme == "tension" else -1.0
+        from sdec_cli.packing import specimen_section
+
+        super().__init__(deck, sim, spec)
         self.height = spec.height
         self.section = specimen_section(spec)
         self.speed = deck.loading.strain_rate * spec.height
@@ -55,85 +71,35 @@ class Uniaxial:
         self.top_z0 = float(e.pos0[top, 2].mean())
         bottom = np.arange(sim.n_spec, sim.n_spec + sim.n_bottom)
         self.bottom_z0 = float(e.pos0[bottom, 2].mean())
-        self._lateral(spec)
-        self._gauge_layers(spec)
-        self._servo_setup(deck, spec)
+        self.ring = LateralRing(sim, spec)
+        self.gauge = Gauge(sim, spec, deck.loading.gauge_length)
+        self.control_mode = deck.loading.control
+        # cyclic loading: the platen reverses between two strain levels (set by control())
+        self.cycle = {"phase": "loading", "next": deck.loading.cycle_strain,
+                      "reversal_load": 0.0, "reversal_strain": 0.0}
+        self.servo = servo.make_control(self, deck, spec)
+        self.control_every = self.servo.every
         self.peak = 0.0
         self.peak_strain = 0.0
         self.peak_row: dict | None = None
         self.hold_from: float | None = None
-        self.stop_reason = ""
-        sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
-        sim.prescribe(TOP, integrate.RAMP, [self.sign * self.speed, deck.loading.ramp_time,
-                                            math.inf])
+        sim.fix(BOTTOM)
+        sim.ramp_to(TOP, self.sign * self.speed, deck.loading.ramp_time)
         if self.control_every:
             self.control()
 
-    # ---- gauge and servo --------------------------------------------------------------------
-    def _gauge_layers(self, spec):
-        """Specimen elements in layers of two mean radii along z; a gauge spans n_gauge
-        layers, and its opening is the largest over every position along the axis."""
-        e = self.sim.state.elements
-        n = self.sim.n_spec
-        r_mean = float(e.radius[:n].mean())
-        self.layer_h = 2.0 * r_mean
-        z = e.pos0[:n, 2]
-        self.layer = np.clip((z / self.layer_h).astype(np.int64), 0, None)
-        self.n_layers = int(self.layer.max()) + 1
-        self.layer_count = np.bincount(self.layer, minlength=self.n_layers)
-        want = self.deck.loading.gauge_length or 0.25 * spec.height
-        self.n_gauge = int(max(1, min(round(want / self.layer_h), self.n_layers - 1)))
-        self.gauge_length = self.n_gauge * self.layer_h
+    @property
+    def gauge_length(self) -> float:
+        return self.gauge.length
 
     def gauge_opening(self) -> float:
-        """Largest axial elongation over a window of gauge_length (m; tension-positive)."""
-        e = self.sim.state.elements
-        n = self.sim.n_spec
-        uz = e.pos[:n, 2] - e.pos0[:n, 2]
-        cnt = self.layer_count
-        mean = np.bincount(self.layer, uz, minlength=self.n_layers) / np.maximum(cnt, 1)
-        k = self.n_gauge
-        ok = (cnt[k:] > 0) & (cnt[:-k] > 0)
-        d = (mean[k:] - mean[:-k])[ok]
-        return float(d.max()) if len(d) else 0.0
+        return self.gauge.opening()
 
-    def _servo_setup(self, deck, spec):
-        ld = deck.loading
-        self.control_mode = ld.control
-        self.control_every = 0 if ld.control == "platen" else int(ld.control_every)
-        # cyclic loading: the platen reverses between two strain levels (set by control())
-        self.cycle = {"phase": "loading", "next": ld.cycle_strain, "reversal_load": 0.0,
-                      "reversal_strain": 0.0}
-        if ld.cycle_strain > 0:
-            self.control_every = int(ld.control_every)
-        if not self.control_every or ld.control == "platen":
-            return
-        nu = max(float(deck.material.poisson_ratio), 0.05)
-        if ld.control == "gauge":
-            self.control_rate = ld.control_rate or ld.strain_rate
-            # elastic: the gauge opens by gauge_length / height of the platen displacement
-            self.control_ratio = self.gauge_length / spec.height
-            self.control_scale = self.gauge_length
-        else:
-            self.control_rate = ld.control_rate or nu * ld.strain_rate
-            # elastic: the radial strain is nu times the axial strain
-            self.control_ratio = nu / spec.height
-            self.control_scale = 1.0
-        c = math.sqrt(deck.material.young_modulus / deck.material.density)
-        # four elastic transits: two gave a servo that chattered after the peak (the gauge
-        # closing and reopening by 22 um in all, inflating the crack energy: docs/fracture.md)
-        self.control_time = ld.control_time or 4.0 * spec.height / c
+    def radial_strain(self) -> float:
+        return self.ring.strain()
 
-    def _ramped(self, t: float) -> float:
-        """Time integral of the ramp factor min(t / ramp_time, 1)."""
-        tr = self.deck.loading.ramp_time
-        if tr > 0 and t < tr:
-            return 0.5 * t * t / tr
-        return t - 0.5 * tr if tr > 0 else t
-
-    def controlled(self) -> float:
-        """The servo's measure: the gauge opening (m) or the radial strain."""
-        return self.gauge_opening() if self.control_mode == "gauge" else self.radial_strain()
+    def control(self) -> None:
+        self.servo.control()
 
     def _platens(self) -> tuple[float, float, float, float]:
         """(top and bottom platen displacements along z, m; their pair forces along z, N)."""
@@ -150,77 +116,9 @@ class Uniaxial:
         return (self.sign * (top_dz - bot_dz) / self.height,
                 self.sign * (fb - ft) / (2.0 * self.section))
 
-    def _cycle_control(self) -> None:
-        """Reverse the platen at each strain level, reload once the stress has dropped to
-        cycle_unload_to of the stress at the reversal."""
-        ld = self.deck.loading
-        c = self.cycle
-        strain, load = self.axial_now()
-        if c["phase"] == "loading" and strain >= c["next"] and self.hold_from is None:
-            c.update(phase="unloading", reversal_load=load, reversal_strain=strain)
-            self.sim.bc.params[TOP, 0] = -self.sign * self.speed
-            self.sim.bc.params[TOP, 1] = 0.0
-        elif c["phase"] == "unloading" and load <= ld.cycle_unload_to * c["reversal_load"]:
-            c.update(phase="loading", next=c["next"] + ld.cycle_strain)
-            self.sim.bc.params[TOP, 0] = self.sign * self.speed
-
-    def control(self) -> None:
-        """Set the top platen's speed so that the controlled measure follows its ramp:
-        feed-forward from the elastic ratio plus the error over the servo time constant."""
-        if self.control_mode == "platen":
-            self._cycle_control()
-            return
-        sim = self.sim
-        t = sim.time
-        tr = self.deck.loading.ramp_time
-        ramp = min(t / tr, 1.0) if tr > 0 else 1.0
-        rate = self.control_rate * self.control_scale  # m/s of gauge, or 1/s of radial strain
-        target = rate * self._ramped(t)
-        err = target - self.controlled()
-        v = (rate * ramp + err / self.control_time) / self.control_ratio
-        limit = SERVO_SPEED_LIMIT * self.speed
-        v = min(max(v, -limit), limit)
-        if self.hold_from is not None:
-            v = 0.0
-        sim.bc.params[TOP, 0] = self.sign * v
-        sim.bc.params[TOP, 1] = 0.0
-
-    def _lateral(self, spec):
-        """Outer elements for the radial strain and their outward unit normals at t = 0."""
-        e = self.sim.state.elements
-        spec_el = e.group == SPECIMEN
-        r_mean = float(e.radius[spec_el].mean())
-        p = e.pos0
-        mid = np.abs(p[:, 2] - spec.height / 2) < spec.height / 8
-        if spec.shape == "cylinder":
-            r = np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1])
-            outer = spec_el & mid & (spec.diameter / 2 - (r + e.radius) < 0.3 * r_mean)
-            nrm = np.zeros_like(p)
-            nrm[outer, :2] = p[outer, :2] / r[outer, None]
-            self.lateral_ref = r
-        else:
-            hx, hy = spec.width / 2, spec.depth / 2
-            gx = hx - (np.abs(p[:, 0]) + e.radius) < 0.3 * r_mean
-            gy = hy - (np.abs(p[:, 1]) + e.radius) < 0.3 * r_mean
-            outer = spec_el & mid & (gx | gy)
-            nrm = np.zeros_like(p)
-            nrm[outer & gx, 0] = np.sign(p[outer & gx, 0])
-            nrm[outer & gy & ~gx, 1] = np.sign(p[outer & gy & ~gx, 1])
-            self.lateral_ref = np.where(gx, np.abs(p[:, 0]), np.abs(p[:, 1]))
-        self.outer = np.flatnonzero(outer)
-        self.outer_normal = nrm[self.outer]
-
-    def radial_strain(self) -> float:
-        """Mean relative radial displacement of the outer elements at mid-height."""
-        if not len(self.outer):
-            return 0.0
-        e = self.sim.state.elements
-        u = e.pos[self.outer] - e.pos0[self.outer]
-        nrm = self.outer_normal  # u . n, x + y + z in that order
-        ur = u[:, 0] * nrm[:, 0] + u[:, 1] * nrm[:, 1] + u[:, 2] * nrm[:, 2]
-        return float(np.mean(ur / self.lateral_ref[self.outer]))
-
     def observe(self) -> dict:
+        from sdec_cli.observables import balance_row, force_imbalance
+
         sim = self.sim
         top_dz, bot_dz, fb, ft = self._platens()
         row = dict(time_s=sim.time, step=sim.step, gap_m=self.height + top_dz - bot_dz,
@@ -245,15 +143,9 @@ class Uniaxial:
         if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None and on_envelope
                 and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
             return f"stress fell below {lp.stop_post_peak:g} of the peak"
-        if self.control_mode == "gauge":
-            reached = row["gauge_opening_m"] / self.gauge_length
-        elif self.control_mode == "lateral":
-            reached = row["radial_strain"] / max(float(self.deck.material.poisson_ratio), 0.05)
-        else:
-            reached = self.sign * row["axial_strain"]
-        if self.hold_from is None and reached >= lp.stop_strain:
+        if self.hold_from is None and self.servo.reached(row) >= lp.stop_strain:
             self.hold_from = row["time_s"]
-            self.sim.bc.params[TOP, 2] = row["time_s"]  # the platen stops: hold phase
+            self.sim.hold(TOP, row["time_s"])  # the platen stops: hold phase
         if self.hold_from is not None and row["time_s"] - self.hold_from >= lp.hold_time:
             return f"strain limit {lp.stop_strain:g} reached"
         return ""
@@ -349,7 +241,7 @@ class Uniaxial:
         res["kinetic_after_peak_over_elastic_at_peak"] = float(
             max(r["kinetic_J"] for r in rows[ipk:]) / stored)
         res["no_dynamic_drop"] = bool(res["kinetic_after_peak_over_elastic_at_peak"] < 0.01)
-        if self.deck.loading.programme == "tension" and math.isfinite(e_fit) and e_fit > 0:
+        if self.crack_opening and math.isfinite(e_fit) and e_fit > 0:
             # crack opening: the gauge minus its elastic part; the sigma-w curve after the peak
             g = np.array([r["gauge_opening_m"] for r in rows[ipk:end + 1]])
             sig = load[ipk:end + 1]
@@ -362,13 +254,7 @@ class Uniaxial:
 
     def progress(self, row: dict) -> float:
         """Fraction of the run done (an upper bound on what is left: the strain limit)."""
-        if self.control_mode == "gauge":
-            return min(1.0, row["gauge_opening_m"] / self.gauge_length
-                       / self.deck.loading.stop_strain)
-        if self.control_mode == "lateral":  # the stop's measure: radial strain / nu
-            nu = max(float(self.deck.material.poisson_ratio), 0.05)
-            return min(1.0, max(0.0, row["radial_strain"] / nu) / self.deck.loading.stop_strain)
-        return min(1.0, abs(row["axial_strain"]) / self.deck.loading.stop_strain)
+        return self.servo.progress(row)
 
     def status(self, row: dict) -> str:
         return (f"strain {row['axial_strain']:+.3e}  stress {row['axial_stress_Pa'] / 1e6:+8.3f} "
@@ -443,3 +329,31 @@ class Uniaxial:
         out.update(self._damage_pattern())
         out["stop_reason"] = self.stop_reason
         return out
+
+
+class Compression(Uniaxial):
+    name = "compression"
+    keys = {**Uniaxial.keys, **servo.CYCLE_KEYS}
+    controls = ("platen", "lateral")
+    cycles = True
+    strength_name = "compressive strength"
+    plot_sign = -1.0
+
+
+class Tension(Uniaxial):
+    name = "tension"
+    sign = 1.0
+    controls = ("platen", "gauge")
+    crack_opening = True
+    strength_name = "tensile strength"
+
+    @classmethod
+    def result_lines(cls, res: dict) -> list[str]:
+        lines = super().result_lines(res)
+        if "crack_fracture_energy_J_per_m2" in res:
+            lines.append(f"fracture: {res['dissipated_before_peak_J_per_m2']:.3g} J/m2 "
+                         f"dissipated before the peak, {res['crack_fracture_energy_J_per_m2']:.3g}"
+                         " J/m2 after it (crack)"
+                         + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
+                            if "peak_strain_over_elastic" in res else ""))
+        return lines

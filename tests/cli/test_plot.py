@@ -39,13 +39,13 @@ def gauge_run(tmp_path_factory):
 def axes_drawn(monkeypatch):
     """The axes of every figure `sdec plot` saves, by file name."""
     drawn = {}
-    save = plot_module._save
+    save = plot_module.save_figure
 
     def keep(fig, path):
         drawn[Path(path).name] = fig.axes[0]
         return save(fig, path)
 
-    monkeypatch.setattr(plot_module, "_save", keep)
+    monkeypatch.setattr(plot_module, "save_figure", keep)
     return drawn
 
 
