@@ -10,6 +10,10 @@ that module only (not to its parent packages, which Python initialises first any
 from __future__ import annotations
 
 import ast
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -164,3 +168,93 @@ def test_lammps_is_for_the_benchmark_only():
     assert users == []
     bench = PACKAGE.parent / "benchmarks" / "bench_lammps.py"
     assert any(n.split(".")[0] == "lammps" for n in imported_names(bench, "x"))  # it can fail
+
+
+# --------------------------------------------------------------------------------------------
+# the programme contract (programmes/base.py): programmes drive the Simulation through its
+# named methods and import no kernel; nothing outside programmes/ knows a programme's name
+
+KERNEL_MODULES = {f"sdec_cli.{k}" for k in KERNELS + ("team", "_jit")}
+
+
+def test_programmes_import_no_kernel_module():
+    edges, external = import_graph()
+    mods = _modules("programmes")
+    assert len(mods) >= 6
+    bad = {m: sorted(edges[m] & KERNEL_MODULES) for m in mods if edges[m] & KERNEL_MODULES}
+    assert not bad, f"programmes importing kernel modules: {bad}"
+    # the rule can fail: integrate is a kernel module the Simulation imports
+    assert "sdec_cli.integrate" in edges["sdec_cli.simulation"] & KERNEL_MODULES
+
+
+def _bc_uses(path: Path) -> list[int]:
+    """Lines where ``path`` reaches into a Simulation's boundary arrays (``x.bc``)."""
+    return [n.lineno for n in ast.walk(ast.parse(path.read_text()))
+            if isinstance(n, ast.Attribute) and n.attr == "bc"]
+
+
+def test_programmes_set_motions_through_simulation_methods_only():
+    mods = package_modules()
+    bad = {m: _bc_uses(mods[m]) for m in _modules("programmes") if _bc_uses(mods[m])}
+    assert not bad, f"programmes writing sim.bc (use Simulation.set_speed, hold...): {bad}"
+    assert _bc_uses(mods["sdec_cli.simulation"])  # the check sees it where it is
+
+
+WORDS = re.compile(r"\b(triaxial|hopkinson|brazilian)\b", re.I)  # no other meaning
+# string constants outside programmes/ equal to a programme name, and why they may be
+ALLOWED = {("sdec_cli.cracks", "tension"): "a crack's mode (cracks.MODE_NAMES), not a programme"}
+
+
+def programme_names_in(path: Path, module: str, names) -> list[tuple[int, str]]:
+    """(line, text) of the string constants of ``path`` that name a programme: equal to a
+    name, or (not a docstring) holding one of the names with no other meaning as a word."""
+    tree = ast.parse(path.read_text())
+    docstrings = {id(n.body[0].value) for n in ast.walk(tree)
+                  if isinstance(n, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                                    ast.AsyncFunctionDef))
+                  and n.body and isinstance(n.body[0], ast.Expr)
+                  and isinstance(n.body[0].value, ast.Constant)}
+    out = []
+    for n in ast.walk(tree):
+        if not (isinstance(n, ast.Constant) and isinstance(n.value, str)):
+            continue
+        if n.value in names and (module, n.value) not in ALLOWED:
+            out.append((n.lineno, n.value))
+        elif id(n) not in docstrings and WORDS.search(n.value):
+            out.append((n.lineno, n.value[:40]))
+    return out
+
+
+def test_no_programme_name_outside_programmes():
+    from sdec_cli.programmes.registry import NAMES
+
+    mods = package_modules()
+    outside = [m for m in mods if not m.startswith("sdec_cli.programmes")]
+    bad = {m: found for m in outside if (found := programme_names_in(mods[m], m, NAMES))}
+    assert not bad, f"programme names outside sdec_cli/programmes/: {bad}"
+
+
+def test_the_name_scan_finds_a_name(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text('"""A docstring may say hopkinson."""\n\nif p == "tension":\n'
+                   '    msg = f"the triaxial test {p}"\n')
+    assert programme_names_in(src, "m", ("tension",)) == [(3, "tension"),
+                                                          (4, "the triaxial test ")]
+
+
+@pytest.mark.slow  # two interpreters
+def test_the_declarations_import_no_numba():
+    """deck, plot and every programme's class (its keys, checks, figures) load without numba:
+    `sdec new`, `sdec check --no-build` and `sdec plot` stay light."""
+    code = ("import sys\nimport sdec_cli.deck, sdec_cli.plot, sdec_cli.estimate\n"
+            "from sdec_cli.programmes import programme_classes\n"
+            "assert len(programme_classes()) >= 5\n"
+            "print('numba' in sys.modules)\n")
+    env = dict(os.environ, PYTHONPATH=str(PACKAGE.parent))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True)
+    assert out.stdout.strip() == "False", out.stderr
+    out = subprocess.run([sys.executable, "-c", "import sys, sdec_cli.observables\n"
+                          "print('numba' in sys.modules)"], capture_output=True, text=True,
+                         env=env, check=True)
+    assert out.stdout.strip() == "True"  # the probe sees numba when it is there
