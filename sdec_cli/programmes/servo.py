@@ -17,8 +17,6 @@ also tells how far the run is towards its stop (``reached``, ``progress``).
 
 from __future__ import annotations
 
-import math
-
 from sdec_cli.errors import Problem, g3
 from sdec_cli.programmes.base import Key, wave_speed
 from sdec_cli.state import TOP
