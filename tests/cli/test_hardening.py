@@ -376,7 +376,8 @@ def test_the_estimate_is_near_the_built_specimen():
 
 @pytest.mark.parametrize("command", ["run", "check"])
 def test_a_run_that_cannot_fit_is_refused_before_the_build(command, tmp_path, monkeypatch):
-    from sdec_cli import estimate, packing
+    from sdec_cli import estimate
+    from sdec_cli.specimen import growth as packing
 
     def no_build(*a, **k):
         raise AssertionError("the packing was built before its size was estimated")
