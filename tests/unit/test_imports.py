@@ -298,7 +298,15 @@ def test_lammps_is_for_the_benchmark_only():
 # the programme contract (programmes/base.py): programmes drive the Simulation through its
 # named methods and import no kernel; nothing outside programmes/ knows a programme's name
 
-KERNEL_MODULES = {f"sdec_cli.{k}" for k in KERNELS + ("team", "_jit")}
+KERNEL_MODULES = {f"sdec_cli.{k}" for k in ("laws", "forces", "integrate", "neighbours", "grow",
+                                             "partition", "portable_kernels", "team", "_jit")}
+
+
+def _modules(*names: str) -> list[str]:
+    """The sdec_cli modules called ``names``, a package with all its submodules."""
+    mods = package_modules()
+    return sorted(m for m in mods for n in names
+                  if m == f"sdec_cli.{n}" or m.startswith(f"sdec_cli.{n}."))
 
 
 def test_programmes_import_no_kernel_module():
