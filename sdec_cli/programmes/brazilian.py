@@ -33,6 +33,7 @@ from sdec_cli.cracks import crack_table
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row, force_imbalance, element_stress
 from sdec_cli.packing import platen_strip
+from sdec_cli.programmes import measures
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # platen layers span |x| <= this many mean radii of the loaded line
@@ -43,7 +44,7 @@ FIT_RANGE = (0.10, 0.40)  # load-displacement slope and centre stress ratios ove
 
 COLUMNS = ("time_s", "step", "platen_displacement_m", "load_N", "splitting_stress_Pa",
            "horizontal_opening_m", "centre_stress_x_Pa", "centre_stress_z_Pa",
-           "platen_velocity_m_per_s", "force_bottom_N", "force_top_N", "force_imbalance",
+           "centre_stress_x_weighted_Pa", "platen_velocity_m_per_s", "force_bottom_N", "force_top_N", "force_imbalance",
            "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J", "softening_J",
            "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic", "links_intact",
            "links_softening", "links_broken", "contacts_touching")
@@ -122,12 +123,15 @@ class Brazilian:
         ux = e.pos[:, 0] - e.pos0[:, 0]
         return float(ux[self.right].mean() - ux[self.left].mean())
 
-    def centre_stress(self) -> tuple[float, float]:
-        """(sigma_xx, sigma_zz) averaged over the elements near the disc axis, tension > 0."""
+    def centre_stress(self) -> tuple[float, float, float]:
+        """(sigma_xx, sigma_zz) averaged over the elements near the disc axis, tension > 0,
+        and sigma_xx weighted by the element volumes (the stress of the central region)."""
         if not len(self.centre):
-            return 0.0, 0.0
+            return 0.0, 0.0, 0.0
         sig = element_stress(self.sim.state, self.sim.phi_g)[self.centre]
-        return float(sig[:, 0, 0].mean()), float(sig[:, 2, 2].mean())
+        vol = portable.cube(self.sim.state.elements.radius[self.centre])
+        return (float(sig[:, 0, 0].mean()), float(sig[:, 2, 2].mean()),
+                measures.weighted_mean(sig[:, 0, 0], vol))
 
     def observe(self) -> dict:
         sim = self.sim
@@ -138,11 +142,11 @@ class Brazilian:
         fb = float(sim.group_force(BOTTOM)[2])
         ft = float(sim.group_force(TOP)[2])
         load = 0.5 * (ft - fb)  # the disc pushes the top platen up and the bottom one down
-        sx, sz = self.centre_stress()
+        sx, sz, sxw = self.centre_stress()
         row = dict(time_s=st.clock.time, step=st.clock.step,
                    platen_displacement_m=bot_dz - top_dz, load_N=load,
                    splitting_stress_Pa=self.nominal(load), horizontal_opening_m=self.opening(),
-                   centre_stress_x_Pa=sx, centre_stress_z_Pa=sz,
+                   centre_stress_x_Pa=sx, centre_stress_z_Pa=sz, centre_stress_x_weighted_Pa=sxw,
                    platen_velocity_m_per_s=sim.group_speed(TOP), force_bottom_N=fb,
                    force_top_N=ft,
                    force_imbalance=force_imbalance(fb, ft))
@@ -242,6 +246,7 @@ class Brazilian:
             # elastic disc under two line loads: sigma_x = 2P/(pi D t), sigma_z = -3 sigma_x
             out["centre_stress_x_over_nominal"] = float(np.mean(sx / nom))
             out["centre_stress_z_over_nominal"] = float(np.mean(sz / nom))
+        out.update(measures.brazilian(rows, self.nominal(p_max)))
         out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
         out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
         out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)

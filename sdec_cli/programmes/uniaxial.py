@@ -20,6 +20,7 @@ import numpy as np
 
 from sdec_cli import integrate, portable
 from sdec_cli.observables import balance_row, force_imbalance
+from sdec_cli.programmes import measures
 from sdec_cli.packing import specimen_section
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
@@ -62,6 +63,7 @@ class Uniaxial:
         self.peak_strain = 0.0
         self.peak_row: dict | None = None
         self.hold_from: float | None = None
+        self.damping_lowered: int | None = None  # the step loading.post_peak_damping began
         self.stop_reason = ""
         sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
         sim.prescribe(TOP, integrate.RAMP, [self.sign * self.speed, deck.loading.ramp_time,
@@ -240,6 +242,11 @@ class Uniaxial:
             self.peak_strain = self.sign * row["axial_strain"]
             self.peak_row = row
         lp = self.deck.loading
+        if (lp.post_peak_damping is not None and self.damping_lowered is None
+                and self.peak_row is not None and row["step"] > self.peak_row["step"]
+                and load < measures.POST_PEAK_DAMPING_AT * self.peak):
+            self.damping_lowered = int(row["step"])
+            self.sim.set_damping(lp.post_peak_damping)
         on_envelope = (self.cycle["phase"] == "loading"
                        and self.sign * row["axial_strain"] >= self.cycle["reversal_strain"])
         if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None and on_envelope
@@ -261,7 +268,8 @@ class Uniaxial:
     def get_state(self) -> dict:
         """What a checkpoint must hold to continue (JSON-able)."""
         return {"peak": self.peak, "peak_strain": self.peak_strain, "peak_row": self.peak_row,
-                "hold_from": self.hold_from, "cycle": dict(self.cycle)}
+                "hold_from": self.hold_from, "cycle": dict(self.cycle),
+                "damping_lowered": self.damping_lowered}
 
     def set_state(self, state: dict) -> None:
         self.peak = float(state["peak"])
@@ -269,6 +277,9 @@ class Uniaxial:
         self.peak_row = state["peak_row"]
         self.hold_from = state["hold_from"]
         self.cycle = dict(state.get("cycle", self.cycle))
+        self.damping_lowered = state.get("damping_lowered")
+        if self.damping_lowered is not None:
+            self.sim.set_damping(self.deck.loading.post_peak_damping)
 
     def _damage_pattern(self) -> dict:
         """Where the broken links are: a crack across the axis (tension) puts most of them in
@@ -438,8 +449,13 @@ class Uniaxial:
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
         out.update(self._fracture_measures(rows, load, strain, ipk, end, out))
+        out.update(measures.uniaxial(rows, s, rise, self.fit_offset, self.control_mode,
+                                     self.deck.loading.programme, self.section,
+                                     self.deck.loading.cycle_strain > 0))
         if self.deck.loading.cycle_strain > 0:
             out.update(self._cycles(rows, load, strain, out.get("young_modulus_Pa", math.nan)))
         out.update(self._damage_pattern())
+        if self.damping_lowered is not None:
+            out["post_peak_damping_from_step"] = self.damping_lowered
         out["stop_reason"] = self.stop_reason
         return out
