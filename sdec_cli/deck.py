@@ -141,6 +141,11 @@ class Loading:
                                 "peak after the peak; 0 never", ge=0, lt=1)
     damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
                                 "0.4 quasistatic, 0 for hopkinson", ge=0, lt=1)
+    post_peak_damping: float | None = key(None, "damping coefficient lambda from the first "
+                                          "history row after the peak whose stress is below "
+                                          "0.9 of the peak (compression, tension: the crack "
+                                          "runs under less damping, docs/fracture.md); none: "
+                                          "loading.damping throughout", ge=0, lt=1)
     control: str = key("platen", "what the servo holds to a constant rate: platen (the platen "
                        "moves at strain_rate: the first version), gauge (tension: the axial "
                        "opening over gauge_length, wherever the crack forms) or lateral "

@@ -137,6 +137,11 @@ class Simulation:
         """Call after writing ``state.elements.ext_force``."""
         self.law = self.law._replace(has_ext=bool(np.any(self.state.elements.ext_force != 0)))
 
+    def set_damping(self, damping: float) -> None:
+        """The local damping coefficient of the next kernel calls (between calls only; a
+        programme that changes it re-applies it on resume, from its own checkpoint state)."""
+        self.law = self.law._replace(damping=float(damping))
+
     def external_work(self) -> float:
         """Work of the prescribed groups and of the applied forces, J."""
         return float(self.acc[integrate.EXT_WORK]) + float(self.state.elements.ext_work.sum())

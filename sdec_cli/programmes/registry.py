@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 # [loading] keys shared by the quasistatic platen programmes
 _PLATEN = ("strain_rate", "ramp_time", "hold_time", "stop_strain", "stop_post_peak", "damping")
-_CONTROL = ("control", "gauge_length", "control_rate", "control_every", "control_time")
+_CONTROL = ("control", "gauge_length", "control_rate", "control_every", "control_time",
+            "post_peak_damping")
 
 
 @dataclass(frozen=True)
