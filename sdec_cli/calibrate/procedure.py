@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sdec_cli import portable
-from sdec_cli.calibrate.samples import ELASTIC_STRENGTH
+from sdec_cli.calibrate.samples import ELASTIC_STRENGTH, FOLLOWED_TO
 from sdec_cli.deck import Deck, resolved_dict
 from sdec_cli.errors import SdecError
 from sdec_cli.links import paper_kappa
@@ -52,7 +52,7 @@ ELASTIC_STRAIN = 3e-4
 # the peak (only sigma_c is needed; the deck's value is used if it stops earlier)
 COMPRESSION_STOP_POST_PEAK = 0.8
 # tension runs stop below 5 % of the peak: G_f counts dissipation down to there (uniaxial.py)
-TENSION_STOP_POST_PEAK = 0.05
+TENSION_STOP_POST_PEAK = FOLLOWED_TO
 MAX_STEP_FACTOR = 4.0  # a secant step changes a parameter by at most this factor
 NEWTON_STEP_FACTOR = 2.0  # a Newton step of the strengths: at most a factor 2 per parameter
 # the gauge-controlled tension runs stop below 5 % of the peak or at this gauge strain
@@ -409,6 +409,16 @@ class Calibration:
         return np.array([t.strength_tolerance, t.strength_tolerance,
                          t.fracture_energy_tolerance])
 
+    def _rank(self, tens: dict, comp: dict) -> tuple[bool, float]:
+        """How good a candidate is: (rejected, badness); a rejected one (a tension sample
+        not followed down to 5 % of its peak: a dynamic drop, K/U above 1 %, or a gauge that
+        went back) comes after every candidate that is not, whatever its errors."""
+        reason = rejection(tens) if self.t.require_post_peak else ""
+        if reason:
+            tens["rejected"] = reason
+            self.log(f"  candidate rejected: {reason}")
+        return bool(reason), self._badness(tens, comp)
+
     def _badness(self, tens: dict, comp: dict) -> float:
         err = self.strength_errors(tens, comp)
         return float(np.max(np.abs(err) / self._tolerances())) if np.all(
@@ -540,13 +550,14 @@ class Calibration:
             for it in range(1, self.iterations + 1):
                 tens, comp = self._strength_round(
                     p, f"strengths on {len(sub)} samples, round {it}", sub)
-                bad = self._badness(tens, comp)
-                if best is None or bad < best[0]:
-                    best = (bad, p)
+                rank = self._rank(tens, comp)
+                if best is None or rank < best[0]:
+                    best = (rank, p)
                 p_next, prev, step = self._newton(p, tens, comp, prev)
                 self.log(f"  next step: at most {100 * step:.2f} % on a parameter")
                 if step <= SOLVE_STEP and self._within(tens, comp, tol, post_peak=False):
-                    best = (bad, p)  # converged: this point, whatever the others' errors
+                    if not rank[0] or best[0][0]:  # converged: this point, unless rejected
+                        best = (rank, p)
                     break
                 if it < self.iterations:
                     p = p_next
@@ -558,18 +569,22 @@ class Calibration:
         for it in range(1, rounds_all + 1):
             tens, comp = self._strength_round(
                 p, f"strengths on all {n_all} samples, round {it}", self.seeds)
-            bad = self._badness(tens, comp)
-            if best is None or bad < best[0]:
-                best = (bad, p, tens, comp)
+            rank = self._rank(tens, comp)
+            if best is None or rank < best[0]:
+                best = (rank, p, tens, comp)
             p_next, prev, step = self._newton(p, tens, comp, prev)
             done = self._within(tens, comp, tol)
             if self.subset >= n_all:
                 done = done and step <= SOLVE_STEP
             if done:
-                best = (bad, p, tens, comp)
+                best = (rank, p, tens, comp)
                 break
             p = p_next
-        _, self.params, self.tension_final, self.compression_final = best
+        rank, self.params, self.tension_final, self.compression_final = best
+        if rank[0]:
+            self.stage_notes.append("every candidate run was rejected (a tension sample not "
+                                    "followed quasistatically to 5 % of its peak); the "
+                                    f"least bad is reported: {self.tension_final['rejected']}")
 
     # -- results -----------------------------------------------------------------------------
     def results(self) -> dict:
@@ -599,7 +614,8 @@ class Calibration:
                 t.fracture_energy_tolerance,
                 {"samples_followed_to_5_percent": ts["followed"], "samples": n,
                  "post_peak_ok": ts["followed"] == n or not t.require_post_peak,
-                 "samples_without_dynamic_drop": ts["no_dynamic_drop"]})
+                 "samples_without_dynamic_drop": ts["no_dynamic_drop"],
+                 "rejected": self.tension_final.get("rejected", "")})
             v = ts["peak_strain_over_elastic"]["mean"]
             out["peak_strain_over_elastic"] = {
                 "value": v, "target": t.peak_strain_over_elastic, "bound": "at most",
@@ -613,6 +629,19 @@ class Calibration:
             put("compressive_strength_Pa", self.compression_final["stats"]["peak"]["mean"],
                 t.compressive_strength, t.strength_tolerance)
         return out
+
+
+def rejection(tens: dict) -> str:
+    """Why a candidate's tension round rejects it ('' when every sample was followed down to
+    5 % of its peak): each sample not followed with its reason."""
+    out = []
+    for r in tens["samples"]:
+        if r["followed_to_5_percent"]:
+            continue
+        why = r.get("not_followed_reason") or (
+            f"followed only to {r.get('followed_down_to_over_peak', math.nan):.2f} of the peak")
+        out.append(f"seed {r['seed']}: {why}")
+    return "; ".join(out)
 
 
 def _safe_log(v: float) -> float:
@@ -651,8 +680,16 @@ def _round_stats(kind: str, samples: list[dict], energy_key: str) -> dict:
            "strain_at_peak": set_statistics(r["strain_at_peak"] for r in samples),
            "peak_passed": sum(bool(r["peak_passed"]) for r in samples),
            "E": set_statistics(r["young_modulus_Pa"] for r in samples),
-           "nu": set_statistics(r["poisson_ratio"] for r in samples)}
+           "nu": set_statistics(r["poisson_ratio"] for r in samples),
+           # the same runs on 2-10 % of their peak: the elastic modulus in tension and in
+           # compression (the 10-40 % fit of a tension run is already damaged)
+           "E_elastic": set_statistics(r.get("young_modulus_elastic_Pa", math.nan)
+                                       for r in samples),
+           "nu_elastic": set_statistics(r.get("poisson_ratio_elastic", math.nan)
+                                        for r in samples)}
     if kind == "tension":
+        out["work_of_fracture"] = set_statistics(r.get("work_of_fracture_J_per_m2", math.nan)
+                                                 for r in samples)
         out["G"] = set_statistics(r[energy_key] for r in samples)
         out["G_f"] = set_statistics(r["fracture_energy_J_per_m2"] for r in samples)
         out["G_crack"] = set_statistics(r["crack_fracture_energy_J_per_m2"] for r in samples)

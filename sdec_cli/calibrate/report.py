@@ -115,6 +115,11 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
             "crack_fracture_energy": ts["stats"]["G_crack"],
             "peak_strain": ts["stats"]["peak_strain_over_elastic"],
             "young_modulus": ts["stats"]["E"], "poisson": ts["stats"]["nu"],
+            "young_modulus_elastic": ts["stats"]["E_elastic"],
+            "poisson_elastic": ts["stats"]["nu_elastic"],
+            "work_of_fracture": ts["stats"]["work_of_fracture"],
+            "not_followed_reason": _per_seed(ts, "not_followed_reason"),
+            "rejected": ts.get("rejected", ""),
             "samples_followed_to_5_percent": ts["stats"]["followed"],
             "samples_without_dynamic_drop": ts["stats"]["no_dynamic_drop"]}
     if cal.compression_final is not None:
@@ -123,7 +128,9 @@ def calibration_record(cal: Calibration, status: str, note: str, executor: str) 
             "label": cs["label"], "compressive_strength_Pa": _per_seed(cs, "peak_stress_Pa"),
             "strain_at_peak": _per_seed(cs, "strain_at_peak"),
             "peak_passed": _per_seed(cs, "peak_passed"), "strength": cs["stats"]["peak"],
-            "young_modulus": cs["stats"]["E"], "poisson": cs["stats"]["nu"]}
+            "young_modulus": cs["stats"]["E"], "poisson": cs["stats"]["nu"],
+            "young_modulus_elastic": cs["stats"]["E_elastic"],
+            "poisson_elastic": cs["stats"]["nu_elastic"]}
     if "tension" in strength and "compression" in strength:
         strength["ratio_compression_over_tension"] = (
             strength["compression"]["strength"]["mean"] / strength["tension"]["strength"]["mean"])
@@ -204,7 +211,9 @@ SAMPLE_COLUMNS = (
     "poisson_ratio_calibrated", "interaction_surface_sum_calibrated_m2",
     "tensile_strength_Pa", "strain_at_tensile_peak", "fracture_energy_J_per_m2",
     "crack_fracture_energy_J_per_m2", "peak_strain_over_elastic", "tension_young_modulus_Pa",
-    "tension_followed_to_5_percent", "tension_post_peak", "compressive_strength_Pa", "strain_at_compressive_peak",
+    "tension_followed_to_5_percent", "tension_post_peak", "tension_not_followed_reason",
+    "tension_young_modulus_elastic_Pa", "work_of_fracture_J_per_m2", "compressive_strength_Pa",
+    "strain_at_compressive_peak", "compressive_young_modulus_elastic_Pa",
     "compressive_peak_passed")
 
 
@@ -242,11 +251,16 @@ def sample_rows(cal: Calibration) -> list[dict]:
                        peak_strain_over_elastic=r["peak_strain_over_elastic"],
                        tension_young_modulus_Pa=r["young_modulus_Pa"],
                        tension_followed_to_5_percent=r["followed_to_5_percent"],
-                       tension_post_peak=r["post_peak"])
+                       tension_post_peak=r["post_peak"],
+                       tension_not_followed_reason=r.get("not_followed_reason", ""),
+                       tension_young_modulus_elastic_Pa=r.get("young_modulus_elastic_Pa", ""),
+                       work_of_fracture_J_per_m2=r.get("work_of_fracture_J_per_m2", ""))
         if cal.compression_final is not None:
             r = cal.compression_final["samples"][k]
             row.update(compressive_strength_Pa=r["peak_stress_Pa"],
                        strain_at_compressive_peak=r["strain_at_peak"],
+                       compressive_young_modulus_elastic_Pa=r.get(
+                           "young_modulus_elastic_Pa", ""),
                        compressive_peak_passed=r["peak_passed"])
         rows.append(row)
     return rows
@@ -357,7 +371,10 @@ def report_text(rec: dict, rows: list[dict]) -> str:
                            f"{100 * s['dispersion']:.1f} % (paper {paper[key][0]} %), "
                            f"std(sigma/sigma_m) {s['std_of_ratio_to_mean']:.4f} (paper "
                            f"{paper[key][1]}); E {st[key]['young_modulus']['mean'] / 1e9:.2f} "
-                           f"GPa and nu {st[key]['poisson']['mean']:.3f} in these runs")
+                           f"GPa and nu {st[key]['poisson']['mean']:.3f} in these runs (10-40 "
+                           f"% of the peak; on 2-10 %: E "
+                           f"{st[key]['young_modulus_elastic']['mean'] / 1e9:.2f} GPa, nu "
+                           f"{st[key]['poisson_elastic']['mean']:.3f})")
         if "ratio_compression_over_tension" in st:
             out.append(f"  sigma_c/sigma_t = {st['ratio_compression_over_tension']:.2f}; paper: "
                        + st["paper"])
@@ -385,6 +402,8 @@ def report_text(rec: dict, rows: list[dict]) -> str:
             out.append(f"  {name:<31} {r['value']:.6g} vs {r['target']:.6g} "
                        f"({100 * r['relative_error']:+.2f} %, {how}{extra}): "
                        f"{'reached' if r['reached'] else 'NOT REACHED'}")
+            if r.get("rejected"):
+                out.append(f"    rejected (not followed quasistatically): {r['rejected']}")
         ps = rec["results"].get("peak_strain_over_elastic")
         if ps and not ps["reached"]:
             out.append(f"  peak strain: {ps['note']}")

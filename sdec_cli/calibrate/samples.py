@@ -21,6 +21,7 @@ from sdec_cli.links import paper_kappa
 
 # strengths "set to very high values, so the material remains elastic" (paper)
 ELASTIC_STRENGTH = 1e15
+FOLLOWED_TO = 0.05  # a tension sample counts when followed down to 5 % of its peak
 
 
 def _deck_of(resolved: dict, seed: int) -> Deck:
@@ -54,8 +55,16 @@ def run_sample(resolved: dict, seed: int) -> dict:
         "crack_fracture_energy_J_per_m2": float(res.get("crack_fracture_energy_J_per_m2",
                                                         math.nan)),
         "peak_strain_over_elastic": float(res.get("peak_strain_over_elastic", math.nan)),
-        "followed_to_5_percent": str(res.get("fracture_energy_end", "")).startswith(
-            "stress below"),
+        # followed: the gauge monotone and K/U < 1 % from the peak down to 5 % of it (a drop
+        # through zero or a dynamic one is not: programmes/measures.py)
+        "followed_to_5_percent": bool(res.get("followed", False)) and float(
+            res.get("followed_down_to_over_peak", 1.0)) <= FOLLOWED_TO,
+        "followed_down_to_over_peak": float(res.get("followed_down_to_over_peak", math.nan)),
+        "not_followed_reason": str(res.get("not_followed_reason", "")),
+        "post_peak_class": str(res.get("post_peak_class", "")),
+        "young_modulus_elastic_Pa": float(res.get("young_modulus_elastic_Pa", math.nan)),
+        "poisson_ratio_elastic": float(res.get("poisson_ratio_elastic", math.nan)),
+        "work_of_fracture_J_per_m2": float(res.get("work_of_fracture_J_per_m2", math.nan)),
         "no_dynamic_drop": bool(res.get("no_dynamic_drop", False)),
         "kinetic_after_peak_over_elastic_at_peak": float(
             res.get("kinetic_after_peak_over_elastic_at_peak", math.nan)),

@@ -107,7 +107,8 @@ def test_newton_and_broyden_by_hand():
 # real): sigma_t, sigma_c and the crack energy as powers of T, c and G_l, with cross terms the
 # first Jacobian does not know, a curvature, and a scatter from seed to seed
 
-def _synthetic_strengths(monkeypatch):
+def _synthetic_strengths(monkeypatch, dynamic_above=math.inf):
+    """``dynamic_above``: tension samples with a larger G_l drop dynamically (K/U 3 %)."""
     real = cal_samples.run_sample
     calls = {"tension": 0, "compression": 0}
 
@@ -124,13 +125,18 @@ def _synthetic_strengths(monkeypatch):
         crack = 40.0 * k * math.exp(0.3 * lt + 0.8 * lg - 0.03 * lt * lg)
         tension = ld["programme"] == "tension"
         assert ld["control"] == ("gauge" if tension else "platen")
-        return {"seed": int(seed), "programme": ld["programme"], "elastic": False,
+        dyn = tension and m["link_fracture_energy"] > dynamic_above
+        return {"not_followed_reason": "dynamic: K/U 0.03 > 0.01 at 0.40 of the peak" if dyn
+                else "", "followed_down_to_over_peak": 0.4 if dyn else 0.04,
+                "young_modulus_elastic_Pa": 33e9, "poisson_ratio_elastic": 0.2,
+                "work_of_fracture_J_per_m2": 1.2 * crack,
+"seed": int(seed), "programme": ld["programme"], "elastic": False,
                 "young_modulus_Pa": 30e9, "poisson_ratio": 0.2,
                 "peak_stress_Pa": sig_t if tension else sig_c,
                 "strain_at_peak": 2e-4, "peak_passed": True,
                 "fracture_energy_J_per_m2": 1.4 * crack, "crack_fracture_energy_J_per_m2": crack,
-                "peak_strain_over_elastic": 1.9, "followed_to_5_percent": True,
-                "no_dynamic_drop": True, "kinetic_after_peak_over_elastic_at_peak": 0.001,
+                "peak_strain_over_elastic": 1.9, "followed_to_5_percent": not dyn,
+                "no_dynamic_drop": not dyn, "kinetic_after_peak_over_elastic_at_peak": 0.001,
                 "post_peak": "softening", "stop_reason": "", "fit_points": 9,
                 "final_strain": 1e-3, "final_elastic_J": 1.0, "section_m2": 1.0,
                 "volume_m3": 1.0, "energy_factor": m["energy_factor"],
@@ -174,6 +180,48 @@ def test_two_first_guesses_end_together(monkeypatch, tmp_path):
         assert rec["calibration"]["runs"] <= 6 + 8 * 4 + 2 * 2 + 2 * 6
     assert np.max(np.abs(ends[0] / ends[1] - 1.0)) < 0.01, ends
     assert calls["tension"] == calls["compression"]  # the same rounds identify all three
+
+
+def test_rejection_names_every_sample_not_followed():
+    tens = {"samples": [
+        {"seed": 1, "followed_to_5_percent": True},
+        {"seed": 2, "followed_to_5_percent": False,
+         "not_followed_reason": "dynamic: K/U 0.03 > 0.01 at 0.40 of the peak"},
+        {"seed": 3, "followed_to_5_percent": False, "followed_down_to_over_peak": 0.31}]}
+    assert cal.procedure.rejection(tens) == (
+        "seed 2: dynamic: K/U 0.03 > 0.01 at 0.40 of the peak; "
+        "seed 3: followed only to 0.31 of the peak")
+    assert cal.procedure.rejection({"samples": tens["samples"][:1]}) == ""
+
+
+@pytest.mark.slow
+def test_a_dynamic_candidate_is_rejected(monkeypatch, tmp_path):
+    """The crack energy reaches its target only with G_l above 6 J/m2 (x1.66 of the first
+    guess), where every tension sample drops dynamically: the calibration ends on a candidate
+    whose samples were followed, misses the energy target (exit 3) and says why in
+    calibration.toml and samples.csv."""
+    _synthetic_strengths(monkeypatch, dynamic_above=6.0)
+    out = tmp_path / "dyn"
+    with pytest.raises(cal.job.TargetsMissed) as missed:
+        cal.calibrate_job(TINY, samples=3, workers=1, outdir=str(out), quiet=True,
+                          missed_is_error=True, overrides=[
+                              "material.softening_law=fracture_energy",
+                              "material.tensile_strength=7e6", "material.cohesion=20e6",
+                              "material.link_fracture_energy=5.0"])
+    assert missed.value.exit_code == 3
+    rec = tomllib.loads((out / "calibration.toml").read_text())
+    assert rec["calibrated"]["link_fracture_energy_J_per_m2"] <= 6.0
+    energy = rec["results"]["crack_fracture_energy_J_per_m2"]
+    assert not energy["reached"] and energy["rejected"] == ""
+    assert energy["samples_followed_to_5_percent"] == energy["samples"] == 3
+    rejected = [r for r in rec["iterations"] if r["kind"] == "tension"
+                and r["link_fracture_energy_J_per_m2"] > 6.0]
+    assert rejected  # candidates above 6 J/m2 were run, and none was kept
+    log = (out / "calibration.log").read_text()
+    assert "candidate rejected: seed 1: dynamic: K/U 0.03" in log
+    rows = _rows(out / "samples.csv")
+    assert all(r["tension_followed_to_5_percent"] == "True" for r in rows)
+    assert rows[0]["tension_young_modulus_elastic_Pa"] == repr(33e9)
 
 
 # --------------------------------------------------------------------------------------------

@@ -51,6 +51,36 @@ def test_platen_moves_back_after_the_peak_and_the_post_peak_is_followed(gauge_ru
     assert np.all(np.diff(g[ipk:]) > -0.05 * g[ipk])  # the crack does not close again
 
 
+def test_the_post_peak_is_judged_on_the_gauge_not_the_platen(gauge_run):
+    """The platen moves back (above) yet the gauge opens: not the platen's 'snap-back (sudden
+    drop)', a class judged on the gauge opening and the kinetic energy."""
+    _, s = gauge_run
+    res = s["result"]
+    assert res["post_peak"] != "snap-back (sudden drop)"
+    assert res["post_peak_class"] in ("I", "II", "dynamic drop", "not followed")
+    assert res["followed"] == (res["post_peak_class"] in ("I", "II"))
+    assert res["work_of_fracture_J_per_m2"] > 0
+    assert res["young_modulus_elastic_Pa"] > 0 and res["elastic_fit_points"] >= 3
+
+
+def test_post_peak_damping_changes_the_damping_after_the_peak_only(gauge_run):
+    deck, s = gauge_run
+    low = load_deck(TINY, ['loading.programme="tension"', 'loading.control="gauge"',
+                           "loading.stop_post_peak=0.1", "loading.stop_strain=0.01",
+                           "output.history_every=10", "loading.post_peak_damping=0.05"])
+    s2 = simulate(low)
+    step = s2["result"]["post_peak_damping_from_step"]
+    h1, h2 = s["history"], s2["history"]
+    ipk = int(np.argmax([r["axial_stress_Pa"] for r in h1]))
+    assert step > h1[ipk]["step"]
+    k = next(i for i, r in enumerate(h2) if r["step"] == step)
+    assert h2[k]["axial_stress_Pa"] < 0.9 * h2[ipk]["axial_stress_Pa"]
+    cols = ("axial_stress_Pa", "gauge_opening_m", "damping_J", "kinetic_J")
+    assert all(h1[i][c] == h2[i][c] for i in range(k + 1) for c in cols)  # the same bits
+    assert any(h1[i][c] != h2[i][c] for i in range(k + 1, min(len(h1), len(h2))) for c in cols)
+    assert "post_peak_damping_from_step" not in s["result"]
+
+
 def test_lateral_control_in_compression():
     deck = load_deck(TINY, ['loading.control="lateral"', "loading.stop_post_peak=0.7",
                             "output.history_every=10"])
