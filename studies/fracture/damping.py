@@ -17,13 +17,10 @@ import argparse
 import csv
 import math
 import sys
-import tomllib
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from sdec_cli.programmes import measures  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from summarise import remeasured  # noqa: E402
 
 
 def job_rows(batch: Path):
@@ -34,20 +31,12 @@ def job_rows(batch: Path):
 
 
 def measure(folder: Path) -> dict:
-    with open(folder / "history.csv", newline="") as f:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
-    deck = tomllib.loads((folder / "deck.resolved.toml").read_text())
-    summary = tomllib.loads((folder / "summary.toml").read_text())["result"]
-    d = deck["specimen"]["diameter"]
-    section = math.pi * d * d / 4.0
-    load = np.array([r["axial_stress_Pa"] for r in rows])
-    ipk = int(np.argmax(load))
-    out = measures.uniaxial(rows, 1.0, np.arange(ipk + 1), 0.0, deck["loading"]["control"],
-                            "tension", section, False)
-    out["crack"] = summary.get("crack_fracture_energy_J_per_m2", math.nan)
-    out["damping"] = deck["loading"]["damping"]
-    out["post_peak_damping"] = deck["loading"].get("post_peak_damping", "-")
-    out["seed"] = deck["run"]["seed"]
+    out = remeasured(folder)
+    ld = out["deck"]["loading"]
+    out["crack"] = out["summary"].get("crack_fracture_energy_J_per_m2", math.nan)
+    out["damping"] = ld["damping"]
+    out["post_peak_damping"] = ld.get("post_peak_damping", "-")
+    out["seed"] = out["deck"]["run"]["seed"]
     return out
 
 

@@ -13,9 +13,15 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
+import math
+import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from sdec_cli.programmes import measures  # noqa: E402
 
 MEASURES = [
     ("result.peak_stress_Pa", "peak MPa", 1e-6),
@@ -35,6 +41,26 @@ MEASURES = [
 def history(batch: Path, folder: str):
     with open(batch / folder / "history.csv", newline="") as f:
         return list(csv.DictReader(f))
+
+
+def remeasured(folder: Path) -> dict:
+    """The measures of sdec_cli.programmes.measures computed again from a job's history.csv
+    and deck.resolved.toml (folders run before those summary fields existed read alike), with
+    the job's summary.toml values beside them (``summary``)."""
+    with open(folder / "history.csv", newline="") as f:
+        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    deck = tomllib.loads((folder / "deck.resolved.toml").read_text())
+    ld = deck["loading"]
+    sign = 1.0 if ld["programme"] == "tension" else -1.0
+    d = deck["specimen"]["diameter"]
+    load = np.array([sign * r["axial_stress_Pa"] for r in rows])
+    ipk = int(np.argmax(load))
+    out = measures.uniaxial(rows, sign, np.arange(ipk + 1), 0.0, ld["control"],
+                            ld["programme"], math.pi * d * d / 4.0,
+                            ld.get("cycle_strain", 0.0) > 0)
+    out["summary"] = tomllib.loads((folder / "summary.toml").read_text())["result"]
+    out["deck"] = deck
+    return out
 
 
 def residual_at_three_peak_strains(rows) -> float:
