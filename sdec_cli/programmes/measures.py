@@ -165,7 +165,7 @@ def post_peak_class(follow: dict, platen: np.ndarray, ipk: int) -> str:
 def post_peak_text(cls: str, follow: dict, control: str) -> str:
     """The summary's ``post_peak`` sentence of a servo-controlled run (gauge or lateral)."""
     what = "gauge opening" if control == "gauge" else "radial strain"
-    down = follow.get("followed_down_to_over_peak", 1.0)
+    down = round(follow.get("followed_down_to_over_peak", 1.0), 2) + 0.0  # no "-0.00"
     if cls == "I":
         return (f"class I, followed to {down:.2f} of the peak ({what} monotone, K/U < "
                 f"{KINETIC_LIMIT:g})")

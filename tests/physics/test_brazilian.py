@@ -104,6 +104,13 @@ def test_elastic_centre_stress_is_tensile_and_equilibrium_holds():
     assert 0.25 < ratio_x < 0.55, ratio_x
     assert -3.0 < ratio_z < -1.6, ratio_z
     assert last["horizontal_opening_m"] > 0
+    # the centre stress weighted by the element volumes (R^3), worked out here from eq. 19
+    r3 = sim.state.elements.radius[prog.centre] ** 3
+    sx = sig[prog.centre, 0, 0]
+    assert last["centre_stress_x_weighted_Pa"] == pytest.approx(np.sum(r3 * sx) / np.sum(r3),
+                                                                rel=1e-12)
+    assert last["centre_stress_x_weighted_Pa"] != pytest.approx(last["centre_stress_x_Pa"],
+                                                                rel=1e-6)
 
 
 @pytest.mark.slow
@@ -121,6 +128,11 @@ def test_a_run_past_the_peak_splits_the_disc_along_the_loaded_diameter():
     # most cracks within D/8 of the loaded diameter, normals leaning to x (isotropic: 57 deg)
     assert res["broken_fraction_near_loaded_diameter"] > 0.6
     assert res["mean_normal_angle_to_x_deg"] < 52
+    # the elastic centre stress (volume-weighted, 2-10 % of the peak) beside 2P/(pi D t)
+    assert res["elastic_fit_points"] >= 3
+    assert 0.2 < res["centre_stress_x_over_nominal_elastic"] < 0.6
+    assert res["centre_stress_x_at_peak_elastic_Pa"] == pytest.approx(
+        res["centre_stress_x_over_nominal_elastic"] * res["splitting_strength_Pa"], rel=1e-12)
 
 
 def test_the_template_checks_and_a_box_is_refused(tmp_path):
