@@ -143,7 +143,8 @@ class Loading:
                                 "0.4 quasistatic, 0 for hopkinson", ge=0, lt=1)
     post_peak_damping: float | None = key(None, "damping coefficient lambda from the first "
                                           "history row after the peak whose stress is below "
-                                          "0.9 of the peak (compression, tension: the crack "
+                                          "0.9 of the peak, on the loading envelope "
+                                          "(compression, tension: the crack "
                                           "runs under less damping, docs/fracture.md); none: "
                                           "loading.damping throughout", ge=0, lt=1)
     control: str = key("platen", "what the servo holds to a constant rate: platen (the platen "

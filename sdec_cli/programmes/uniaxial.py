@@ -242,13 +242,13 @@ class Uniaxial:
             self.peak_strain = self.sign * row["axial_strain"]
             self.peak_row = row
         lp = self.deck.loading
-        if (lp.post_peak_damping is not None and self.damping_lowered is None
+        on_envelope = (self.cycle["phase"] == "loading"
+                       and self.sign * row["axial_strain"] >= self.cycle["reversal_strain"])
+        if (lp.post_peak_damping is not None and self.damping_lowered is None and on_envelope
                 and self.peak_row is not None and row["step"] > self.peak_row["step"]
                 and load < measures.POST_PEAK_DAMPING_AT * self.peak):
             self.damping_lowered = int(row["step"])
             self.sim.set_damping(lp.post_peak_damping)
-        on_envelope = (self.cycle["phase"] == "loading"
-                       and self.sign * row["axial_strain"] >= self.cycle["reversal_strain"])
         if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None and on_envelope
                 and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
             return f"stress fell below {lp.stop_post_peak:g} of the peak"

@@ -81,6 +81,23 @@ def test_post_peak_damping_changes_the_damping_after_the_peak_only(gauge_run):
     assert "post_peak_damping_from_step" not in s["result"]
 
 
+def test_post_peak_damping_is_applied_again_on_resume():
+    """A checkpoint taken after the switch: the programme's state brings the lower damping back
+    onto a simulation built again from the deck (which starts at loading.damping)."""
+    from sdec_cli import assembly
+    from sdec_cli.programmes import make_programme
+
+    deck = load_deck(TINY, ['loading.programme="tension"', 'loading.control="gauge"',
+                            "loading.post_peak_damping=0.05"])
+    _, _, sim = assembly.build_simulation(deck)
+    prog = make_programme(deck, sim, deck.specimen)
+    assert sim.law.damping == 0.4
+    state = prog.get_state()
+    assert state["damping_lowered"] is None
+    prog.set_state(dict(state, damping_lowered=1234))
+    assert sim.law.damping == 0.05 and prog.damping_lowered == 1234
+
+
 def test_lateral_control_in_compression():
     deck = load_deck(TINY, ['loading.control="lateral"', "loading.stop_post_peak=0.7",
                             "output.history_every=10"])
