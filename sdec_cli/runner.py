@@ -30,7 +30,7 @@ from sdec_cli.estimate import check_disk, check_fits
 from sdec_cli.loop import Run
 from sdec_cli.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
                              step_kernels_cached)
-from sdec_cli.programmes import check_available, make_programme, validate_inputs
+from sdec_cli.programmes import check_available, make_programme, measures, validate_inputs
 
 # keys a resumed run may change (they do not change the physics)
 RESUMABLE_CHANGES = {("run", "max_steps"), ("run", "checkpoint_every"),
@@ -317,6 +317,8 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                    f"before the peak, {res['crack_fracture_energy_J_per_m2']:.3g} J/m2 after "
                    "it (crack)" + (f", peak strain {res['peak_strain_over_elastic']:.2f} sigma/E"
                                    if "peak_strain_over_elastic" in res else ""))
+    for line in measures.result_lines(res):
+        log.result(line)
     return summary
 
 

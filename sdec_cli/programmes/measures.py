@@ -177,6 +177,26 @@ def post_peak_text(cls: str, follow: dict, control: str) -> str:
     return f"{cls}: followed to {down:.2f} of the peak, then {follow['not_followed_reason']}"
 
 
+def result_lines(res: dict) -> list[str]:
+    """The run's lines of these measures (after the result line): the elastic moduli, and in
+    tension the work of fracture with its split."""
+    out = []
+    if "young_modulus_elastic_Pa" in res:
+        lo, hi = (100 * f for f in res["elastic_fit_range_of_peak"])
+        out.append(f"elastic range: E = {res['young_modulus_elastic_Pa'] / 1e9:.3g} GPa, nu = "
+                   f"{res['poisson_ratio_elastic']:.3f} (fit over {lo:.0f}-{hi:.0f} % of the "
+                   "peak)")
+    if "work_of_fracture_J_per_m2" in res:
+        out.append(f"work of fracture {res['work_of_fracture_J_per_m2']:.3g} J/m2 (stress "
+                   "against gauge opening, to "
+                   f"{round(res['work_of_fracture_end_over_peak'], 2) + 0.0:.2f} of the peak); "
+                   f"split: bulk {res['split_bulk_J_per_m2']:.3g}, crack "
+                   f"{res['split_crack_J_per_m2']:.3g}, sliding "
+                   f"{res['split_sliding_J_per_m2']:.3g}, damping "
+                   f"{res['split_damping_J_per_m2']:.3g} J/m2")
+    return out
+
+
 def weighted_mean(values: np.ndarray, weights: np.ndarray) -> float:
     """sum(w v) / sum(w): the mean stress of a set of elements weighted by their volumes."""
     w = np.asarray(weights, dtype=float)

@@ -184,3 +184,16 @@ def test_brazilian_centre_stress_at_the_peak():
     assert got["centre_stress_x_at_peak_elastic_Pa"] == pytest.approx(2700.0, rel=1e-12)
     assert m.brazilian([{"load_N": 1.0}], 1.0) == {}
     assert math.isfinite(got["elastic_fit_points"])
+
+
+def test_result_lines_say_what_each_number_is():
+    res = {"young_modulus_elastic_Pa": 32.94e9, "poisson_ratio_elastic": 0.1951,
+           "elastic_fit_range_of_peak": [0.02, 0.1], "work_of_fracture_J_per_m2": 38.91,
+           "work_of_fracture_end_over_peak": -0.001, "split_bulk_J_per_m2": 7.5,
+           "split_crack_J_per_m2": 21.4, "split_sliding_J_per_m2": 10.2,
+           "split_damping_J_per_m2": 6.9}
+    assert m.result_lines(res) == [
+        "elastic range: E = 32.9 GPa, nu = 0.195 (fit over 2-10 % of the peak)",
+        "work of fracture 38.9 J/m2 (stress against gauge opening, to 0.00 of the peak); split: "
+        "bulk 7.5, crack 21.4, sliding 10.2, damping 6.9 J/m2"]
+    assert m.result_lines({}) == []
