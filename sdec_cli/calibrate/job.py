@@ -10,7 +10,8 @@ from pathlib import Path
 
 from sdec_cli import __version__
 from sdec_cli.calibrate.executors import make_executor
-from sdec_cli.calibrate.procedure import ELASTIC_STRAIN, SUBSET, Calibration, Targets
+from sdec_cli.calibrate.procedure import (ELASTIC_STRAIN, ENERGY_MEASURES, SUBSET, Calibration,
+                                          Targets)
 from sdec_cli.calibrate.report import report_text, write_outputs
 from sdec_cli.deck import Deck, load_deck
 from sdec_cli.estimate import check_fits
@@ -51,6 +52,9 @@ def _targets(targets, deck: Deck) -> Targets:
             raise UsageError(f"calibration targets: {exc}") from None
     else:
         raise UsageError("calibration targets must be a Targets or a dict")
+    if t.fracture_energy_measure not in (None,) + ENERGY_MEASURES:
+        raise UsageError(f"calibration target fracture_energy_measure must be one of "
+                         f"{', '.join(ENERGY_MEASURES)}, got {t.fracture_energy_measure!r}")
     t = t.resolved(deck)
     for name in ("young_modulus", "compressive_strength", "tensile_strength",
                  "fracture_energy", "elastic_tolerance", "strength_tolerance",

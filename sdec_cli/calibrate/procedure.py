@@ -78,6 +78,11 @@ ENERGY_PARAMETER = {"fracture_energy": "link_fracture_energy", "paper": "softeni
 ENERGY_MEASURE = {"fracture_energy": "crack_fracture_energy_J_per_m2",
                   "paper": "fracture_energy_J_per_m2"}
 ENERGY_TOLERANCE = {"fracture_energy": 0.30, "paper": 0.20}  # issue 13: crack G_f within 30 %
+# the energy measures a calibration may aim at (Targets.fracture_energy_measure); the work of
+# fracture is the laboratory's G_F (issue 23: within 20 %)
+ENERGY_MEASURES = ("crack_fracture_energy_J_per_m2", "fracture_energy_J_per_m2",
+                   "work_of_fracture_J_per_m2")
+WORK_OF_FRACTURE_TOLERANCE = 0.20
 
 
 # --------------------------------------------------------------------------------------------
@@ -86,8 +91,10 @@ ENERGY_TOLERANCE = {"fracture_energy": 0.30, "paper": 0.20}  # issue 13: crack G
 @dataclass(frozen=True)
 class Targets:
     """What the sample means must reach.  ``None``: the deck's young_modulus / poisson_ratio,
-    and the energy tolerance of the deck's softening law (30 % for the crack energy, 20 % for
-    the paper's total G_f).  ``peak_strain_over_elastic`` is an upper bound on the tensile
+    the energy measure of the deck's softening law (the crack energy, or the paper's total
+    G_f) and its tolerance (30 % for the crack energy, 20 % for the paper's total G_f and for
+    the work of fracture).  ``fracture_energy_measure`` may name another of
+    :data:`ENERGY_MEASURES`.  ``peak_strain_over_elastic`` is an upper bound on the tensile
     strain at the peak in units of sigma_t / E (checked and reported, not identified)."""
 
     young_modulus: float | None = None
@@ -98,6 +105,7 @@ class Targets:
     elastic_tolerance: float = 0.03
     strength_tolerance: float = 0.05
     fracture_energy_tolerance: float | None = None
+    fracture_energy_measure: str | None = None
     peak_strain_over_elastic: float = 1.3
     # every tension sample followed past its peak down to 5 % of it (gauge control), so that
     # its energy is complete
@@ -105,12 +113,14 @@ class Targets:
 
     def resolved(self, deck: Deck) -> "Targets":
         law = deck.material.softening_law
-        return replace(self,
+        measure = self.fracture_energy_measure or ENERGY_MEASURE[law]
+        tol = (WORK_OF_FRACTURE_TOLERANCE if measure == "work_of_fracture_J_per_m2"
+               else ENERGY_TOLERANCE[law])
+        return replace(self, fracture_energy_measure=measure,
                        young_modulus=self.young_modulus or deck.material.young_modulus,
                        poisson_ratio=(deck.material.poisson_ratio if self.poisson_ratio is None
                                       else self.poisson_ratio),
-                       fracture_energy_tolerance=(ENERGY_TOLERANCE[law]
-                                                  if self.fracture_energy_tolerance is None
+                       fracture_energy_tolerance=(tol if self.fracture_energy_tolerance is None
                                                   else self.fracture_energy_tolerance))
 
 
@@ -262,7 +272,7 @@ class Calibration:
         self.affine: list[dict] = []
         m = deck.material
         self.law = m.softening_law  # "paper" or "fracture_energy" (checked by the deck)
-        self.energy_key = ENERGY_MEASURE[self.law]
+        self.energy_key = targets.fracture_energy_measure or ENERGY_MEASURE[self.law]
         self.jacobian = np.array(PRIOR_JACOBIAN[self.law], dtype=float)
         self.stage_notes: list[str] = []
         self.params = Params(xi=m.stiffness_ratio, tensile_strength=m.tensile_strength,

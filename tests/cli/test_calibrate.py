@@ -224,6 +224,31 @@ def test_a_dynamic_candidate_is_rejected(monkeypatch, tmp_path):
     assert rows[0]["tension_young_modulus_elastic_Pa"] == repr(33e9)
 
 
+@pytest.mark.slow
+def test_the_work_of_fracture_as_the_energy_target(monkeypatch, tmp_path):
+    """targets fracture_energy_measure = work_of_fracture_J_per_m2 (the synthetic work of
+    fracture is 1.2 x the crack energy): identified within its 20 % and reported so."""
+    _synthetic_strengths(monkeypatch)
+    out = tmp_path / "wof"
+    cal.calibrate_job(TINY, samples=3, workers=1, outdir=str(out), quiet=True,
+                      targets={"fracture_energy_measure": "work_of_fracture_J_per_m2"},
+                      overrides=["material.softening_law=fracture_energy",
+                                 "material.tensile_strength=7e6", "material.cohesion=20e6",
+                                 "material.link_fracture_energy=5.0"])
+    rec = tomllib.loads((out / "calibration.toml").read_text())
+    wof = rec["results"]["work_of_fracture_J_per_m2"]
+    assert wof["reached"] and wof["tolerance"] == 0.20
+    assert "crack_fracture_energy_J_per_m2" not in rec["results"]
+    assert rec["targets"]["work_of_fracture_J_per_m2"] == 60.0
+
+
+def test_an_unknown_energy_measure_is_refused(tmp_path):
+    with pytest.raises(UsageError, match="fracture_energy_measure must be one of"):
+        cal.calibrate_job(TINY, samples=3, workers=1, outdir=str(tmp_path / "x"), quiet=True,
+                          targets={"fracture_energy_measure": "sigma_w_area_J_per_m2"})
+    assert not (tmp_path / "x").exists()
+
+
 # --------------------------------------------------------------------------------------------
 # a real Dask cluster: `dask scheduler` and two `dask worker` processes on 127.0.0.1
 
