@@ -325,7 +325,10 @@ def test_command_end_to_end_through_a_scheduler(scheduler, tmp_path):
     out = tmp_path / "cal"
     r = run(["calibrate", TINY, "--samples", "2", "--scheduler", scheduler, "-o", str(out),
              "--quiet"])
-    assert r.exit_code == 0, r.output
+    # the tiny deck's tension (the paper's law) drops dynamically, K/U above 1 % after the peak,
+    # at every candidate: each is rejected, and the calibration ends with exit 3 saying why
+    assert r.exit_code == 3, r.output
+    assert "every candidate run was rejected" in r.output and "dynamic: K/U" in r.output
     assert "Traceback" not in r.output
     assert "status:" in r.output and "before" in r.output and "after" in r.output
     for name in ("calibration.toml", "samples.csv", "calibrated.toml", "calibration.log"):
