@@ -44,7 +44,8 @@ FIT_RANGE = (0.10, 0.40)  # load-displacement slope and centre stress ratios ove
 
 COLUMNS = ("time_s", "step", "platen_displacement_m", "load_N", "splitting_stress_Pa",
            "horizontal_opening_m", "centre_stress_x_Pa", "centre_stress_z_Pa",
-           "centre_stress_x_weighted_Pa", "platen_velocity_m_per_s", "force_bottom_N", "force_top_N", "force_imbalance",
+           "centre_stress_x_weighted_Pa", "platen_velocity_m_per_s", "force_bottom_N",
+           "force_top_N", "force_imbalance",
            "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J", "softening_J",
            "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic", "links_intact",
            "links_softening", "links_broken", "contacts_touching")

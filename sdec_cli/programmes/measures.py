@@ -23,7 +23,6 @@ methods call them.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
