@@ -193,7 +193,12 @@ class Programme:
 
     @classmethod
     def result_lines(cls, res: dict) -> list[str]:
-        return [result_line(res, cls.strength_name)] if "peak_stress_Pa" in res else []
+        """The result line, then the lines of the measures the summary has (elastic moduli,
+        work of fracture: :func:`sdec_cli.programmes.measures.result_lines`)."""
+        from sdec_cli.programmes import measures
+
+        return (([result_line(res, cls.strength_name)] if "peak_stress_Pa" in res else [])
+                + measures.result_lines(res))
 
     @classmethod
     def figures_for(cls, res: dict, control: str | None, history: dict) -> list[str]:

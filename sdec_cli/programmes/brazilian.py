@@ -30,6 +30,7 @@ import numpy as np
 
 from sdec_cli import portable
 from sdec_cli.errors import DeckError, Problem
+from sdec_cli.programmes import measures
 from sdec_cli.programmes.platen import PlatenProgramme
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
@@ -41,7 +42,8 @@ FIT_RANGE = (0.10, 0.40)  # load-displacement slope and centre stress ratios ove
 
 COLUMNS = ("time_s", "step", "platen_displacement_m", "load_N", "splitting_stress_Pa",
            "horizontal_opening_m", "centre_stress_x_Pa", "centre_stress_z_Pa",
-           "platen_velocity_m_per_s", "force_bottom_N", "force_top_N", "force_imbalance",
+           "centre_stress_x_weighted_Pa", "platen_velocity_m_per_s", "force_bottom_N",
+           "force_top_N", "force_imbalance",
            "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J", "softening_J",
            "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic", "links_intact",
            "links_softening", "links_broken", "contacts_touching")
@@ -131,14 +133,17 @@ class Brazilian(PlatenProgramme):
         ux = e.pos[:, 0] - e.pos0[:, 0]
         return float(ux[self.right].mean() - ux[self.left].mean())
 
-    def centre_stress(self) -> tuple[float, float]:
-        """(sigma_xx, sigma_zz) averaged over the elements near the disc axis, tension > 0."""
+    def centre_stress(self) -> tuple[float, float, float]:
+        """(sigma_xx, sigma_zz) averaged over the elements near the disc axis, tension > 0,
+        and sigma_xx weighted by the element volumes (the stress of the central region)."""
         from sdec_cli.observables import element_stress
 
         if not len(self.centre):
-            return 0.0, 0.0
+            return 0.0, 0.0, 0.0
         sig = element_stress(self.sim.state, self.sim.phi_g)[self.centre]
-        return float(sig[:, 0, 0].mean()), float(sig[:, 2, 2].mean())
+        vol = portable.cube(self.sim.state.elements.radius[self.centre])
+        return (float(sig[:, 0, 0].mean()), float(sig[:, 2, 2].mean()),
+                measures.weighted_mean(sig[:, 0, 0], vol))
 
     def observe(self) -> dict:
         from sdec_cli.observables import balance_row, force_imbalance
@@ -151,11 +156,11 @@ class Brazilian(PlatenProgramme):
         fb = float(sim.group_force(BOTTOM)[2])
         ft = float(sim.group_force(TOP)[2])
         load = 0.5 * (ft - fb)  # the disc pushes the top platen up and the bottom one down
-        sx, sz = self.centre_stress()
+        sx, sz, sxw = self.centre_stress()
         row = dict(time_s=st.clock.time, step=st.clock.step,
                    platen_displacement_m=bot_dz - top_dz, load_N=load,
                    splitting_stress_Pa=self.nominal(load), horizontal_opening_m=self.opening(),
-                   centre_stress_x_Pa=sx, centre_stress_z_Pa=sz,
+                   centre_stress_x_Pa=sx, centre_stress_z_Pa=sz, centre_stress_x_weighted_Pa=sxw,
                    platen_velocity_m_per_s=sim.group_speed(TOP), force_bottom_N=fb,
                    force_top_N=ft,
                    force_imbalance=force_imbalance(fb, ft))
@@ -257,6 +262,7 @@ class Brazilian(PlatenProgramme):
             # elastic disc under two line loads: sigma_x = 2P/(pi D t), sigma_z = -3 sigma_x
             out["centre_stress_x_over_nominal"] = float(np.mean(sx / nom))
             out["centre_stress_z_over_nominal"] = float(np.mean(sz / nom))
+        out.update(measures.brazilian(rows, self.nominal(p_max)))
         out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
         out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
         out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)

@@ -78,8 +78,14 @@ CYCLE_STRAIN = Key(float, 0.0, "cyclic loading: unload every time the axial stra
 CYCLE_UNLOAD_TO = Key(float, 0.1, "cyclic loading: unload until the stress is this fraction "
                       "of the stress at the reversal", ge=0, lt=1)
 
+POST_PEAK_DAMPING = Key(float | None, None, "damping coefficient lambda from the first history "
+                        "row after the peak whose stress is below 0.9 of the peak, on the "
+                        "loading envelope (compression, tension: the crack runs under less "
+                        "damping, docs/fracture.md); none: loading.damping throughout",
+                        ge=0, lt=1)
 SERVO_KEYS = {"control": CONTROL, "gauge_length": GAUGE_LENGTH, "control_rate": CONTROL_RATE,
-              "control_every": CONTROL_EVERY, "control_time": CONTROL_TIME}
+              "control_every": CONTROL_EVERY, "control_time": CONTROL_TIME,
+              "post_peak_damping": POST_PEAK_DAMPING}
 CYCLE_KEYS = {"cycle_strain": CYCLE_STRAIN, "cycle_unload_to": CYCLE_UNLOAD_TO}
 
 

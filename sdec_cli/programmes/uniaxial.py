@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from sdec_cli import portable
-from sdec_cli.programmes import servo
+from sdec_cli.programmes import measures, servo
 from sdec_cli.programmes.gauges import Gauge, LateralRing
 from sdec_cli.programmes.platen import PlatenProgramme
 from sdec_cli.state import BOTTOM, TOP
@@ -83,6 +83,7 @@ class Uniaxial(PlatenProgramme):
         self.peak_strain = 0.0
         self.peak_row: dict | None = None
         self.hold_from: float | None = None
+        self.damping_lowered: int | None = None  # the step loading.post_peak_damping began
         sim.fix(BOTTOM)
         sim.ramp_to(TOP, self.sign * self.speed, deck.loading.ramp_time)
         if self.control_every:
@@ -140,6 +141,11 @@ class Uniaxial(PlatenProgramme):
         lp = self.deck.loading
         on_envelope = (self.cycle["phase"] == "loading"
                        and self.sign * row["axial_strain"] >= self.cycle["reversal_strain"])
+        if (lp.post_peak_damping is not None and self.damping_lowered is None and on_envelope
+                and self.peak_row is not None and row["step"] > self.peak_row["step"]
+                and load < measures.POST_PEAK_DAMPING_AT * self.peak):
+            self.damping_lowered = int(row["step"])
+            self.sim.set_damping(lp.post_peak_damping)
         if (lp.stop_post_peak > 0 and self.peak > 0 and self.peak_row is not None and on_envelope
                 and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
             return f"stress fell below {lp.stop_post_peak:g} of the peak"
@@ -153,7 +159,8 @@ class Uniaxial(PlatenProgramme):
     def get_state(self) -> dict:
         """What a checkpoint must hold to continue (JSON-able)."""
         return {"peak": self.peak, "peak_strain": self.peak_strain, "peak_row": self.peak_row,
-                "hold_from": self.hold_from, "cycle": dict(self.cycle)}
+                "hold_from": self.hold_from, "cycle": dict(self.cycle),
+                "damping_lowered": self.damping_lowered}
 
     def set_state(self, state: dict) -> None:
         self.peak = float(state["peak"])
@@ -161,6 +168,9 @@ class Uniaxial(PlatenProgramme):
         self.peak_row = state["peak_row"]
         self.hold_from = state["hold_from"]
         self.cycle = dict(state.get("cycle", self.cycle))
+        self.damping_lowered = state.get("damping_lowered")
+        if self.damping_lowered is not None:
+            self.sim.set_damping(self.deck.loading.post_peak_damping)
 
     def _damage_pattern(self) -> dict:
         """Where the broken links are: a crack across the axis (tension) puts most of them in
@@ -324,9 +334,14 @@ class Uniaxial(PlatenProgramme):
             out["post_peak"] = "not reached"
         out["final_energy_error"] = float(rows[-1]["energy_error"])
         out.update(self._fracture_measures(rows, load, strain, ipk, end, out))
+        out.update(measures.uniaxial(rows, s, rise, self.fit_offset, self.control_mode,
+                                     self.deck.loading.programme, self.section,
+                                     self.deck.loading.cycle_strain > 0))
         if self.deck.loading.cycle_strain > 0:
             out.update(self._cycles(rows, load, strain, out.get("young_modulus_Pa", math.nan)))
         out.update(self._damage_pattern())
+        if self.damping_lowered is not None:
+            out["post_peak_damping_from_step"] = self.damping_lowered
         out["stop_reason"] = self.stop_reason
         return out
 
