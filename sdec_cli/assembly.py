@@ -149,8 +149,11 @@ def build_simulation(deck: Deck, log=None):
     _check_platens(deck, tested)
     if tested is not packing:  # the specimen elements kept first and in order; new platens
         n_spec = int(np.sum(packing.group == 0))
-        interior = np.concatenate([interior[:n_spec],
-                                   np.zeros(len(tested.radius) - n_spec, bool)])
+        if int(np.sum(tested.group == 0)) != n_spec:  # some removed, the others left in place
+            interior = _interior_mask(deck, tested) & (tested.group == 0)
+        else:
+            interior = np.concatenate([interior[:n_spec],
+                                       np.zeros(len(tested.radius) - n_spec, bool)])
     sim = build(deck, tested, pk.specimen_volume(deck.specimen), interior)
     check_built(deck, sim.dt, sim.dt_crit)  # the numbers that need the time step
     return tested, origin, sim

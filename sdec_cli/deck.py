@@ -100,8 +100,10 @@ class Material:
                                  le=10)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
                                "(energy criterion, eq. 21)", ge=0.01, le=100)
-    platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
-                            "breakable", choices=("glued", "breakable"))
+    platen_links: str = key("glued", "links to platen elements: glued (unbreakable), "
+                            "breakable, or none (the platens touch the specimen by frictional "
+                            "contact only, with contact_friction)",
+                            choices=("glued", "breakable", "none"))
     strength_distribution: str = key("none", "scatter of the link strengths T and c (drawn "
                                      "independently per link from run.seed, mean the deck's "
                                      "value): none (the paper: every link alike), weibull or "
@@ -144,25 +146,34 @@ class Loading:
     control: str = key("platen", "what the servo holds to a constant rate: platen (the platen "
                        "moves at strain_rate: the first version), gauge (tension: the axial "
                        "opening over gauge_length, wherever the crack forms) or lateral "
-                       "(compression: the radial strain at mid-height), as laboratories run "
-                       "post-peak tests", choices=("platen", "gauge", "lateral"))
+                       "(compression: the radial strain at mid-height) or cmod (a notched "
+                       "beam: the crack-mouth opening across the notch), as laboratories run "
+                       "post-peak tests", choices=("platen", "gauge", "lateral", "cmod"))
     gauge_length: float = key(0.0, "control = gauge: length of the gauge; the opening is the "
                               "largest elongation over any window of this length along the "
                               "axis; 0 is a quarter of the height", "m", ge=0, le=10)
-    control_rate: float = key(0.0, "control = gauge or lateral: rate of the controlled strain "
-                              "(gauge opening / gauge_length, or radial strain); 0 derives it: "
-                              "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",
-                              ge=0, le=1e6)
-    control_every: int = key(5, "control = gauge or lateral: steps between two settings of the "
-                             "platen velocity by the servo", ge=1, le=10000)
-    control_time: float = key(0.0, "control = gauge or lateral: time constant of the servo; 0 is "
-                              "four transit times of an elastic wave over the height (triaxial "
+    control_rate: float = key(0.0, "control = gauge, lateral or cmod: rate of the controlled "
+                              "strain (gauge opening / gauge_length, radial strain, or CMOD / "
+                              "specimen.height); 0 derives it: strain_rate (gauge, cmod), "
+                              "poisson_ratio x strain_rate (lateral)", "1/s", ge=0, le=1e6)
+    control_every: int = key(5, "control = gauge, lateral or cmod: steps between two "
+                             "settings of the platen velocity by the servo", ge=1, le=10000)
+    control_time: float = key(0.0, "control = gauge, lateral or cmod: time constant of the "
+                              "servo; 0 is four transit times of an elastic wave over the height (triaxial "
                               "force control: two)", "s", ge=0, le=10)
     cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
                               "magnitude has grown by this much, then reload; 0 monotonic",
                               ge=0, le=1)
     cycle_unload_to: float = key(0.1, "cyclic loading: unload until the stress is this fraction "
                                  "of the stress at the reversal", ge=0, lt=1)
+    span: float = key(0.0, "beam: distance S between the two supports along x, centred; 0 is "
+                      "four beam depths (4 x specimen.height)", "m", ge=0, le=10)
+    notch_to_depth: float = key(0.5, "beam: notch depth a_0 over the beam depth d "
+                                "(specimen.height), cut up from the bottom face at mid-span; 0 "
+                                "no notch", ge=0, le=0.8)
+    notch_width: float = key(0.0, "beam: notch width w_n along x (the elements whose centres "
+                             "lie in it are removed); 0 is the narrowest no link crosses, "
+                             "1.05 x 2 x interaction_range x radius_max", "m", ge=0, le=10)
     confining_pressure: float = key(0.0, "triaxial: the confining pressure sigma_3 on the lateral "
                                     "surface and, in the hydrostatic phase, on the top platen",
                                     "Pa", ge=0, le=1e12)
@@ -412,6 +423,12 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
     if ld.control == "lateral" and ld.programme != "compression":
         out.append(Problem("loading.control", f"\"lateral\" is a compression control, got "
                            f"programme {ld.programme!r}; use \"gauge\" in tension", file))
+    entry = REGISTRY.get(ld.programme)
+    if (entry is not None and ld.control not in entry.controls
+            and ld.control not in ("gauge", "lateral")):  # those two are told above
+        out.append(Problem("loading.control", f"\"{ld.control}\" is not a control of the "
+                           f"{ld.programme} programme; expected one of "
+                           + ", ".join(f'"{c}"' for c in entry.controls), file))
     if ld.cycle_strain > 0 and (ld.control != "platen" or ld.programme != "compression"):
         out.append(Problem("loading.cycle_strain", "cycles are for compression under platen "
                            f"control, got programme {ld.programme!r}, control {ld.control!r}",
@@ -605,6 +622,7 @@ def _keys_without_effect(deck: Deck, file: str) -> list[Problem]:
                           or ld.programme == "triaxial",
                           'loading.control = "gauge" or "lateral", or loading.cycle_strain'),
         "cycle_unload_to": (ld.cycle_strain > 0, "loading.cycle_strain > 0"),
+        "notch_width": (ld.notch_to_depth > 0, "loading.notch_to_depth > 0"),
         "hydrostatic_time": (ld.confining_pressure > 0, "loading.confining_pressure > 0"),
         "bar_young_modulus": (ld.bars, "loading.bars = true"),
         "bar_density": (ld.bars, "loading.bars = true"),

@@ -1,8 +1,9 @@
 """Cohesive links at t = 0 and their stiffness and strength (eqs. 1, 6-10; docs/model.md).
 
 Every pair with ``gamma (R_a + R_b) >= D`` is linked (eq. 1), links to platen elements included
-(platen-platen pairs are not: both move as one).  ``D_eq`` is the initial distance, so the built
-specimen carries no force.  The interaction surface is ``A = e pi min(R_a, R_b)^2`` (eq. 8) and
+(platen-platen pairs are not: both move as one; with ``platen_links = "none"`` no platen
+element is linked, it touches the specimen by frictional contact only).  ``D_eq`` is the
+initial distance, so the built specimen carries no force.  The interaction surface is ``A = e pi min(R_a, R_b)^2`` (eq. 8) and
 the stiffness ``K_n = kappa A / D_eq``, ``K_s = xi K_n``, with (xi, kappa) from
 
 * ``paper``: eqs. 6-7, ``xi = (1 - 2.5 nu)/(1 + nu)``,
@@ -102,9 +103,14 @@ class LinkReport:
         return dict(self.__dict__)
 
 
-def _pairs(pos, radius, group, gamma):
+def _pairs(pos, radius, group, gamma, platens: bool = True):
+    """Pairs to link: at least one specimen element; both if not ``platens`` (no links to
+    platen elements: ``material.platen_links = "none"``, contact only)."""
     i, j = find_pairs(pos, radius, gamma, 0.0)
-    keep = (group[i] == SPECIMEN) | (group[j] == SPECIMEN)
+    if platens:
+        keep = (group[i] == SPECIMEN) | (group[j] == SPECIMEN)
+    else:
+        keep = (group[i] == SPECIMEN) & (group[j] == SPECIMEN)
     return i[keep].astype(np.int32), j[keep].astype(np.int32)
 
 
@@ -157,7 +163,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
     """Links (with their per-link law parameters), the uniform law parameters (a
     state.UniformLaw) and the build report for a packing and a deck's [material]."""
     gamma = material.interaction_range
-    i, j = _pairs(pos, radius, group, gamma)
+    i, j = _pairs(pos, radius, group, gamma, material.platen_links != "none")
     d = pos[j] - pos[i]
     d_eq = np.linalg.norm(d, axis=1)
     normals = d / d_eq[:, None]

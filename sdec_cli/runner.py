@@ -306,7 +306,10 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
             f"{part} {100 * run['share_' + part]:.0f} %" for part in
             ("links", "contacts", "integration", "rebuilds", "output", "other"))
             + " (links/contacts/integration sampled)")
-    if "peak_stress_Pa" in res:
+    own = getattr(programme, "result_line", None)  # a programme may say its own result
+    if own is not None:
+        log.result(own(res))
+    elif "peak_stress_Pa" in res:
         log.result(result_line(res))
     if "peak_deviator_Pa" in res:
         log.result(f"triaxial: sigma_3 {res['confining_pressure_Pa'] / 1e6:.2f} MPa, "

@@ -27,15 +27,18 @@ class Entry:
     keys: tuple[str, ...]       # [loading] keys the programme reads
     quasistatic: bool = True
     template: dict = field(default_factory=dict)  # section -> key -> value for `sdec new`
+    controls: tuple[str, ...] = ("platen",)  # the loading.control values it runs
 
 
 ENTRIES = (
     Entry("compression", "uniaxial:Uniaxial", "quasistatic uniaxial compression between "
           "glued platens; unloading-reloading cycles with loading.cycle_strain",
-          _PLATEN + _CONTROL + ("cycle_strain", "cycle_unload_to")),
+          _PLATEN + _CONTROL + ("cycle_strain", "cycle_unload_to"),
+          controls=("platen", "lateral")),
     Entry("tension", "uniaxial:Uniaxial", "quasistatic uniaxial tension between glued platens",
           _PLATEN + _CONTROL,
-          template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}}),
+          template={"loading": {"stop_strain": 0.002, "stop_post_peak": 0.2}},
+          controls=("platen", "gauge")),
     Entry("triaxial", "triaxial:Triaxial", "triaxial compression: a hydrostatic phase to the "
           "confining pressure (forces on the lateral surface elements), then axial loading at "
           "constant confinement", _PLATEN + ("control_every", "control_time",
@@ -57,6 +60,18 @@ ENTRIES = (
           "platens", ("strain_rate", "ramp_time", "stop_strain", "stop_post_peak", "damping"),
           template={"specimen": {"diameter": 0.032, "height": 0.016, "elements": 2000},
                     "loading": {"stop_strain": 0.004, "stop_post_peak": 0.3}}),
+    Entry("bending", "bending:Bending", "three-point bending of a notched beam (the box: "
+          "length along x, width along y, depth along z) on two supports under a loading "
+          "nose, frictional contacts only; deflection or crack-mouth opening (CMOD) control",
+          ("strain_rate", "ramp_time", "stop_strain", "stop_post_peak", "damping", "control",
+           "control_rate", "control_every", "control_time", "span", "notch_to_depth",
+           "notch_width"),
+          template={"specimen": {"shape": "box", "diameter": None, "width": 0.09,
+                                 "depth": 0.01, "height": 0.02, "elements": 0},
+                    "material": {"platen_links": "none"},
+                    "loading": {"control": "cmod", "stop_strain": 0.02,
+                                "stop_post_peak": 0.05, "notch_to_depth": 0.5}},
+          controls=("platen", "cmod")),
 )
 
 REGISTRY = {e.name: e for e in ENTRIES}

@@ -1,0 +1,528 @@
+"""Three-point bending of a notched beam (RILEM TC 50-FMC work of fracture; docs/bending.md).
+
+The specimen: the deck's box read as a beam, length L along x (``specimen.width``), width b
+along y (``specimen.depth``), depth d along z (``specimen.height``), packed and cached as for
+any programme; :func:`prepare_packing` then removes the elements whose centres lie in the
+notch (``|x| < w_n / 2``, ``z < a_0``, a_0 = ``notch_to_depth`` d) and puts in place of the
+packing's platens two supports (the bottom group, at x = -S/2 and +S/2) and a loading nose
+(the top group, at x = 0): each a strip of spheres of the specimen's mean radius spanning the
+width b and ``STRIP_HALF_WIDTH`` mean radii along x, set tangent to the beam (the highest
+position under it, the lowest above it, without overlap).  No link is made to them
+(``material.platen_links = "none"``): they bear on the beam by frictional contact only.
+
+Loading: the supports fixed; the nose coming down at ``strain_rate x d`` after the
+``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a servo sets
+so that the crack-mouth opening grows at ``control_rate x d`` (``control = "cmod"``; the
+feed-forward through the elastic CMOD / deflection ratio of the handbook, plus the error over
+``control_time``).  Measured: the load P (the nose force), the load-point deflection (nose
+minus supports), the mid-span deflection of the beam itself (a yoke: elements near mid-span at
+mid-ligament minus those above the supports at mid-depth), the CMOD (mean x-displacement of
+the elements right of the notch minus that of those left of it, centres within
+``MOUTH_WINDOW`` mean radii of the bottom face and of the notch edges).  Stops: the load below
+``stop_post_peak`` of the peak after the peak, the deflection (platen) or the CMOD (cmod)
+reaching ``stop_strain x d``, or the step limit.
+
+The handbook values (Tada, Paris & Irwin, *The Stress Analysis of Cracks Handbook*, three-point
+bend specimen, S/d = 4; K_I as Srawley 1976, ASTM E399) are module functions, plane stress
+(E' = E).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from sdec_cli import integrate, portable
+from sdec_cli.cracks import crack_table
+from sdec_cli.errors import DeckError, Problem
+from sdec_cli.observables import balance_row, force_imbalance
+from sdec_cli.packing import platen_strip
+from sdec_cli.state import BOTTOM, SPECIMEN, TOP
+
+STRIP_HALF_WIDTH = 1.0   # supports and nose span |x - x_0| <= this many mean radii
+MOUTH_WINDOW = 3.0       # CMOD: elements within this many mean radii of the mouth
+YOKE = 1 / 8             # yoke deflection: elements within d/8 of its points
+BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span plane
+FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
+SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under the servo
+NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
+SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
+HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
+SHEAR_FACTOR = 5.0 / 6.0  # Timoshenko's shear coefficient of a rectangle
+FIRST_CRACKS = 10         # where the crack starts: the first broken links
+SIMPSON = 200             # intervals of the notch-compliance integral
+
+COLUMNS = ("time_s", "step", "deflection_m", "yoke_deflection_m", "cmod_m", "load_N",
+           "nominal_stress_Pa", "nose_velocity_m_per_s", "force_supports_N", "force_nose_N",
+           "force_imbalance", "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J",
+           "softening_J", "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic",
+           "links_intact", "links_softening", "links_broken", "contacts_touching")
+
+
+@dataclasses.dataclass(frozen=True)
+class Beam:
+    length: float   # L along x, m
+    width: float    # b along y, m
+    depth: float    # d along z, m
+    span: float     # S, m
+    notch: float    # a_0, m
+    notch_width: float  # w_n, m
+
+    @property
+    def ligament(self) -> float:
+        return self.depth - self.notch
+
+    @property
+    def alpha(self) -> float:
+        return self.notch / self.depth
+
+
+def beam(deck) -> Beam:
+    """The beam of a deck (derived span and notch width filled in)."""
+    s, ld = deck.specimen, deck.loading
+    d = float(s.height)
+    wn = ld.notch_width or (NOTCH_MARGIN * 2.0 * deck.material.interaction_range
+                            * float(s.radius_max))
+    return Beam(length=float(s.width or 0.0), width=float(s.depth or 0.0), depth=d,
+                span=ld.span or SPAN_PER_DEPTH * d, notch=ld.notch_to_depth * d,
+                notch_width=wn if ld.notch_to_depth > 0 else 0.0)
+
+
+def _g(x: float) -> str:
+    return f"{float(f'{x:.3g}'):g}"
+
+
+def validate_inputs(deck) -> None:
+    """The beam's keys against each other (before anything is built), raising DeckError."""
+    s, ld, m = deck.specimen, deck.loading, deck.material
+    if s.shape != "box":
+        raise DeckError(Problem("specimen.shape", f"the bending test loads a beam, got "
+                                f"{s.shape!r}; expected \"box\" (width: the length L along x, "
+                                "depth: the width b along y, height: the depth d along z)"))
+    out = []
+    g = beam(deck)
+    if m.platen_links != "none":
+        out.append(Problem("material.platen_links", f"\"{m.platen_links}\": the supports and "
+                           "the nose bear on the beam by contact only; expected \"none\""))
+    room = g.length - 4.0 * float(s.radius_max)  # a support strip and its element beyond it
+    if g.span > room:
+        what = "" if ld.span else " (loading.span = 0: 4 x specimen.height)"
+        out.append(Problem("loading.span", f"{_g(g.span)} m{what} does not fit on the beam (specimen.width = "
+                           f"{_g(g.length)} m, less two largest elements at the ends); expected "
+                           f"at most {_g(room)} m"))
+    if g.span < 2.0 * g.depth:
+        out.append(Problem("loading.span", f"{_g(g.span)} m is shorter than two beam depths "
+                           f"(2 x {_g(g.depth)} m): not a beam; expected at least "
+                           f"{_g(2.0 * g.depth)} m"))
+    if g.notch > 0:
+        least = 2.0 * m.interaction_range * float(s.radius_max)
+        if ld.notch_width and ld.notch_width <= least:
+            out.append(Problem("loading.notch_width", f"{_g(ld.notch_width)} m is narrower "
+                               f"than the longest link (2 x interaction_range x radius_max = "
+                               f"{_g(least)} m): links would cross the notch; expected more "
+                               f"than {_g(least)} m, or 0 (derived)"))
+        if g.notch_width > 0.25 * g.span:
+            out.append(Problem("loading.notch_width", f"{_g(g.notch_width)} m is over a "
+                               f"quarter of the span ({_g(g.span)} m); expected at most "
+                               f"{_g(0.25 * g.span)} m"))
+        if g.ligament < 4.0 * float(s.radius_max):
+            out.append(Problem("loading.notch_to_depth", f"{_g(ld.notch_to_depth)} leaves a "
+                               f"ligament of {_g(g.ligament)} m, under two largest elements "
+                               f"({_g(4.0 * float(s.radius_max))} m); expected a shallower "
+                               "notch"))
+    if out:
+        raise DeckError(out)
+
+
+def _tangent(elem_pos, elem_r, strip_xy, rp: float, below: bool) -> float:
+    """z of a rigid strip of spheres (radius rp, centres strip_xy) set tangent to the elements
+    from below (the highest z without overlap) or above (the lowest)."""
+    dx = strip_xy[:, 0][:, None] - elem_pos[:, 0][None, :]
+    dy = strip_xy[:, 1][:, None] - elem_pos[:, 1][None, :]
+    reach = rp + elem_r[None, :]
+    h2 = dx * dx + dy * dy
+    under = h2 < reach * reach
+    if not under.any():
+        return (float(elem_pos[:, 2].min() - elem_r.max() - rp) if below else
+                float(elem_pos[:, 2].max() + elem_r.max() + rp))
+    dz = np.sqrt(np.where(under, reach * reach - h2, 0.0))
+    z = elem_pos[:, 2][None, :]
+    if below:
+        return float(np.min(np.where(under, z - dz, np.inf)))
+    return float(np.max(np.where(under, z + dz, -np.inf)))
+
+
+def prepare_packing(deck, packing):
+    """The notched beam on its supports under the nose (see the module docstring).  The kept
+    specimen elements stay where they were and in their order; the supports (bottom group)
+    and the nose (top group) follow."""
+    validate_inputs(deck)
+    g = beam(deck)
+    spec = packing.group == SPECIMEN
+    p, r = packing.pos[spec], packing.radius[spec]
+    notch = (np.abs(p[:, 0]) < 0.5 * g.notch_width) & (p[:, 2] < g.notch)
+    p, r = p[~notch], r[~notch]
+    rp = float(r.mean())
+    half = STRIP_HALF_WIDTH * rp
+    strip = platen_strip(half, 0.5 * g.width, rp)
+    near = 2.0 * (half + float(r.max()) + rp)
+    parts, groups = [], []
+    for x0, grp, below in ((-0.5 * g.span, BOTTOM, True), (0.5 * g.span, BOTTOM, True),
+                           (0.0, TOP, False)):
+        xy = strip + np.array([x0, 0.0])
+        local = np.abs(p[:, 0] - x0) < near
+        z = _tangent(p[local], r[local], xy, rp, below)
+        parts.append(np.column_stack([xy, np.full(len(xy), z)]))
+        groups.append(np.full(len(xy), grp, np.int8))
+    extra = np.concatenate(parts)
+    group = np.concatenate([np.full(len(r), SPECIMEN, np.int8)] + groups)
+    return dataclasses.replace(
+        packing, pos=np.ascontiguousarray(np.concatenate([p, extra])),
+        radius=np.concatenate([r, np.full(len(extra), rp)]), group=group,
+        quality=dict(packing.quality, platen_elements=int(len(extra)),
+                     notch_elements_removed=int(notch.sum())))
+
+
+# ---- handbook formulas (plane stress, E' = E) -----------------------------------------------
+def srawley_f(alpha: float) -> float:
+    """F(a/d) of K_I = sigma sqrt(pi a) F, sigma = 1.5 P S / (b d^2), S/d = 4 (Srawley 1976,
+    ASTM E399; Tada, Paris & Irwin)."""
+    a = alpha
+    one = 1.0 - a
+    return ((1.99 - a * one * (2.15 - 3.93 * a + 2.7 * a * a))
+            / (math.sqrt(math.pi) * (1.0 + 2.0 * a) * one * math.sqrt(one)))
+
+
+def tpi_v1(alpha: float) -> float:
+    """V_1(a/d) of the crack-mouth opening CMOD = 4 sigma a V_1 / E', S/d = 4 (Tada, Paris &
+    Irwin; 1 % for any a/d)."""
+    a = alpha
+    one = 1.0 - a
+    return 0.76 - 2.28 * a + 3.87 * a * a - 2.04 * a * a * a + 0.66 / (one * one)
+
+
+def cmod_compliance(g: Beam, young: float) -> float:
+    """Elastic CMOD per unit load, m/N: 4 (1.5 S / (b d^2)) a_0 V_1(a_0/d) / E."""
+    return 6.0 * g.span * g.notch * tpi_v1(g.alpha) / (young * g.width * g.depth * g.depth)
+
+
+def timoshenko_compliance(g: Beam, young: float, poisson: float) -> float:
+    """Mid-span deflection per unit load of the unnotched beam, m/N: bending S^3 / (48 E I)
+    plus shear S / (4 kappa G b d), I = b d^3 / 12, kappa = 5/6, G = E / (2 (1 + nu))."""
+    inertia = g.width * g.depth * g.depth * g.depth / 12.0
+    shear = young / (2.0 * (1.0 + poisson))
+    return (g.span * g.span * g.span / (48.0 * young * inertia)
+            + g.span / (4.0 * SHEAR_FACTOR * shear * g.width * g.depth))
+
+
+def notch_compliance(g: Beam, young: float) -> float:
+    """The load-point deflection per unit load the notch adds, m/N: dC/da = 2 b K^2 / (E P^2)
+    integrated over the notch, (9 pi S^2 / (2 E b d^2)) int_0^alpha x F(x)^2 dx (Simpson)."""
+    if g.alpha <= 0:
+        return 0.0
+    n = SIMPSON
+    h = g.alpha / n
+    total = 0.0
+    for k in range(n + 1):
+        x = k * h
+        f = srawley_f(x)
+        w = 1.0 if k in (0, n) else (4.0 if k % 2 else 2.0)
+        total += w * x * f * f
+    integral = total * h / 3.0
+    return 4.5 * math.pi * g.span * g.span * integral / (young * g.width * g.depth * g.depth)
+
+
+def nominal_strength(load: float, g: Beam, ligament: bool = False) -> float:
+    """1.5 P S / (b d^2), or on the ligament 1.5 P S / (b (d - a_0)^2), Pa."""
+    h = g.ligament if ligament else g.depth
+    return 1.5 * load * g.span / (g.width * h * h)
+
+
+def work_of_fracture(load, deflection) -> float:
+    """Area under the load-deflection curve (trapezoids), J."""
+    p = np.asarray(load, float)
+    u = np.asarray(deflection, float)
+    if len(p) < 2:
+        return 0.0
+    return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(u)))
+
+
+def mouth_windows(pos0, radius, g: Beam) -> tuple[np.ndarray, np.ndarray]:
+    """(left, right) indices of the elements either side of the notch mouth: centres within
+    MOUTH_WINDOW mean radii of the bottom face and of the notch edge."""
+    r_mean = float(radius.mean())
+    x, z = pos0[:, 0], pos0[:, 2]
+    edge = 0.5 * g.notch_width
+    low = z < MOUTH_WINDOW * r_mean
+    band = np.abs(x) < edge + MOUTH_WINDOW * r_mean
+    return np.flatnonzero(low & band & (x < 0)), np.flatnonzero(low & band & (x > 0))
+
+
+def cmod_of(pos, pos0, left, right) -> float:
+    """Mean x-displacement of ``right`` minus that of ``left``, m (opening > 0)."""
+    if not (len(left) and len(right)):
+        return 0.0
+    ux_r = pos[right, 0] - pos0[right, 0]
+    ux_l = pos[left, 0] - pos0[left, 0]
+    return float(ux_r.mean() - ux_l.mean())
+
+
+class Bending:
+    columns = COLUMNS
+    load_axis = (1.0, 0.0, 0.0)  # the flexural crack opens along x
+
+    def __init__(self, deck, sim, spec):
+        self.deck = deck
+        self.sim = sim
+        self.g = g = beam(deck)
+        ld = deck.loading
+        self.speed = ld.strain_rate * g.depth
+        e = sim.state.elements
+        n, nb = sim.n_spec, sim.n_bottom
+        self.supports = np.arange(n, n + nb)
+        self.nose = np.arange(n + nb, e.n)
+        self.supports_z0 = float(e.pos0[self.supports, 2].mean())
+        self.nose_z0 = float(e.pos0[self.nose, 2].mean())
+        p = e.pos0[:n]
+        self.left, self.right = mouth_windows(p, e.radius[:n], g)
+        yoke = YOKE * g.depth
+        mid_z = 0.5 * (g.notch + g.depth)
+        self.yoke_mid = np.flatnonzero((np.abs(p[:, 0]) < yoke + 0.5 * g.notch_width)
+                                       & (np.abs(p[:, 2] - mid_z) < yoke))
+        ends = np.minimum(np.abs(p[:, 0] + 0.5 * g.span), np.abs(p[:, 0] - 0.5 * g.span))
+        self.yoke_ends = np.flatnonzero((ends < yoke) & (np.abs(p[:, 2] - 0.5 * g.depth) < yoke))
+        self.control_mode = ld.control
+        self.control_every = int(ld.control_every) if ld.control == "cmod" else 0
+        self.control_rate = (ld.control_rate or ld.strain_rate) * g.depth  # m/s of CMOD
+        # elastic CMOD per deflection of the load point (E cancels): the servo's feed-forward
+        self.control_ratio = (cmod_compliance(g, 1.0)
+                              / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
+                                 + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
+        wave = math.sqrt(deck.material.young_modulus / deck.material.density)
+        self.control_time = ld.control_time or 4.0 * g.depth / wave
+        self.peak = 0.0
+        self.peak_row: dict | None = None
+        self.stop_reason = ""
+        sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
+        sim.prescribe(TOP, integrate.RAMP, [-self.speed, ld.ramp_time, math.inf])
+        if self.control_every:
+            self.control()
+
+    # ---- measures ---------------------------------------------------------------------------
+    def cmod(self) -> float:
+        e = self.sim.state.elements
+        return cmod_of(e.pos, e.pos0, self.left, self.right)
+
+    def yoke_deflection(self) -> float:
+        """Mean downward displacement at mid-span (mid-ligament) minus that above the
+        supports (mid-depth), m: the beam's own deflection, without the indentations."""
+        if not (len(self.yoke_mid) and len(self.yoke_ends)):
+            return 0.0
+        e = self.sim.state.elements
+        uz = e.pos[:, 2] - e.pos0[:, 2]
+        return float(uz[self.yoke_ends].mean() - uz[self.yoke_mid].mean())
+
+    def _ramped(self, t: float) -> float:
+        """Time integral of the ramp factor min(t / ramp_time, 1)."""
+        tr = self.deck.loading.ramp_time
+        if tr > 0 and t < tr:
+            return 0.5 * t * t / tr
+        return t - 0.5 * tr if tr > 0 else t
+
+    def control(self) -> None:
+        """The nose speed that makes the CMOD follow its ramp: feed-forward through the
+        elastic CMOD / deflection ratio plus the error over the servo's time constant."""
+        sim = self.sim
+        t = sim.time
+        tr = self.deck.loading.ramp_time
+        ramp = min(t / tr, 1.0) if tr > 0 else 1.0
+        err = self.control_rate * self._ramped(t) - self.cmod()
+        v = (self.control_rate * ramp + err / self.control_time) / self.control_ratio
+        limit = SERVO_SPEED_LIMIT * self.speed
+        v = min(max(v, -limit), limit)
+        sim.prescribe(TOP, integrate.RAMP, [-v, 0.0, math.inf])
+
+    def observe(self) -> dict:
+        sim = self.sim
+        st = sim.state
+        e = st.elements
+        nose_dz = float(e.pos[self.nose, 2].mean()) - self.nose_z0
+        sup_dz = float(e.pos[self.supports, 2].mean()) - self.supports_z0
+        fs = float(sim.group_force(BOTTOM)[2])
+        fn = float(sim.group_force(TOP)[2])
+        load = fn  # the beam pushes the nose up
+        row = dict(time_s=st.clock.time, step=st.clock.step, deflection_m=sup_dz - nose_dz,
+                   yoke_deflection_m=self.yoke_deflection(), cmod_m=self.cmod(), load_N=load,
+                   nominal_stress_Pa=nominal_strength(load, self.g),
+                   nose_velocity_m_per_s=sim.group_speed(TOP), force_supports_N=fs,
+                   force_nose_N=fn, force_imbalance=force_imbalance(fs, fn))
+        row.update(balance_row(sim))
+        return row
+
+    def _reached(self, row: dict) -> float:
+        """The stop measure in units of stop_strain: deflection / d or CMOD / d."""
+        key = "cmod_m" if self.control_mode == "cmod" else "deflection_m"
+        return row[key] / self.g.depth
+
+    def update(self, row: dict) -> str:
+        load = row["load_N"]
+        if load > self.peak:
+            self.peak = load
+            self.peak_row = row
+        ld = self.deck.loading
+        if (ld.stop_post_peak > 0 and self.peak_row is not None
+                and row["step"] > self.peak_row["step"] and load < ld.stop_post_peak * self.peak):
+            return f"load fell below {ld.stop_post_peak:g} of the peak"
+        if self._reached(row) >= ld.stop_strain:
+            what = "CMOD" if self.control_mode == "cmod" else "deflection"
+            return f"{what} {ld.stop_strain:g} d reached"
+        return ""
+
+    def progress(self, row: dict) -> float:
+        return min(1.0, max(0.0, self._reached(row) / self.deck.loading.stop_strain))
+
+    def status(self, row: dict) -> str:
+        return (f"deflection {row['deflection_m'] * 1e6:8.2f} um  CMOD "
+                f"{row['cmod_m'] * 1e6:8.2f} um  load {row['load_N']:9.2f} N  broken "
+                f"{row['links_broken']}")
+
+    def get_state(self) -> dict:
+        return {"peak": self.peak, "peak_row": self.peak_row}
+
+    def set_state(self, state: dict) -> None:
+        self.peak = float(state["peak"])
+        self.peak_row = state["peak_row"]
+
+    # ---- summary ----------------------------------------------------------------------------
+    def crack_path(self, peak_step: int) -> dict:
+        """Share of the broken links within d/4 of the mid-span plane, the height they reach
+        (over the ligament, from the notch tip) and where the first ones broke."""
+        g = self.g
+        t = crack_table(self.sim, self.load_axis)
+        n = len(t["step"])
+        out = {"broken_links_final": n,
+               "broken_links_at_peak": int(np.sum(t["step"] <= peak_step)),
+               "band_half_width_over_depth": BAND}
+        if not n:
+            return out
+        pos = t["position"]
+        near = np.abs(pos[:, 0]) < BAND * g.depth
+        out["broken_fraction_near_midspan"] = float(near.mean())
+        if near.any():
+            top = float(pos[near, 2].max())
+            out["crack_height_reached_m"] = top
+            out["crack_height_over_ligament"] = float((top - g.notch) / g.ligament)
+        first = pos[:FIRST_CRACKS]
+        out["first_cracks_mean_abs_x_m"] = float(np.abs(first[:, 0]).mean())
+        out["first_cracks_mean_z_m"] = float(first[:, 2].mean())
+        out["mean_normal_angle_to_x_deg"] = float(t["angle_to_axis_deg"].mean())
+        return out
+
+    def _compliances(self, rows, load, ipk) -> dict:
+        """Elastic compliances fitted over FIT_RANGE of the peak, against the handbook with
+        the deck's E, nu and with the affine (Voigt) estimate of the built specimen."""
+        g = self.g
+        p_max = float(load[ipk])
+        rise = np.arange(ipk + 1)
+        sel = rise[(load[rise] >= FIT_RANGE[0] * p_max) & (load[rise] <= FIT_RANGE[1] * p_max)]
+        out: dict = {"fit_range_of_peak": list(FIT_RANGE), "fit_points": int(len(sel))}
+        if len(sel) < 3 or p_max <= 0:
+            return out
+        fit = {}
+        for name, col in (("deflection", "deflection_m"), ("yoke", "yoke_deflection_m"),
+                          ("cmod", "cmod_m")):
+            fit[name] = portable.slope(load[sel], np.array([rows[k][col] for k in sel]))
+        out["deflection_compliance_m_per_N"] = fit["deflection"]
+        out["yoke_deflection_compliance_m_per_N"] = fit["yoke"]
+        out["cmod_compliance_m_per_N"] = fit["cmod"]
+        rep = self.sim.report
+        m = self.deck.material
+        out["handbook"] = "Tada, Paris & Irwin, three-point bend S/d = 4, plane stress"
+        out["handbook_span_over_depth_used"] = HANDBOOK_SPAN
+        out["span_over_depth"] = g.span / g.depth
+        for tag, young, nu in (("deck", m.young_modulus, m.poisson_ratio),
+                               ("voigt", rep.voigt_young_modulus, rep.voigt_poisson_ratio)):
+            if not (math.isfinite(young) and young > 0 and math.isfinite(nu)):
+                continue
+            beam_c = timoshenko_compliance(g, young, nu)
+            notch_c = notch_compliance(g, young)
+            out[f"timoshenko_compliance_{tag}_m_per_N"] = beam_c
+            out[f"notch_compliance_{tag}_m_per_N"] = notch_c
+            out[f"yoke_over_timoshenko_{tag}"] = fit["yoke"] / beam_c
+            out[f"yoke_over_timoshenko_with_notch_{tag}"] = fit["yoke"] / (beam_c + notch_c)
+            if g.notch > 0:
+                c_hb = cmod_compliance(g, young)
+                out[f"cmod_compliance_handbook_{tag}_m_per_N"] = c_hb
+                out[f"cmod_over_handbook_{tag}"] = fit["cmod"] / c_hb
+        if g.notch > 0 and fit["yoke"] > 0:
+            # E cancels: the CMOD per beam deflection against the handbook's
+            out["cmod_over_yoke_deflection"] = fit["cmod"] / fit["yoke"]
+            out["cmod_over_yoke_deflection_handbook"] = self.control_ratio
+        return out
+
+    def summary(self, rows: list[dict]) -> dict:
+        g = self.g
+        out: dict = {"programme": "bending", "control": self.control_mode,
+                     "strength_sign_convention": "magnitudes (positive)",
+                     "formula": "sigma_N = 1.5 P S / (b d^2); G_f = W / (b (d - a_0))",
+                     "length_m": g.length, "width_m": g.width, "depth_m": g.depth,
+                     "span_m": g.span, "notch_depth_m": g.notch, "notch_width_m": g.notch_width,
+                     "ligament_m": g.ligament}
+        if not rows:
+            return out
+        load = np.array([r["load_N"] for r in rows])
+        defl = np.array([r["deflection_m"] for r in rows])
+        ipk = int(np.argmax(load))
+        pk = rows[ipk]
+        p_max = float(load[ipk])
+        work = work_of_fracture(load, defl)
+        lowest = float(load[ipk:].min() / p_max) if p_max > 0 else 0.0
+        out.update(peak_load_N=p_max, deflection_at_peak_m=float(defl[ipk]),
+                   cmod_at_peak_m=float(pk["cmod_m"]), peak_time_s=float(pk["time_s"]),
+                   nominal_strength_Pa=nominal_strength(p_max, g),
+                   ligament_strength_Pa=nominal_strength(p_max, g, ligament=True),
+                   # the names every programme's summary shares (log line, batch tables)
+                   peak_stress_Pa=nominal_strength(p_max, g),
+                   strain_at_peak=float(defl[ipk] / g.depth),
+                   work_of_fracture_J=work,
+                   fracture_energy_J_per_m2=work / (g.width * g.ligament) if g.ligament else 0.0,
+                   fracture_energy_end=f"end of run, load {lowest:.3f} of the peak",
+                   lowest_load_after_peak_over_peak=lowest,
+                   final_deflection_m=float(defl[-1]), final_cmod_m=float(rows[-1]["cmod_m"]))
+        out.update(self._compliances(rows, load, ipk))
+        after = rows[ipk:]
+        stored = max(pk["elastic_J"], 1e-300)
+        out["kinetic_after_peak_over_elastic_at_peak"] = float(
+            max(r["kinetic_J"] for r in after) / stored)
+        out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
+        out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
+        out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)
+        last = rows[-1]
+        out["dissipated_J"] = float(last["softening_J"] + last["rupture_J"] + last["slip_J"])
+        out["external_work_J"] = float(last["external_work_J"])
+        out["final_energy_error"] = float(last["energy_error"])
+        out.update(self.crack_path(int(pk["step"])))
+        out["stop_reason"] = self.stop_reason
+        return out
+
+    def result_line(self, res: dict) -> str:
+        """The run's result line: ``peak load 812 N (nominal strength 6.09 MPa, 13.7 MPa on the
+        ligament); G_f = 61.2 J/m2 (work of fracture to 0.05 of the peak); CMOD compliance 1.04 x
+        the handbook's (deck E)``."""
+        parts = [f"peak load {res['peak_load_N']:.4g} N (nominal strength "
+                 f"{res['nominal_strength_Pa'] / 1e6:.3g} MPa, {res['ligament_strength_Pa'] / 1e6:.3g}"
+                 " MPa on the ligament)",
+                 f"G_f = {res['fracture_energy_J_per_m2']:.3g} J/m2 (work of fracture over the "
+                 f"ligament, to {res['lowest_load_after_peak_over_peak']:.2f} of the peak)"]
+        if "cmod_over_handbook_deck" in res:
+            parts.append(f"CMOD compliance {res['cmod_over_handbook_deck']:.3g} x the handbook's "
+                         "(deck E)")
+        if "yoke_over_timoshenko_with_notch_deck" in res:
+            parts.append(f"deflection compliance {res['yoke_over_timoshenko_with_notch_deck']:.3g} "
+                         "x Timoshenko's with the notch (deck E)")
+        if "broken_fraction_near_midspan" in res:
+            parts.append(f"{100 * res['broken_fraction_near_midspan']:.0f} % of the broken links "
+                         "within d/4 of mid-span")
+        return "; ".join(parts)
