@@ -130,15 +130,16 @@ class Loading:
     """The loading programme (docs/model.md)."""
 
     programme: str = key("compression", "what is done to the specimen", choices=PROGRAMMES)
-    strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic) "
-                             "or target of the synthetic pulse (hopkinson)", "1/s", gt=0,
-                             le=1e6)
+    strain_rate: float = key(1.0, "axial strain rate magnitude of the top platen (quasistatic; "
+                             "a beam: the nose at strain_rate x height) or target of the "
+                             "synthetic pulse (hopkinson)", "1/s", gt=0, le=1e6)
     ramp_time: float = key(1e-4, "duration of the constant-acceleration phase", "s", ge=0,
                            le=10)
     hold_time: float = key(0.0, "duration of the final hold at constant position after the "
                            "stop strain is reached", "s", ge=0, le=10)
-    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this", gt=0,
-                             le=1)
+    stop_strain: float = key(0.01, "stop when the axial strain magnitude reaches this (a "
+                             "beam: the deflection, or the CMOD under cmod control, over the "
+                             "height)", gt=0, le=1)
     stop_post_peak: float = key(0.5, "stop when the stress falls below this fraction of the "
                                 "peak after the peak; 0 never", ge=0, lt=1)
     damping: float | None = key(None, "local non-viscous damping coefficient lambda; default "
@@ -945,7 +946,11 @@ def reference_markdown() -> str:
             f"`loading.control_rate` at most {CONTROL_RATE_FACTOR:g} times its derived value "
             "(`strain_rate`, `poisson_ratio x strain_rate`: the servo moves the platen at "
             "most 40 times its nominal speed).",
-            "- Servo (`control = \"gauge\"` or `\"lateral\"`, triaxial force control): a "
+            "- `loading.control`: each programme runs the controls of its registry entry "
+            "(`platen` everywhere; `gauge` in tension, `lateral` in compression, `cmod` on "
+            "the notched beam).",
+            "- Servo (`control = \"gauge\"`, `\"lateral\"` or `\"cmod\"`, triaxial force "
+            "control): a "
             "`loading.control_time` given lies between one elastic transit over the height "
             "(`height / sqrt(E / rho)`) and the loading time; after the build, the servo must "
             f"set the platen at least {SERVO_STEPS} times per time constant "

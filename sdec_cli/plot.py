@@ -5,7 +5,9 @@ control (``loading.control = "gauge"``) ``sigma_w.png``: the stress against the 
 w (the gauge opening less its elastic part).  Hopkinson runs: ``forces.png`` (face forces and
 broken links against time, the paper's Fig. 14), ``stress_strain.png`` (eqs. 26-27, Fig. 15),
 ``damage.png`` (broken fraction against the stress), ``energy.png``, and ``waves.png`` in
-bar-coupled mode.  With ``cracks.csv``: ``cracks.png``, where the cracks are.
+bar-coupled mode.  A programme module may draw figures of its own (``plot_figures``: the
+notched beam's ``load_cmod.png`` and ``load_deflection.png``).  With ``cracks.csv``:
+``cracks.png``, where the cracks are.
 
 matplotlib is an optional extra (``pip install 'sdec[plot]'``); without it the command says so
 and exits 2.  Reads only the run folder's ``history.csv``, ``summary.toml`` (or, before the run
@@ -150,8 +152,9 @@ def plot_run(run_dir: Path) -> list[str]:
         raise UsageError(f"{run_dir} has no history.csv: not an sdec run folder")
     res, programme, control = _run_facts(run_dir)
     h = read_history(hist_path)
-    figures = list(PROGRAMME_FIGURES.get(programme, ()))
-    if programme not in PROGRAMME_FIGURES:  # neither summary nor deck: what the columns allow
+    own = _programme_figures(programme)  # a programme's own figures (load-CMOD of a beam)
+    figures = list(PROGRAMME_FIGURES.get(programme, ("energy",) if own else ()))
+    if programme not in PROGRAMME_FIGURES and not own:  # neither summary nor deck: columns
         programme = _programme_of(h)
         figures = [f for f in PROGRAMME_FIGURES.get(programme, ("energy",))
                    if FIGURES[f][0] in h]
@@ -163,7 +166,8 @@ def plot_run(run_dir: Path) -> list[str]:
         figures.append("sigma_w")
     if programme == "hopkinson" and "eps_incident" in h:  # bar-coupled
         figures.append("waves")
-    _require(hist_path, h, [c for f in figures for c in FIGURES[f]], HISTORY)
+    _require(hist_path, h, [c for f in figures for c in FIGURES[f]]
+             + list(own[0] if own else ()), HISTORY)
     cracks = _read_cracks(run_dir / "cracks.csv") if (run_dir / "cracks.csv").exists() else None
     plt = _pyplot()
     sgn = -1.0 if programme in ("compression", "triaxial") else 1.0  # loading direction > 0
@@ -178,9 +182,27 @@ def plot_run(run_dir: Path) -> list[str]:
     for f in figures:
         out = draw[f]()
         written += out if isinstance(out, list) else [out]
+    if own:
+        written += own[1](plt, h, res, run_dir, title, _finish)
     if cracks is not None:
         written.append(_crack_map(plt, run_dir, cracks, title))
     return written
+
+
+def _programme_figures(programme: str | None):
+    """(history columns, draw function) of a programme module's own figures (its
+    ``PLOT_COLUMNS`` and ``plot_figures(plt, h, res, run_dir, title, finish) -> paths``), or
+    None."""
+    from sdec_cli.programmes.registry import REGISTRY
+
+    if programme not in REGISTRY:
+        return None
+    import importlib
+
+    module = importlib.import_module(
+        f"sdec_cli.programmes.{REGISTRY[programme].target.split(':')[0]}")
+    draw = getattr(module, "plot_figures", None)
+    return None if draw is None else (getattr(module, "PLOT_COLUMNS", ()), draw)
 
 
 def _programme_of(h: dict) -> str | None:

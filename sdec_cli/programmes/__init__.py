@@ -15,15 +15,20 @@ the schema cannot make, raising ``DeckError``); :func:`validate_inputs` here dis
 is meant to be called before the run folder is created.  It may also provide
 ``prepare_packing(deck, packing) -> packing``: the specimen as the test sees it, made from the
 deck's (cached, checked) packing before the build, data only (positions, radii, groups; e.g. the
-Brazilian disc turned on its side with its own loading strips).  The contract: the specimen
-elements stay first and in their order, then the bottom platen, then the top platen; the
-specimen volume (for the masses) stays the deck's.  :func:`prepare_packing` dispatches to it.
+Brazilian disc turned on its side with its own loading strips; the notched beam with its
+supports and nose).  The contract: the specimen elements stay first and in their order, then
+the bottom platen, then the top platen; the specimen volume (for the masses) stays the deck's;
+a programme that removes specimen elements (a notch) leaves the others where they were.
+:func:`prepare_packing` dispatches to it.
 
 It drives the specimen only through the boundary-condition API of the Simulation
 (``prescribe``, ``set_groups``, ``set_table``, ``state.elements.ext_force``), never through
 the kernel.  Optional: ``control_every`` (steps) and ``control()``, a servo called between
 kernel calls; ``snapshot_extra()`` arrays for the snapshots; ``get_state()/set_state()`` for
-checkpoints.  The step loop lives in :mod:`sdec_cli.runner`.
+checkpoints; ``result_line(result) -> str``, the run's final result line (else the shared
+one of :func:`sdec_cli.runner.result_line`).  A programme module may also provide
+``PLOT_COLUMNS`` and ``plot_figures(plt, history, result, run_dir, title, finish)``, figures
+of its own for ``sdec plot``.  The step loop lives in :mod:`sdec_cli.runner`.
 """
 
 from __future__ import annotations

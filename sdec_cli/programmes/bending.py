@@ -10,7 +10,8 @@ width b and ``STRIP_HALF_WIDTH`` mean radii along x, set tangent to the beam (th
 position under it, the lowest above it, without overlap).  No link is made to them
 (``material.platen_links = "none"``): they bear on the beam by frictional contact only.
 
-Loading: the supports fixed; the nose coming down at ``strain_rate x d`` after the
+Loading: the supports fixed along y and z and rollers along x (each slides as a dashpot,
+``v_x = F_x / Z``: :func:`roller_impedance`); the nose coming down at ``strain_rate x d`` after the
 ``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a servo sets
 so that the crack-mouth opening grows at ``control_rate x d`` (``control = "cmod"``; the
 feed-forward through the elastic CMOD / deflection ratio of the handbook, plus the error over
@@ -41,11 +42,22 @@ from sdec_cli.observables import balance_row, force_imbalance
 from sdec_cli.packing import platen_strip
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
-STRIP_HALF_WIDTH = 1.0   # supports and nose span |x - x_0| <= this many mean radii
+STRIP_HALF_WIDTH = 2.0   # supports and nose span |x - x_0| <= this many mean radii
+RIGHT_SUPPORT = 3        # the boundary group of the right support (the left one: BOTTOM)
+# rollers: each support slides along x as a dashpot, v_x = F_x / Z (pinned supports held the
+# beam's bottom fibre and made an arch: 7 times stiffer, 5 times stronger); Z relaxes the
+# contacts of ROLLER_CONTACTS elements in ROLLER_STEPS time steps (stable, and the horizontal
+# force stays a few N at the loading speeds)
+ROLLER_CONTACTS = 8
+ROLLER_STEPS = 20
 MOUTH_WINDOW = 3.0       # CMOD: elements within this many mean radii of the mouth
 YOKE = 1 / 8             # yoke deflection: elements within d/8 of its points
 BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span plane
 FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
+# the servo's time constant by default: half the beam's first flexural period (the CMOD
+# answers the nose no faster; four wave transits over d, as in tension, made the nose dive
+# into the beam while the CMOD lagged)
+SERVO_PERIODS = 0.5
 SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under the servo
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
@@ -56,7 +68,7 @@ SIMPSON = 200             # intervals of the notch-compliance integral
 
 COLUMNS = ("time_s", "step", "deflection_m", "yoke_deflection_m", "cmod_m", "load_N",
            "nominal_stress_Pa", "nose_velocity_m_per_s", "force_supports_N", "force_nose_N",
-           "force_imbalance", "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J",
+           "force_imbalance", "support_slide_m", "support_force_x_N", "section_moment_share", "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J",
            "softening_J", "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic",
            "links_intact", "links_softening", "links_broken", "contacts_touching")
 
@@ -234,6 +246,15 @@ def notch_compliance(g: Beam, young: float) -> float:
     return 4.5 * math.pi * g.span * g.span * integral / (young * g.width * g.depth * g.depth)
 
 
+def flexural_period(g: Beam, young: float, density: float) -> float:
+    """The first flexural period of the simply supported beam (Euler-Bernoulli), s:
+    2 pi / omega_1, omega_1 = (pi / S)^2 sqrt(E I / (rho b d)) = (pi / S)^2 d sqrt(E / rho) /
+    sqrt(12)."""
+    k = math.pi / g.span
+    omega = k * k * g.depth * math.sqrt(young / density) / math.sqrt(12.0)
+    return 2.0 * math.pi / omega
+
+
 def nominal_strength(load: float, g: Beam, ligament: bool = False) -> float:
     """1.5 P S / (b d^2), or on the ligament 1.5 P S / (b (d - a_0)^2), Pa."""
     h = g.ligament if ligament else g.depth
@@ -269,6 +290,34 @@ def cmod_of(pos, pos0, left, right) -> float:
     return float(ux_r.mean() - ux_l.mean())
 
 
+def section_links(pos0, links, x_plane: float) -> tuple[np.ndarray, np.ndarray]:
+    """(links crossing the plane x = x_plane, +1 where i is left of it, -1 where j is)."""
+    xi, xj = pos0[links.i, 0], pos0[links.j, 0]
+    idx = np.flatnonzero((xi < x_plane) != (xj < x_plane))
+    return idx, np.where(xi[idx] < x_plane, 1.0, -1.0)
+
+
+def section_moment(pos0, links, section, z_centre: float) -> float:
+    """Bending moment the links' axial forces carry across a section (sagging > 0), N m:
+    sum F_x (z - z_c) of the forces on the part right of the plane from the part left of it
+    (``fvec``: the force of i on j)."""
+    idx, sign = section
+    if not len(idx):
+        return 0.0
+    fx = links.fvec[idx, 0] * sign
+    z = 0.5 * (pos0[links.i[idx], 2] + pos0[links.j[idx], 2])
+    return float(np.sum(fx * (z - z_centre)))
+
+
+def roller_impedance(sim) -> float:
+    """Z of the roller supports, N s/m: ROLLER_CONTACTS contact stiffnesses of the mean
+    element (kappa e pi r / 2) relaxed in ROLLER_STEPS time steps."""
+    e = sim.state.elements
+    r = float(e.radius[:sim.n_spec].mean())
+    kn = sim.law.kappa * sim.law.efac * math.pi * r / 2.0
+    return ROLLER_CONTACTS * kn * ROLLER_STEPS * sim.dt
+
+
 class Bending:
     columns = COLUMNS
     load_axis = (1.0, 0.0, 0.0)  # the flexural crack opens along x
@@ -284,6 +333,8 @@ class Bending:
         self.supports = np.arange(n, n + nb)
         self.nose = np.arange(n + nb, e.n)
         self.supports_z0 = float(e.pos0[self.supports, 2].mean())
+        right = e.pos0[self.supports, 0] > 0
+        self.supports_lr = (self.supports[~right], self.supports[right])
         self.nose_z0 = float(e.pos0[self.nose, 2].mean())
         p = e.pos0[:n]
         self.left, self.right = mouth_windows(p, e.radius[:n], g)
@@ -293,6 +344,8 @@ class Bending:
                                        & (np.abs(p[:, 2] - mid_z) < yoke))
         ends = np.minimum(np.abs(p[:, 0] + 0.5 * g.span), np.abs(p[:, 0] - 0.5 * g.span))
         self.yoke_ends = np.flatnonzero((ends < yoke) & (np.abs(p[:, 2] - 0.5 * g.depth) < yoke))
+        self.sections = [section_links(e.pos0, sim.state.links, side * 0.25 * g.span)
+                         for side in (-1.0, 1.0)]
         self.control_mode = ld.control
         self.control_every = int(ld.control_every) if ld.control == "cmod" else 0
         self.control_rate = (ld.control_rate or ld.strain_rate) * g.depth  # m/s of CMOD
@@ -300,12 +353,18 @@ class Bending:
         self.control_ratio = (cmod_compliance(g, 1.0)
                               / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
                                  + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
-        wave = math.sqrt(deck.material.young_modulus / deck.material.density)
-        self.control_time = ld.control_time or 4.0 * g.depth / wave
+        self.control_time = ld.control_time or SERVO_PERIODS * flexural_period(
+            g, deck.material.young_modulus, deck.material.density)
         self.peak = 0.0
         self.peak_row: dict | None = None
         self.stop_reason = ""
-        sim.prescribe(BOTTOM, integrate.RAMP, [0.0, 0.0, math.inf])  # fixed
+        # the supports: fixed along z and y, rollers along x, each a group of its own
+        bc_id = e.bc_id.copy()
+        bc_id[self.supports[e.pos0[self.supports, 0] > 0]] = RIGHT_SUPPORT
+        sim.set_groups(bc_id)
+        self.roller = roller_impedance(sim)
+        for grp in (BOTTOM, RIGHT_SUPPORT):
+            sim.prescribe(grp, integrate.BAR_OUTPUT, [self.roller], direction=(1.0, 0.0, 0.0))
         sim.prescribe(TOP, integrate.RAMP, [-self.speed, ld.ramp_time, math.inf])
         if self.control_every:
             self.control()
@@ -350,14 +409,26 @@ class Bending:
         e = st.elements
         nose_dz = float(e.pos[self.nose, 2].mean()) - self.nose_z0
         sup_dz = float(e.pos[self.supports, 2].mean()) - self.supports_z0
-        fs = float(sim.group_force(BOTTOM)[2])
+        fs = float(sim.group_force(BOTTOM)[2] + sim.group_force(RIGHT_SUPPORT)[2])
         fn = float(sim.group_force(TOP)[2])
+        left, right = self.supports_lr
+        slide = float((e.pos[right, 0] - e.pos0[right, 0]).mean()
+                      - (e.pos[left, 0] - e.pos0[left, 0]).mean())
         load = fn  # the beam pushes the nose up
         row = dict(time_s=st.clock.time, step=st.clock.step, deflection_m=sup_dz - nose_dz,
                    yoke_deflection_m=self.yoke_deflection(), cmod_m=self.cmod(), load_N=load,
                    nominal_stress_Pa=nominal_strength(load, self.g),
                    nose_velocity_m_per_s=sim.group_speed(TOP), force_supports_N=fs,
-                   force_nose_N=fn, force_imbalance=force_imbalance(fs, fn))
+                   force_nose_N=fn, force_imbalance=force_imbalance(fs, fn),
+                   support_slide_m=slide,
+                   support_force_x_N=float(sim.group_force(RIGHT_SUPPORT)[0]))
+        # the moment at the quarter spans is P S / 8 in beam theory; with the rotations
+        # blocked the elements can take part of it as couples: the share the links' axial
+        # forces carry says how much
+        moment = 0.5 * sum(section_moment(e.pos0, st.links, sec, 0.5 * self.g.depth)
+                           for sec in self.sections)
+        beam_moment = load * self.g.span / 8.0
+        row["section_moment_share"] = moment / beam_moment if beam_moment > 0 else 0.0
         row.update(balance_row(sim))
         return row
 
@@ -434,6 +505,8 @@ class Bending:
         for name, col in (("deflection", "deflection_m"), ("yoke", "yoke_deflection_m"),
                           ("cmod", "cmod_m")):
             fit[name] = portable.slope(load[sel], np.array([rows[k][col] for k in sel]))
+        out["section_moment_share_elastic"] = float(np.mean(
+            [rows[k]["section_moment_share"] for k in sel]))
         out["deflection_compliance_m_per_N"] = fit["deflection"]
         out["yoke_deflection_compliance_m_per_N"] = fit["yoke"]
         out["cmod_compliance_m_per_N"] = fit["cmod"]
@@ -526,3 +599,29 @@ class Bending:
             parts.append(f"{100 * res['broken_fraction_near_midspan']:.0f} % of the broken links "
                          "within d/4 of mid-span")
         return "; ".join(parts)
+
+
+# ---- figures (`sdec plot`) ------------------------------------------------------------------
+PLOT_COLUMNS = ("load_N", "cmod_m", "deflection_m")
+
+
+def plot_figures(plt, h: dict, res: dict, run_dir, title: str, finish) -> list[str]:
+    """load_cmod.png (load against the CMOD) and load_deflection.png (against the load-point
+    deflection, the work of fracture said), the peak marked on each."""
+    load = list(h["load_N"])
+    ipk = max(range(len(load)), key=load.__getitem__)
+    out = []
+    for col, name, label in (("cmod_m", "load_cmod", "crack-mouth opening CMOD [um]"),
+                             ("deflection_m", "load_deflection", "load-point deflection [um]")):
+        x = [v * 1e6 for v in h[col]]
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        gf = res.get("fracture_energy_J_per_m2")
+        ax.plot(x, load, c="C0", label=(f"G_f = {gf:.3g} J/m$^2$ (work of fracture)"
+                                        if name == "load_deflection" and gf is not None
+                                        else "load"))
+        ax.plot([x[ipk]], [load[ipk]], "k^", label=f"peak {load[ipk]:.4g} N")
+        ax.set_xlabel(label)
+        ax.set_ylabel("load P (nose force) [N]")
+        ax.set_title(f"{title}: {name.replace('_', '-')}")
+        out.append(finish(fig, ax, run_dir / f"{name}.png"))
+    return out

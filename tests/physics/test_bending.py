@@ -67,8 +67,8 @@ def test_the_beam_its_notch_supports_and_nose():
     assert set(np.round(np.unique(np.sign(sup[:, 0])), 0)) == {-1.0, 1.0}
     for side in (-1, 1):
         x = sup[np.sign(sup[:, 0]) == side, 0]
-        assert np.abs(x - side * g.span / 2).max() <= 0.5e-3 + 1e-12
-    assert np.abs(nose[:, 0]).max() <= 0.5e-3 + 1e-12
+        assert np.abs(x - side * g.span / 2).max() <= bd.STRIP_HALF_WIDTH * 0.5e-3 + 1e-12
+    assert np.abs(nose[:, 0]).max() <= bd.STRIP_HALF_WIDTH * 0.5e-3 + 1e-12
     assert sup[:, 1].min() < -0.002 and sup[:, 1].max() > 0.002  # across the width
     # tangent: no overlap with the beam, and touching it (the grid's bottom is at z = 0)
     r = out.radius
@@ -178,3 +178,21 @@ def test_a_small_beam_end_to_end(tmp_path):
     assert "peak load" in r.output or "peak load" in (out / "run.log").read_text()
     deck = load_deck(ROOT / "decks" / "bending.toml")
     assert deck.loading.programme == "bending"
+
+
+def test_section_moment_of_a_couple_made_by_hand():
+    """Two links across x = 0 at z_c -+ h pulling and pushing by F: a sagging moment 2 F h,
+    whichever end of a link is on the left."""
+    from types import SimpleNamespace
+
+    h, zc, f = 0.004, 0.01, 50.0
+    pos0 = np.array([[-0.001, 0, zc - h], [0.001, 0, zc - h], [0.001, 0, zc + h],
+                     [-0.001, 0, zc + h], [-0.003, 0, zc], [-0.002, 0, zc]])
+    # link 0: i left, j right, bottom, the left part pulls the right one to the left;
+    # link 1: i right, j left, top: the force of i (right) on j (left) is -x, so the left
+    # part pushes the right one to +x; link 2 does not cross
+    links = SimpleNamespace(i=np.array([0, 2, 4]), j=np.array([1, 3, 5]),
+                            fvec=np.array([[-f, 0, 0], [-f, 0, 0], [7.0, 0, 0]]))
+    sec = bd.section_links(pos0, links, 0.0)
+    assert list(sec[0]) == [0, 1] and list(sec[1]) == [1.0, -1.0]
+    assert bd.section_moment(pos0, links, sec, zc) == pytest.approx(2 * f * h)
