@@ -44,10 +44,9 @@ from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # supports and nose span |x - x_0| <= this many mean radii
 RIGHT_SUPPORT = 3        # the boundary group of the right support (the left one: BOTTOM)
-# rollers: each support slides along x as a dashpot, v_x = F_x / Z (pinned supports held the
-# beam's bottom fibre and made an arch: 7 times stiffer, 5 times stronger); Z relaxes the
-# contacts of ROLLER_CONTACTS elements in ROLLER_STEPS time steps (stable, and the horizontal
-# force stays a few N at the loading speeds)
+# rollers, as in a laboratory: each support slides along x as a dashpot, v_x = F_x / Z; Z
+# relaxes the contacts of ROLLER_CONTACTS elements in ROLLER_STEPS time steps (stable, and the
+# horizontal force stays a few N at the loading speeds)
 ROLLER_CONTACTS = 8
 ROLLER_STEPS = 20
 MOUTH_WINDOW = 3.0       # CMOD: elements within this many mean radii of the mouth
@@ -62,6 +61,7 @@ SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under t
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
+HANDBOOK_TOLERANCE = 0.02  # compared with the run when S/d is within 2 % of it
 SHEAR_FACTOR = 5.0 / 6.0  # Timoshenko's shear coefficient of a rectangle
 FIRST_CRACKS = 10         # where the crack starts: the first broken links
 SIMPSON = 200             # intervals of the notch-compliance integral
@@ -515,21 +515,27 @@ class Bending:
         out["handbook"] = "Tada, Paris & Irwin, three-point bend S/d = 4, plane stress"
         out["handbook_span_over_depth_used"] = HANDBOOK_SPAN
         out["span_over_depth"] = g.span / g.depth
+        handbook = abs(g.span / g.depth - HANDBOOK_SPAN) <= HANDBOOK_TOLERANCE * HANDBOOK_SPAN
+        if not handbook:
+            out["handbook_note"] = (f"S/d = {g.span / g.depth:.3g}: the CMOD and notch formulas "
+                                    "are those of S/d = 4, not compared")
         for tag, young, nu in (("deck", m.young_modulus, m.poisson_ratio),
                                ("voigt", rep.voigt_young_modulus, rep.voigt_poisson_ratio)):
             if not (math.isfinite(young) and young > 0 and math.isfinite(nu)):
                 continue
             beam_c = timoshenko_compliance(g, young, nu)
-            notch_c = notch_compliance(g, young)
             out[f"timoshenko_compliance_{tag}_m_per_N"] = beam_c
-            out[f"notch_compliance_{tag}_m_per_N"] = notch_c
             out[f"yoke_over_timoshenko_{tag}"] = fit["yoke"] / beam_c
+            if not handbook:
+                continue
+            notch_c = notch_compliance(g, young)
+            out[f"notch_compliance_{tag}_m_per_N"] = notch_c
             out[f"yoke_over_timoshenko_with_notch_{tag}"] = fit["yoke"] / (beam_c + notch_c)
             if g.notch > 0:
                 c_hb = cmod_compliance(g, young)
                 out[f"cmod_compliance_handbook_{tag}_m_per_N"] = c_hb
                 out[f"cmod_over_handbook_{tag}"] = fit["cmod"] / c_hb
-        if g.notch > 0 and fit["yoke"] > 0:
+        if g.notch > 0 and fit["yoke"] > 0 and handbook:
             # E cancels: the CMOD per beam deflection against the handbook's
             out["cmod_over_yoke_deflection"] = fit["cmod"] / fit["yoke"]
             out["cmod_over_yoke_deflection_handbook"] = self.control_ratio
