@@ -152,11 +152,16 @@ def test_handbook_formulas_against_numbers_worked_by_hand():
     assert bd.work_of_fracture([0.0, 100.0, 0.0], [0.0, 1e-3, 2e-3]) == pytest.approx(0.1)
 
 
-TINY_BEAM = ["--set", "specimen.width=0.054", "--set", "specimen.depth=0.008",
-             "--set", "specimen.height=0.012", "--set", "loading.strain_rate=2.0",
+TINY_BEAM = ["--set", "specimen.width=0.04", "--set", "specimen.depth=0.006",
+             "--set", "specimen.height=0.008", "--set", "specimen.radius_min=0.3e-3",
+             "--set", "specimen.radius_max=0.7e-3", "--set", "specimen.compacity=0.56",
+             "--set", "loading.strain_rate=2.0",
              "--set", "loading.control=platen", "--set", "loading.stop_strain=0.004",
              "--set", "loading.stop_post_peak=0.0", "--set", "output.history_every=20",
              "--set", "run.max_steps=6000", "--quiet"]
+
+
+TINY_SETS = [TINY_BEAM[k + 1] for k in range(0, len(TINY_BEAM) - 1, 2)]
 
 
 @pytest.mark.slow
@@ -169,15 +174,22 @@ def test_a_small_beam_end_to_end(tmp_path):
     assert res["programme"] == "bending"
     assert res["peak_load_N"] > 0 and res["cmod_at_peak_m"] > 0
     assert res["nominal_strength_Pa"] == pytest.approx(
-        1.5 * res["peak_load_N"] * 0.048 / (0.008 * 0.012 ** 2))
+        1.5 * res["peak_load_N"] * 0.032 / (0.006 * 0.008 ** 2))
     assert res["fit_points"] >= 3 and res["deflection_compliance_m_per_N"] > 0
-    assert 0.3 < res["cmod_over_handbook_deck"] < 3.0
-    assert 0.3 < res["yoke_over_timoshenko_with_notch_deck"] < 3.0
+    # the paper's blocked rotations: the elements take the moment as couples, the beam is
+    # far stiffer than the handbook's (docs/bending.md); a model that carries the moment by
+    # its links' axial forces would change these
+    assert 0.0 < res["cmod_over_handbook_deck"] < 0.2
+    assert 0.0 < res["yoke_over_timoshenko_with_notch_deck"] < 0.5
+    assert 0.0 < res["section_moment_share_elastic"] < 0.1
+    g = bd.beam(load_deck(ROOT / "decks" / "bending.toml", TINY_SETS))
+    assert res["cmod_over_yoke_deflection_handbook"] == pytest.approx(
+        bd.cmod_compliance(g, 1.0)
+        / (bd.timoshenko_compliance(g, 1.0, 0.2) + bd.notch_compliance(g, 1.0)))
     head = (out / "history.csv").read_text().splitlines()[0].split(",")
     assert {"load_N", "deflection_m", "cmod_m", "yoke_deflection_m"} <= set(head)
     assert "peak load" in r.output or "peak load" in (out / "run.log").read_text()
-    deck = load_deck(ROOT / "decks" / "bending.toml")
-    assert deck.loading.programme == "bending"
+    assert res["stop_reason"]
 
 
 def test_section_moment_of_a_couple_made_by_hand():
