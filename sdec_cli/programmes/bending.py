@@ -14,8 +14,8 @@ Loading: the supports fixed along y and z and rollers along x (each slides as a 
 ``v_x = F_x / Z``: :func:`roller_impedance`); the nose coming down at ``strain_rate x d`` after the
 ``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a servo sets
 so that the crack-mouth opening grows at ``control_rate x d`` (``control = "cmod"``; the
-feed-forward through the elastic CMOD / deflection ratio of the handbook, plus the error over
-``control_time``).  Measured: the load P (the nose force), the load-point deflection (nose
+feed-forward through the CMOD / nose displacement ratio, the handbook's until the run's own
+secant can be measured, plus the error over ``control_time``).  Measured: the load P (the nose force), the load-point deflection (nose
 minus supports), the mid-span deflection of the beam itself (a yoke: elements near mid-span at
 mid-ligament minus those above the supports at mid-depth), the CMOD (mean x-displacement of
 the elements right of the notch minus that of those left of it, centres within
@@ -40,6 +40,7 @@ from sdec_cli.cracks import crack_table
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.observables import balance_row, force_imbalance
 from sdec_cli.packing import platen_strip
+from sdec_cli.programmes.uniaxial import ramped
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # supports and nose span |x - x_0| <= this many mean radii
@@ -57,7 +58,8 @@ FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the 
 # answers the nose no faster; four wave transits over d, as in tension, made the nose dive
 # into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
-SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under the servo
+SERVO_SPEED_LIMIT = 40.0
+RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's  # |nose speed| <= this times the nominal speed under the servo
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
@@ -383,12 +385,15 @@ class Bending:
         uz = e.pos[:, 2] - e.pos0[:, 2]
         return float(uz[self.yoke_ends].mean() - uz[self.yoke_mid].mean())
 
-    def _ramped(self, t: float) -> float:
-        """Time integral of the ramp factor min(t / ramp_time, 1)."""
-        tr = self.deck.loading.ramp_time
-        if tr > 0 and t < tr:
-            return 0.5 * t * t / tr
-        return t - 0.5 * tr if tr > 0 else t
+    def _ratio(self, cmod: float) -> float:
+        """CMOD per nose displacement for the feed-forward: the secant of the run once both
+        have grown (the nose's indentation and a crack change it), else the handbook's."""
+        e = self.sim.state.elements
+        nose = float(e.pos0[self.nose, 2].mean() - e.pos[self.nose, 2].mean())
+        hand = self.control_ratio
+        if nose <= 0.0 or cmod <= 0.0:
+            return hand
+        return min(max(cmod / nose, hand * RATIO_RANGE[0]), hand * RATIO_RANGE[1])
 
     def control(self) -> None:
         """The nose speed that makes the CMOD follow its ramp: feed-forward through the
@@ -397,8 +402,9 @@ class Bending:
         t = sim.time
         tr = self.deck.loading.ramp_time
         ramp = min(t / tr, 1.0) if tr > 0 else 1.0
-        err = self.control_rate * self._ramped(t) - self.cmod()
-        v = (self.control_rate * ramp + err / self.control_time) / self.control_ratio
+        cmod = self.cmod()
+        err = self.control_rate * ramped(t, tr) - cmod
+        v = (self.control_rate * ramp + err / self.control_time) / self._ratio(cmod)
         limit = SERVO_SPEED_LIMIT * self.speed
         v = min(max(v, -limit), limit)
         sim.prescribe(TOP, integrate.RAMP, [-v, 0.0, math.inf])

@@ -37,6 +37,14 @@ BAND_SHARE = 0.80    # damage band: the thinnest slab holding 80 % of the broken
 SERVO_SPEED_LIMIT = 40.0  # |platen speed| <= this times the nominal speed under a servo
 
 
+def ramped(t: float, tr: float) -> float:
+    """Time integral of the ramp factor min(t / tr, 1): how far a servo target moving at its
+    rate after the ramp of ``tr`` seconds has gone at time t (in units of the rate)."""
+    if tr > 0 and t < tr:
+        return 0.5 * t * t / tr
+    return t - 0.5 * tr if tr > 0 else t
+
+
 class Uniaxial:
     columns = COLUMNS
 
@@ -125,11 +133,7 @@ class Uniaxial:
         self.control_time = ld.control_time or 4.0 * spec.height / c
 
     def _ramped(self, t: float) -> float:
-        """Time integral of the ramp factor min(t / ramp_time, 1)."""
-        tr = self.deck.loading.ramp_time
-        if tr > 0 and t < tr:
-            return 0.5 * t * t / tr
-        return t - 0.5 * tr if tr > 0 else t
+        return ramped(t, self.deck.loading.ramp_time)
 
     def controlled(self) -> float:
         """The servo's measure: the gauge opening (m) or the radial strain."""

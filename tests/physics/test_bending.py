@@ -208,3 +208,40 @@ def test_section_moment_of_a_couple_made_by_hand():
     sec = bd.section_links(pos0, links, 0.0)
     assert list(sec[0]) == [0, 1] and list(sec[1]) == [1.0, -1.0]
     assert bd.section_moment(pos0, links, sec, zc) == pytest.approx(2 * f * h)
+
+
+def _cmod_args(steps):
+    sets = [a for a in TINY_BEAM if a != "--quiet"]
+    k = sets.index("loading.control=platen")
+    sets[k] = "loading.control=cmod"
+    return sets + ["--set", "loading.ramp_time=1e-4", "--set", "loading.strain_rate=0.5",
+                   "--set", f"run.max_steps={steps}",
+                   "--set", "run.checkpoint_every=0", "--quiet"]
+
+
+@pytest.mark.slow
+def test_cmod_control_follows_its_rate_and_resumes_to_the_bit(tmp_path):
+    """The servo holds the CMOD to control_rate x d after the ramp; the run stopped at a step
+    limit and resumed (the rollers' own boundary group included) writes the history of the
+    uninterrupted run, byte for byte."""
+    deck = str(ROOT / "decks" / "bending.toml")
+    full, part = tmp_path / "full", tmp_path / "part"
+    r = CliRunner().invoke(cli, ["run", deck, "-o", str(full)] + _cmod_args(4000),
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["run", deck, "-o", str(part)] + _cmod_args(2000),
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["run", deck, "-o", str(part), "--resume"] + _cmod_args(4000),
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    assert (part / "history.csv").read_bytes() == (full / "history.csv").read_bytes()
+    lines = (full / "history.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    rows = [dict(zip(head, map(float, ln.split(",")))) for ln in lines[1:]]
+    rate = 0.5 * 0.008  # strain_rate x d, m/s of CMOD
+    late = [r for r in rows if 1.5e-4 < r["time_s"] < 3.3e-4]  # after the ramp, to the peak
+    assert len(late) >= 5
+    for row in late:
+        target = rate * (row["time_s"] - 0.5e-4)
+        assert row["cmod_m"] == pytest.approx(target, rel=0.12), row["step"]
