@@ -430,6 +430,10 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
         out.append(Problem("loading.control", f"\"{ld.control}\" is not a control of the "
                            f"{ld.programme} programme; expected one of "
                            + ", ".join(f'"{c}"' for c in entry.controls), file))
+    if deck.material.platen_links == "none" and ld.programme == "tension":
+        out.append(Problem("material.platen_links", "\"none\" leaves the platens touching the "
+                           "specimen by contact only, and a contact cannot pull: tension needs "
+                           "\"glued\" or \"breakable\"", file))
     if ld.cycle_strain > 0 and (ld.control != "platen" or ld.programme != "compression"):
         out.append(Problem("loading.cycle_strain", "cycles are for compression under platen "
                            f"control, got programme {ld.programme!r}, control {ld.control!r}",
@@ -948,7 +952,8 @@ def reference_markdown() -> str:
             "most 40 times its nominal speed).",
             "- `loading.control`: each programme runs the controls of its registry entry "
             "(`platen` everywhere; `gauge` in tension, `lateral` in compression, `cmod` on "
-            "the notched beam).",
+            "the notched beam). `material.platen_links = \"none\"` (contact only) cannot "
+            "pull: refused in tension.",
             "- Servo (`control = \"gauge\"`, `\"lateral\"` or `\"cmod\"`, triaxial force "
             "control): a "
             "`loading.control_time` given lies between one elastic transit over the height "

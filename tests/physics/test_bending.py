@@ -190,6 +190,11 @@ def test_a_small_beam_end_to_end(tmp_path):
     assert {"load_N", "deflection_m", "cmod_m", "yoke_deflection_m"} <= set(head)
     assert "peak load" in r.output or "peak load" in (out / "run.log").read_text()
     assert res["stop_reason"]
+    pytest.importorskip("matplotlib")
+    r = CliRunner().invoke(cli, ["plot", str(out)], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    for name in ("load_cmod.png", "load_deflection.png", "energy.png"):
+        assert (out / name).stat().st_size > 1000, name
 
 
 def test_section_moment_of_a_couple_made_by_hand():
