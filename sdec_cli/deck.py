@@ -160,8 +160,9 @@ class Loading:
     control_every: int = key(5, "control = gauge, lateral or cmod: steps between two "
                              "settings of the platen velocity by the servo", ge=1, le=10000)
     control_time: float = key(0.0, "control = gauge, lateral or cmod: time constant of the "
-                              "servo; 0 is four transit times of an elastic wave over the height (triaxial "
-                              "force control: two)", "s", ge=0, le=10)
+                              "servo; 0 is four transit times of an elastic wave over the "
+                              "height (triaxial force control: two; a beam: half its first "
+                              "flexural period)", "s", ge=0, le=10)
     cycle_strain: float = key(0.0, "cyclic loading: unload every time the axial strain "
                               "magnitude has grown by this much, then reload; 0 monotonic",
                               ge=0, le=1)

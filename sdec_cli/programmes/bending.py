@@ -11,15 +11,17 @@ position under it, the lowest above it, without overlap).  No link is made to th
 (``material.platen_links = "none"``): they bear on the beam by frictional contact only.
 
 Loading: the supports fixed along y and z and rollers along x (each slides as a dashpot,
-``v_x = F_x / Z``: :func:`roller_impedance`); the nose coming down at ``strain_rate x d`` after the
-``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a servo sets
-so that the crack-mouth opening grows at ``control_rate x d`` (``control = "cmod"``; the
-feed-forward through the CMOD / nose displacement ratio, the handbook's until the run's own
-secant can be measured, plus the error over ``control_time``).  Measured: the load P (the nose force), the load-point deflection (nose
-minus supports), the mid-span deflection of the beam itself (a yoke: elements near mid-span at
-mid-ligament minus those above the supports at mid-depth), the CMOD (mean x-displacement of
-the elements right of the notch minus that of those left of it, centres within
-``MOUTH_WINDOW`` mean radii of the bottom face and of the notch edges).  Stops: the load below
+``v_x = F_x / Z``: :func:`roller_impedance`); the nose coming down at ``strain_rate x d``
+after the ``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a
+servo sets so that the crack-mouth opening grows at ``control_rate x d`` (``control =
+"cmod"``; the feed-forward through the CMOD / nose displacement ratio, the handbook's until
+the run's own secant can be measured, plus the error over ``control_time``).  Measured: the
+load P (the nose force), the load-point deflection (nose minus supports), the mid-span
+deflection of the beam itself (a yoke: elements near mid-span at mid-ligament minus those
+above the supports at mid-depth), the CMOD (mean x-displacement of the elements right of the
+notch minus that of those left of it, centres within ``MOUTH_WINDOW`` mean radii of the
+bottom face and of the notch edges), the share of the bending moment the links' axial forces
+carry across the quarter-span sections.  Stops: the load below
 ``stop_post_peak`` of the peak after the peak, the deflection (platen) or the CMOD (cmod)
 reaching ``stop_strain x d``, or the step limit.
 
@@ -55,11 +57,11 @@ YOKE = 1 / 8             # yoke deflection: elements within d/8 of its points
 BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span plane
 FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
 # the servo's time constant by default: half the beam's first flexural period (the CMOD
-# answers the nose no faster; four wave transits over d, as in tension, made the nose dive
-# into the beam while the CMOD lagged)
+# answers the nose no faster; four wave transits over d, as in tension, with a fast rate,
+# drove the nose into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
-SERVO_SPEED_LIMIT = 40.0
-RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's  # |nose speed| <= this times the nominal speed under the servo
+SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under the servo
+RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
@@ -70,8 +72,9 @@ SIMPSON = 200             # intervals of the notch-compliance integral
 
 COLUMNS = ("time_s", "step", "deflection_m", "yoke_deflection_m", "cmod_m", "load_N",
            "nominal_stress_Pa", "nose_velocity_m_per_s", "force_supports_N", "force_nose_N",
-           "force_imbalance", "support_slide_m", "support_force_x_N", "section_moment_share", "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J",
-           "softening_J", "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic",
+           "force_imbalance", "support_slide_m", "support_force_x_N", "section_moment_share",
+           "kinetic_J", "elastic_J", "external_work_J", "damping_J", "slip_J", "softening_J",
+           "rupture_J", "compaction_J", "energy_error", "kinetic_to_elastic",
            "links_intact", "links_softening", "links_broken", "contacts_touching")
 
 
@@ -123,9 +126,9 @@ def validate_inputs(deck) -> None:
     room = g.length - 4.0 * float(s.radius_max)  # a support strip and its element beyond it
     if g.span > room:
         what = "" if ld.span else " (loading.span = 0: 4 x specimen.height)"
-        out.append(Problem("loading.span", f"{_g(g.span)} m{what} does not fit on the beam (specimen.width = "
-                           f"{_g(g.length)} m, less two largest elements at the ends); expected "
-                           f"at most {_g(room)} m"))
+        out.append(Problem("loading.span", f"{_g(g.span)} m{what} does not fit on the beam "
+                           f"(specimen.width = {_g(g.length)} m, less two largest elements "
+                           f"at the ends); expected at most {_g(room)} m"))
     if g.span < 2.0 * g.depth:
         out.append(Problem("loading.span", f"{_g(g.span)} m is shorter than two beam depths "
                            f"(2 x {_g(g.depth)} m): not a beam; expected at least "
@@ -356,7 +359,7 @@ class Bending:
                               / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
                                  + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
         self.control_time = ld.control_time or SERVO_PERIODS * flexural_period(
-            g, deck.material.young_modulus, deck.material.density)
+            g, deck.material.young_modulus, deck.material.density * deck.run.mass_scaling)
         self.peak = 0.0
         self.peak_row: dict | None = None
         self.stop_reason = ""
@@ -593,20 +596,21 @@ class Bending:
         return out
 
     def result_line(self, res: dict) -> str:
-        """The run's result line: ``peak load 812 N (nominal strength 6.09 MPa, 13.7 MPa on the
-        ligament); G_f = 61.2 J/m2 (work of fracture to 0.05 of the peak); CMOD compliance 1.04 x
-        the handbook's (deck E)``."""
+        """The run's result line: ``peak load 2022 N (nominal strength 60.6 MPa, 136 MPa on
+        the ligament); G_f = 810 J/m2 (work of fracture over the ligament, to 0.05 of the
+        peak); CMOD compliance 0.0346 x the handbook's (deck E); ...``."""
         parts = [f"peak load {res['peak_load_N']:.4g} N (nominal strength "
-                 f"{res['nominal_strength_Pa'] / 1e6:.3g} MPa, {res['ligament_strength_Pa'] / 1e6:.3g}"
-                 " MPa on the ligament)",
+                 f"{res['nominal_strength_Pa'] / 1e6:.3g} MPa, "
+                 f"{res['ligament_strength_Pa'] / 1e6:.3g} MPa on the ligament)",
                  f"G_f = {res['fracture_energy_J_per_m2']:.3g} J/m2 (work of fracture over the "
                  f"ligament, to {res['lowest_load_after_peak_over_peak']:.2f} of the peak)"]
         if "cmod_over_handbook_deck" in res:
             parts.append(f"CMOD compliance {res['cmod_over_handbook_deck']:.3g} x the handbook's "
                          "(deck E)")
         if "yoke_over_timoshenko_with_notch_deck" in res:
-            parts.append(f"deflection compliance {res['yoke_over_timoshenko_with_notch_deck']:.3g} "
-                         "x Timoshenko's with the notch (deck E)")
+            parts.append("deflection compliance "
+                         f"{res['yoke_over_timoshenko_with_notch_deck']:.3g} x Timoshenko's "
+                         "with the notch (deck E)")
         if "broken_fraction_near_midspan" in res:
             parts.append(f"{100 * res['broken_fraction_near_midspan']:.0f} % of the broken links "
                          "within d/4 of mid-span")
