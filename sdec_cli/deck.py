@@ -100,8 +100,10 @@ class Material:
                                  le=10)
     energy_factor: float = key(1.0, "e: every interaction surface is multiplied by it "
                                "(energy criterion, eq. 21)", ge=0.01, le=100)
-    platen_links: str = key("glued", "links to platen elements: glued (unbreakable) or "
-                            "breakable", choices=("glued", "breakable"))
+    platen_links: str = key("glued", "links to platen elements: glued (unbreakable), "
+                            "breakable, or none (the platens touch the specimen by frictional "
+                            "contact only, with contact_friction)",
+                            choices=("glued", "breakable", "none"))
     strength_distribution: str = key("none", "scatter of the link strengths T and c (drawn "
                                      "independently per link from run.seed, mean the deck's "
                                      "value): none (the paper: every link alike), weibull or "

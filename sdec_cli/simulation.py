@@ -155,6 +155,11 @@ class Simulation:
         """The group is the face of an elastic output bar of ``impedance`` (kg/s)."""
         self.prescribe(group, integrate.BAR_OUTPUT, [impedance])
 
+    def dashpot(self, group: int, impedance: float, direction) -> None:
+        """The group slides along ``direction`` at the speed its pair force along it over
+        ``impedance`` (kg/s), held in the other directions (a roller support: a dashpot)."""
+        self.prescribe(group, integrate.BAR_OUTPUT, [impedance], direction=direction)
+
     def set_table(self, table) -> None:
         """The table read by TABLE and BAR_INPUT groups (column 0: time, increasing)."""
         self.bc = self.bc._replace(table=np.ascontiguousarray(table, dtype=np.float64))

@@ -39,7 +39,7 @@ anything is built; no numba is imported for them, so that ``sdec new``, ``sdec c
 **Run side** (an object ``cls(deck, sim, spec)`` on a built
 :class:`~sdec_cli.simulation.Simulation`): the constructor sets the groups' motions through the
 Simulation's named methods (``fix``, ``ramp_to``, ``set_speed``, ``hold``, ``follow_table``,
-``bar_input``, ``bar_output``, ``set_table``, ``state.elements.ext_force`` then
+``bar_input``, ``bar_output``, ``dashpot``, ``set_table``, ``state.elements.ext_force`` then
 ``applied_forces_changed``), never through the kernel or its constants; then
 
 * ``columns``: the history.csv column names (units in the names);
@@ -92,12 +92,15 @@ class Key:
 
 
 # keys several programmes read (one declaration each)
-STRAIN_RATE = Key(float, 1.0, "axial strain rate magnitude of the top platen (quasistatic) "
-                  "or target of the synthetic pulse (hopkinson)", "1/s", gt=0, le=1e6)
+STRAIN_RATE = Key(float, 1.0, "axial strain rate magnitude of the top platen (quasistatic; "
+                  "a beam: the nose at strain_rate x height) or target of the synthetic pulse "
+                  "(hopkinson)", "1/s", gt=0, le=1e6)
 RAMP_TIME = Key(float, 1e-4, "duration of the constant-acceleration phase", "s", ge=0, le=10)
 HOLD_TIME = Key(float, 0.0, "duration of the final hold at constant position after the stop "
                 "strain is reached", "s", ge=0, le=10)
-STOP_STRAIN = Key(float, 0.01, "stop when the axial strain magnitude reaches this", gt=0, le=1)
+STOP_STRAIN = Key(float, 0.01, "stop when the axial strain magnitude reaches this (a beam: "
+                  "the deflection, or the CMOD under cmod control, over the height)", gt=0,
+                  le=1)
 STOP_POST_PEAK = Key(float, 0.5, "stop when the stress falls below this fraction of the peak "
                      "after the peak; 0 never", ge=0, lt=1)
 DAMPING = Key(float | None, None, "local non-viscous damping coefficient lambda; default 0.4 "

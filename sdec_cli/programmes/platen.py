@@ -67,6 +67,12 @@ class PlatenProgramme(Programme):
         return servo.loading_time(deck)
 
     @classmethod
+    def servo_time(cls, deck) -> float | None:
+        """The servo's time constant of ``control_time = 0``, s; None: ``servo_transits``
+        elastic transits over the height."""
+        return None
+
+    @classmethod
     def physical_duration(cls, deck) -> float:
         ld = deck.loading
         return ld.stop_strain / ld.strain_rate + ld.ramp_time + ld.hold_time
@@ -132,7 +138,8 @@ class PlatenProgramme(Programme):
     def check_built(cls, deck, dt: float) -> list[Problem]:
         """The servo's settings per time constant and per cycle, the history rows over the
         loading."""
-        out = servo.built_problems(deck, dt, cls.servo_always, cls.servo_transits)
+        out = servo.built_problems(deck, dt, cls.servo_always, cls.servo_transits,
+                                   cls.servo_time(deck))
         span = cls.loading_time(deck) / dt
         rows = span / deck.output.history_every
         if rows < MIN_ROWS:

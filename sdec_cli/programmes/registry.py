@@ -45,6 +45,14 @@ ENTRIES = (
           "platens",
           template={"specimen": {"diameter": 0.032, "height": 0.016, "elements": 2000},
                     "loading": {"stop_strain": 0.004, "stop_post_peak": 0.3}}),
+    Entry("bending", "bending:Bending", "three-point bending of a notched beam (the box: "
+          "length along x, width along y, depth along z) on two supports under a loading "
+          "nose, frictional contacts only; deflection or crack-mouth opening (CMOD) control",
+          template={"specimen": {"shape": "box", "diameter": None, "width": 0.09,
+                                 "depth": 0.01, "height": 0.02, "elements": 0},
+                    "material": {"platen_links": "none"},
+                    "loading": {"control": "cmod", "stop_strain": 0.02,
+                                "stop_post_peak": 0.05, "notch_to_depth": 0.5}}),
 )
 
 REGISTRY = {e.name: e for e in ENTRIES}

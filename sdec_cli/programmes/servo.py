@@ -7,7 +7,9 @@ control class per mode (``loading.control``):
 * :class:`GaugeServo` (``gauge``, tension): the axial opening over a gauge length at a
   constant rate, wherever the crack forms (crack-opening control);
 * :class:`LateralServo` (``lateral``, compression): the radial strain at mid-height at a
-  constant rate.
+  constant rate;
+* :class:`CmodServo` (``cmod``, the notched beam): the crack-mouth opening at a constant rate,
+  the feed-forward through the programme's own CMOD per load-point displacement.
 
 The two feedback modes set the top platen's speed every ``control_every`` steps: feed-forward
 from the elastic ratio of the measure to the platen displacement, plus the error over the
@@ -31,8 +33,15 @@ CYCLE_STEPS = 10  # a cycle spans at least this many settings of the servo
 NU_FLOOR = 0.05  # the lateral servo's Poisson's ratio at least this
 
 # mode -> (the programme it is for, the advice for another programme)
-MODES = {"gauge": ("tension", 'use "lateral" in compression'),
-         "lateral": ("compression", 'use "gauge" in tension')}
+MODES = {"gauge": "tension", "lateral": "compression", "cmod": "bending"}
+
+
+def ramped(t: float, tr: float) -> float:
+    """Time integral of the ramp factor min(t / tr, 1): how far a servo target moving at its
+    rate after a ramp of ``tr`` seconds has gone at time t (in units of the rate)."""
+    if tr > 0 and t < tr:
+        return 0.5 * t * t / tr
+    return t - 0.5 * tr if tr > 0 else t
 
 
 def rules(deck) -> list[Problem]:
@@ -44,9 +53,9 @@ def rules(deck) -> list[Problem]:
     cls = programme_class(ld.programme)
     out = []
     if ld.control != "platen" and ld.control not in cls.controls:
-        owner, advice = MODES[ld.control]
-        out.append(Problem("loading.control", f"\"{ld.control}\" is a {owner} control, got "
-                           f"programme {ld.programme!r}; {advice}"))
+        out.append(Problem("loading.control", f"\"{ld.control}\" is a {MODES[ld.control]} "
+                           f"control, got programme {ld.programme!r}; expected one of "
+                           + ", ".join(f'"{c}"' for c in cls.controls)))
     if ld.cycle_strain > 0 and (ld.control != "platen" or not cls.cycles):
         out.append(Problem("loading.cycle_strain", "cycles are for compression under platen "
                            f"control, got programme {ld.programme!r}, control {ld.control!r}"))
@@ -58,21 +67,23 @@ def rules(deck) -> list[Problem]:
 
 CONTROL = Key(str, "platen", "what the servo holds to a constant rate: platen (the platen "
               "moves at strain_rate: the first version), gauge (tension: the axial opening "
-              "over gauge_length, wherever the crack forms) or lateral (compression: the "
-              "radial strain at mid-height), as laboratories run post-peak tests",
-              choices=("platen", "gauge", "lateral"), rule=rules)
+              "over gauge_length, wherever the crack forms), lateral (compression: the "
+              "radial strain at mid-height) or cmod (a notched beam: the crack-mouth opening "
+              "across the notch), as laboratories run post-peak tests",
+              choices=("platen", "gauge", "lateral", "cmod"), rule=rules)
 GAUGE_LENGTH = Key(float, 0.0, "control = gauge: length of the gauge; the opening is the "
                    "largest elongation over any window of this length along the axis; 0 is a "
                    "quarter of the height", "m", ge=0, le=10)
-CONTROL_RATE = Key(float, 0.0, "control = gauge or lateral: rate of the controlled strain "
-                   "(gauge opening / gauge_length, or radial strain); 0 derives it: "
-                   "strain_rate (gauge), poisson_ratio x strain_rate (lateral)", "1/s",
-                   ge=0, le=1e6)
-CONTROL_EVERY = Key(int, 5, "control = gauge or lateral: steps between two settings of the "
-                    "platen velocity by the servo", ge=1, le=10000)
-CONTROL_TIME = Key(float, 0.0, "control = gauge or lateral: time constant of the servo; 0 is "
-                   "four transit times of an elastic wave over the height (triaxial force "
-                   "control: two)", "s", ge=0, le=10)
+CONTROL_RATE = Key(float, 0.0, "control = gauge, lateral or cmod: rate of the controlled "
+                   "strain (gauge opening / gauge_length, radial strain, or CMOD / "
+                   "specimen.height); 0 derives it: strain_rate (gauge, cmod), poisson_ratio x "
+                   "strain_rate (lateral)", "1/s", ge=0, le=1e6)
+CONTROL_EVERY = Key(int, 5, "control = gauge, lateral or cmod: steps between two settings of "
+                    "the platen velocity by the servo", ge=1, le=10000)
+CONTROL_TIME = Key(float, 0.0, "control = gauge, lateral or cmod: time constant of the servo; "
+                   "0 is four transit times of an elastic wave over the height (triaxial "
+                   "force control: two; a beam: half its first flexural period)", "s", ge=0,
+                   le=10)
 CYCLE_STRAIN = Key(float, 0.0, "cyclic loading: unload every time the axial strain magnitude "
                    "has grown by this much, then reload; 0 monotonic", ge=0, le=1)
 CYCLE_UNLOAD_TO = Key(float, 0.1, "cyclic loading: unload until the stress is this fraction "
@@ -87,6 +98,9 @@ SERVO_KEYS = {"control": CONTROL, "gauge_length": GAUGE_LENGTH, "control_rate": 
               "control_every": CONTROL_EVERY, "control_time": CONTROL_TIME,
               "post_peak_damping": POST_PEAK_DAMPING}
 CYCLE_KEYS = {"cycle_strain": CYCLE_STRAIN, "cycle_unload_to": CYCLE_UNLOAD_TO}
+
+
+SERVOS = '"gauge", "lateral" or "cmod"'  # the feedback modes, as said in messages
 
 
 def _nu(deck) -> float:
@@ -143,13 +157,16 @@ def time_problems(deck, servo_always: bool, transit: float, loading: float) -> l
     return out
 
 
-def built_problems(deck, dt: float, servo_always: bool, transits: float) -> list[Problem]:
-    """The servo's settings per time constant and per cycle, once the time step is known."""
+def built_problems(deck, dt: float, servo_always: bool, transits: float,
+                   derived: float | None = None) -> list[Problem]:
+    """The servo's settings per time constant and per cycle, once the time step is known
+    (the time constant of ``control_time = 0``: ``derived`` s, else ``transits`` elastic
+    transits over the height)."""
     ld = deck.loading
     out = []
     interval = ld.control_every * dt  # s between two settings of the servo
     if ld.control != "platen" or servo_always:
-        tau = ld.control_time or transits * deck.specimen.height / wave_speed(deck)
+        tau = ld.control_time or derived or transits * deck.specimen.height / wave_speed(deck)
         if interval * SERVO_STEPS > tau:
             which = "loading.control_time" if ld.control_time else "loading.control_every"
             out.append(Problem(which, f"the servo sets the platen every control_every x "
@@ -172,11 +189,10 @@ def needs(deck, servo_always: bool) -> dict[str, tuple[bool, str]]:
     ld = deck.loading
     return {
         "gauge_length": (ld.control == "gauge", 'loading.control = "gauge"'),
-        "control_rate": (ld.control != "platen", 'loading.control = "gauge" or "lateral"'),
-        "control_time": (ld.control != "platen" or servo_always,
-                         'loading.control = "gauge" or "lateral"'),
+        "control_rate": (ld.control != "platen", f"loading.control = {SERVOS}"),
+        "control_time": (ld.control != "platen" or servo_always, f"loading.control = {SERVOS}"),
         "control_every": (ld.control != "platen" or ld.cycle_strain > 0 or servo_always,
-                          'loading.control = "gauge" or "lateral", or loading.cycle_strain'),
+                          f"loading.control = {SERVOS}, or loading.cycle_strain"),
         "cycle_unload_to": (ld.cycle_strain > 0, "loading.cycle_strain > 0"),
     }
 
@@ -186,8 +202,8 @@ def needs(deck, servo_always: bool) -> dict[str, tuple[bool, str]]:
 
 def make_control(prog, deck, spec):
     """The control object of ``loading.control``."""
-    return {"platen": PlatenCycles, "gauge": GaugeServo,
-            "lateral": LateralServo}[deck.loading.control](prog, deck, spec)
+    return {"platen": PlatenCycles, "gauge": GaugeServo, "lateral": LateralServo,
+            "cmod": CmodServo}[deck.loading.control](prog, deck, spec)
 
 
 class PlatenCycles:
@@ -239,12 +255,10 @@ class _Feedback:
     def measure(self) -> float:
         raise NotImplementedError
 
-    def _ramped(self, t: float) -> float:
-        """Time integral of the ramp factor min(t / ramp_time, 1)."""
-        tr = self.prog.deck.loading.ramp_time
-        if tr > 0 and t < tr:
-            return 0.5 * t * t / tr
-        return t - 0.5 * tr if tr > 0 else t
+    def feed_forward(self, measure: float) -> float:
+        """d(measure) / d(platen displacement) the feed-forward divides by (the elastic
+        ``ratio``)."""
+        return self.ratio
 
     def control(self) -> None:
         """Set the top platen's speed so that the measure follows its ramp: feed-forward from
@@ -255,9 +269,9 @@ class _Feedback:
         tr = prog.deck.loading.ramp_time
         ramp = min(t / tr, 1.0) if tr > 0 else 1.0
         rate = self.rate * self.scale  # m/s of gauge, or 1/s of radial strain
-        target = rate * self._ramped(t)
-        err = target - self.measure()
-        v = (rate * ramp + err / self.time) / self.ratio
+        measure = self.measure()
+        err = rate * ramped(t, tr) - measure
+        v = (rate * ramp + err / self.time) / self.feed_forward(measure)
         limit = SERVO_SPEED_LIMIT * prog.speed
         v = min(max(v, -limit), limit)
         if prog.hold_from is not None:
@@ -309,3 +323,23 @@ class LateralServo(_Feedback):
     def progress(self, row: dict) -> float:  # the stop's measure: radial strain / nu
         return min(1.0, max(0.0, row["radial_strain"] / _nu(self.prog.deck))
                    / self.prog.deck.loading.stop_strain)
+
+
+class CmodServo(_Feedback):
+    """Crack-mouth opening control of a notched beam: the CMOD at ``control_rate`` x height.
+    The programme ``prog`` gives the measure (``cmod()``), the time constant
+    (``servo_time(deck)``) and the feed-forward (``cmod_ratio(cmod)``: the CMOD per load-point
+    displacement); the stop is the programme's."""
+
+    def __init__(self, prog, deck, spec):
+        super().__init__(prog, deck, spec)
+        ld = deck.loading
+        self.rate = ld.control_rate or ld.strain_rate
+        self.scale = spec.height
+        self.time = prog.servo_time(deck)
+
+    def measure(self) -> float:
+        return self.prog.cmod()
+
+    def feed_forward(self, measure: float) -> float:
+        return self.prog.cmod_ratio(measure)

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from sdec_cli import portable
+from sdec_cli.errors import Problem
 from sdec_cli.programmes import measures, servo
 from sdec_cli.programmes.gauges import Gauge, LateralRing
 from sdec_cli.programmes.platen import PlatenProgramme
@@ -361,6 +362,17 @@ class Tension(Uniaxial):
     controls = ("platen", "gauge")
     crack_opening = True
     strength_name = "tensile strength"
+    rules_doc = ('- `material.platen_links = "none"` (contact only) cannot pull: refused in '
+                 'tension.',)
+
+    @classmethod
+    def physics(cls, deck) -> list[Problem]:
+        out = super().physics(deck)
+        if deck.material.platen_links == "none":
+            out.append(Problem("material.platen_links", "\"none\" leaves the platens touching "
+                               "the specimen by contact only, and a contact cannot pull: "
+                               "tension needs \"glued\" or \"breakable\""))
+        return out
 
     @classmethod
     def result_lines(cls, res: dict) -> list[str]:

@@ -30,11 +30,13 @@ def test_each_motion_is_its_prescription():
         (lambda s: Simulation.follow_table(s, 1, 2), (1, integrate.TABLE, [2])),
         (lambda s: Simulation.bar_input(s, 1, 5.0e4, 1), (1, integrate.BAR_INPUT, [5.0e4, 1])),
         (lambda s: Simulation.bar_output(s, 2, 5.0e4), (2, integrate.BAR_OUTPUT, [5.0e4])),
+        (lambda s: Simulation.dashpot(s, 2, 7.0e2, (2.0, 0.0, 0.0)),
+         (2, integrate.BAR_OUTPUT, [7.0e2], (1.0, 0.0, 0.0))),
     ]
-    for motion, (group, kind, params) in cases:
+    for motion, (group, kind, params, *direction) in cases:
         a, b = fake(), fake()
         motion(a)
-        b.prescribe(group, kind, params)
+        b.prescribe(group, kind, params, *direction)
         same(a, b)
     a, b = fake(), fake()
     Simulation.fix(a, 1)
