@@ -12,10 +12,11 @@ position under it, the lowest above it, without overlap).  No link is made to th
 
 Loading: the supports fixed along y and z and rollers along x (each slides as a dashpot,
 ``v_x = F_x / Z``: :func:`roller_impedance`); the nose coming down at ``strain_rate x d``
-after the ``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed a
-servo sets so that the crack-mouth opening grows at ``control_rate x d`` (``control =
+after the ``ramp_time`` ramp (``control = "platen"``: deflection control), or at the speed the
+servo (:class:`~sdec_cli.programmes.servo.CmodServo`) sets so that the crack-mouth opening grows at ``control_rate x d`` (``control =
 "cmod"``; the feed-forward through the CMOD / nose displacement ratio, the handbook's until
-the run's own secant can be measured, plus the error over ``control_time``).  Measured: the
+the run's own secant can be measured, plus the error over ``control_time``, by default half
+the first flexural period: :meth:`Bending.servo_time`).  Measured: the
 load P (the nose force), the load-point deflection (nose minus supports), the mid-span
 deflection of the beam itself (a yoke: elements near mid-span at mid-ligament minus those
 above the supports at mid-depth), the CMOD (mean x-displacement of the elements right of the
@@ -28,6 +29,10 @@ reaching ``stop_strain x d``, or the step limit.
 The handbook values (Tada, Paris & Irwin, *The Stress Analysis of Cracks Handbook*, three-point
 bend specimen, S/d = 4; K_I as Srawley 1976, ASTM E399) are module functions, plane stress
 (E' = E).
+
+On the programme contract (:mod:`sdec_cli.programmes.base`): the deck side (keys, checks,
+estimate, specimen, result line, figures) is class-level on :class:`Bending`; the rollers
+are the Simulation's named motion ``dashpot``.
 """
 
 from __future__ import annotations
@@ -59,7 +64,6 @@ FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the 
 # answers the nose no faster; four wave transits over d, as in tension, with a fast rate,
 # drove the nose into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
-SERVO_SPEED_LIMIT = 40.0  # |nose speed| <= this times the nominal speed under the servo
 RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
@@ -349,8 +353,7 @@ class Bending(PlatenProgramme):
     # ---- deck side ----------------------------------------------------------------------------
     @classmethod
     def physics(cls, deck) -> list[Problem]:
-        found = problems(deck)
-        return found if found else super().physics(deck)
+        return problems(deck) + super().physics(deck)
 
     @classmethod
     def needs(cls, deck) -> dict[str, tuple[bool, str]]:
@@ -499,14 +502,10 @@ class Bending(PlatenProgramme):
         return row[key] / self.g.depth
 
     def update(self, row: dict) -> str:
-        load = row["load_N"]
-        if load > self.peak:
-            self.peak = load
-            self.peak_row = row
+        stop = self.post_peak_stop(row)
+        if stop:
+            return stop
         ld = self.deck.loading
-        if (ld.stop_post_peak > 0 and self.peak_row is not None
-                and row["step"] > self.peak_row["step"] and load < ld.stop_post_peak * self.peak):
-            return f"load fell below {ld.stop_post_peak:g} of the peak"
         if self._reached(row) >= ld.stop_strain:
             what = "CMOD" if self.control_mode == "cmod" else "deflection"
             return f"{what} {ld.stop_strain:g} d reached"

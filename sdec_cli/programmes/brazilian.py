@@ -169,14 +169,10 @@ class Brazilian(PlatenProgramme):
 
     def update(self, row: dict) -> str:
         """Track the peak load; the stop reason or ''."""
-        load = row["load_N"]
-        if load > self.peak:
-            self.peak = load
-            self.peak_row = row
+        stop = self.post_peak_stop(row)
+        if stop:
+            return stop
         lp = self.deck.loading
-        if (lp.stop_post_peak > 0 and self.peak_row is not None
-                and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
-            return f"load fell below {lp.stop_post_peak:g} of the peak"
         if row["platen_displacement_m"] >= lp.stop_strain * self.diameter:
             return f"platen displacement {lp.stop_strain:g} D reached"
         return ""

@@ -153,3 +153,17 @@ class PlatenProgramme(Programme):
     @classmethod
     def needs(cls, deck) -> dict[str, tuple[bool, str]]:
         return servo.needs(deck, cls.servo_always)
+
+    def post_peak_stop(self, row: dict) -> str:
+        """Track the peak of ``row["load_N"]`` (``self.peak``, ``self.peak_row``, set by the
+        programme); the stop reason once the load is below loading.stop_post_peak of the
+        peak after it, else ''."""
+        load = row["load_N"]
+        if load > self.peak:
+            self.peak = load
+            self.peak_row = row
+        lp = self.deck.loading
+        if (lp.stop_post_peak > 0 and self.peak_row is not None
+                and row["step"] > self.peak_row["step"] and load < lp.stop_post_peak * self.peak):
+            return f"load fell below {lp.stop_post_peak:g} of the peak"
+        return ""
