@@ -121,6 +121,22 @@ class Material:
     link_fracture_energy: float = key(20.0, "G_l: energy to break a link per unit interaction "
                                       "surface (softening_law = \"fracture_energy\")", "J/m^2",
                                       gt=0, le=1e5)
+    rotations: str = key("blocked", "rotational degrees of freedom of the elements: blocked "
+                         "(the paper: translations only) or free (angular velocities, torques "
+                         "and the moment transfer law of docs/model.md)",
+                         choices=("blocked", "free"))
+    rolling_stiffness: float = key(1.0, "beta_r: rolling stiffness of a link K_r = beta_r K_s "
+                                   "R_a R_b (rotations = \"free\"); 0: no rolling resistance",
+                                   ge=0, le=100)
+    rolling_strength: float = key(1.0, "eta_r: rolling moment limit eta_r R_min (T A + F_n) of "
+                                  "an intact link, eta_r R_min F_n once damaged or broken "
+                                  "(rotations = \"free\")", ge=0, le=100)
+    twisting_stiffness: float = key(1.0, "beta_t: twisting stiffness of a link K_t = beta_t "
+                                    "K_s R_a R_b (rotations = \"free\"); 0: no twisting "
+                                    "resistance", ge=0, le=100)
+    twisting_strength: float = key(1.0, "eta_t: twisting moment limit eta_t R_min F_s_max (its "
+                                   "shear strength, eq. 13 or 16; rotations = \"free\")",
+                                   ge=0, le=100)
 
 
 @dataclass(frozen=True)
@@ -595,6 +611,13 @@ def _keys_without_effect(deck: Deck, file: str) -> list[Problem]:
                            "effect with material.strength_distribution = \"none\": set "
                            "strength_distribution = \"weibull\" or \"lognormal\", or remove "
                            "strength_spread", file))
+    if m.rotations == "blocked":
+        for f in fields(Material):
+            value = getattr(m, f.name)
+            if f.name.startswith(("rolling_", "twisting_")) and value != f.default:
+                out.append(Problem(f"material.{f.name}", f"{_g3(value)} has no effect with "
+                                   "material.rotations = \"blocked\": set rotations = "
+                                   f"\"free\", or remove {f.name}", file))
     synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
     needs = {  # key: (in effect, what to set)
         "gauge_length": (ld.control == "gauge", 'loading.control = "gauge"'),
@@ -948,7 +971,8 @@ def reference_markdown() -> str:
             "(checked after the build) and at most the critical step.",
             "- A key given another value than its default must have an effect: "
             "`material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
-            "`\"lognormal\"`; of the `[loading]` keys a programme reads (*read by* above; the "
+            "`\"lognormal\"`; `rolling_*` and `twisting_*` need `rotations = \"free\"`; "
+            "of the `[loading]` keys a programme reads (*read by* above; the "
             "keys of other programmes are allowed, so that one deck runs several), "
             "`gauge_length` needs `control = \"gauge\"`, `control_rate` a servo "
             "(`control = \"gauge\"` or `\"lateral\"`), `control_time` a servo or the "

@@ -34,6 +34,7 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.forces import contact_leaves, link_leaves
+from sdec_cli.rotations import spin_contact_leaves, spin_link_leaves
 from sdec_cli.state import SHORTCUT_PARAMETERS, UNIFORM_PARAMETERS, Links
 from sdec_cli.team import barrier, cycles
 
@@ -68,6 +69,12 @@ class Bodies(NamedTuple):
     ext_work: np.ndarray   # (n,) J, work of ext_force
     ref_pos: np.ndarray    # (n, 3) m, positions when the contact list was built
     leaf_force: np.ndarray  # (n, 3) N, what the element's leaf added of the pair forces
+    # free rotations (state.Elements; rows 0 when blocked): rad/s, N m, kg m^2, N m, J
+    angvel: np.ndarray
+    torque: np.ndarray
+    inertia: np.ndarray
+    leaf_torque: np.ndarray
+    spin_damp_work: np.ndarray
 
 
 # Cohesive links (m): every array of state.Links (pair, history, per-link law parameters),
@@ -84,6 +91,7 @@ class ContactArrays(NamedTuple):
     fn: np.ndarray
     slip_work: np.ndarray
     fvec: np.ndarray
+    tvec: np.ndarray  # (k, 3) N m, torque on b (free rotations; (0, 3) when blocked)
 
 
 class Leaves(NamedTuple):
@@ -385,6 +393,42 @@ def step_elements(q, parts, early, n, pos, vel, force, mass, acc_f, damp_work, b
     top[q, 1] = d2
 
 
+@njit_inline
+def spin_elements(q, parts, n, bc_id, angvel, torque, inertia, leaf_torque, spin_damp_work,
+                  lptr, lelem, lpair, ltvec, cptr, celem, cpair, ctvec, dt, damping):
+    """Phase 1 of a step for the rotations of element range q (free rotations only): the
+    torque of each element completed as its force is (:func:`add_cut`), each free element's
+    angular velocity kicked under it with the local damping of the translations (Cundall's,
+    on each component of the torque, work into ``spin_damp_work``); prescribed elements do
+    not rotate.  (Nothing to drift: the laws are incremental, no orientation is needed.)
+    Returns the count of non-finite angular velocities."""
+    e0, e1 = part_range(n, parts, q)
+    add_cut(e0, e1, leaf_torque, lptr, lelem, lpair, ltvec)
+    add_cut(e0, e1, leaf_torque, cptr, celem, cpair, ctvec)
+    bad = 0
+    for e in range(e0, e1):
+        w = 0.0
+        for k in range(3):
+            t = leaf_torque[e, k]
+            torque[e, k] = t
+            leaf_torque[e, k] = 0.0
+            if bc_id[e] != 0:
+                continue
+            om = angvel[e, k]
+            if damping > 0.0 and om != 0.0:
+                td = -damping * abs(t) * (1.0 if om > 0.0 else -1.0)
+                on = om + (t + td) * dt / inertia[e]
+                w -= td * 0.5 * (om + on) * dt
+            else:
+                on = om + t * dt / inertia[e]
+            angvel[e, k] = on
+            if not math.isfinite(on):
+                bad = 1
+        if w != 0.0:
+            spin_damp_work[e] += w
+    return bad
+
+
 @njit
 def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shared, elems):
     """The serial part of a step, after phase 1 (one thread): the forces on the prescribed
@@ -454,6 +498,9 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """
     damping = law.damping
     has_ext = law.has_ext
+    rot = law.rotations
+    angvel, torque, inertia, leaf_torque = B.angvel, B.torque, B.inertia, B.leaf_torque
+    spin_damp_work, ltvec, ctvec = B.spin_damp_work, L.tvec, C.tvec
     # plain arrays in the parallel loops (numba's parfor does not write through the fields of
     # a named tuple there: the writes to B.pos were lost)
     pos, vel, force, mass, acc_f = B.pos, B.vel, B.force, B.mass, B.leaf_force
@@ -509,6 +556,10 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                               bc_id, ext_force, ext_work, ref_pos, lptr, lelem, lpair, lfvec,
                               cptr, celem, cpair, cfvec, power, vg, dt, damping, has_ext, top,
                               bad)
+                if rot:
+                    bad[r] += spin_elements(r, team, n, bc_id, angvel, torque, inertia,
+                                            leaf_torque, spin_damp_work, lptr, lelem, lpair,
+                                            ltvec, cptr, celem, cpair, ctvec, dt, damping)
             if not solo:
                 waited[q] = mine
                 elapsed[q] = cycles() - start
@@ -549,8 +600,12 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             # its leaf only, which no other thread writes
             for r in range(r0, r1):
                 c0, c1 = part_range(leaves, team, r)
-                broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
-                touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
+                if rot:  # free rotations: rotations.py wraps the same passes
+                    broken[r] += spin_link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
+                    touching[r] = spin_contact_leaves(c0, c1, cranges, B, C, dt, law)
+                else:
+                    broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
+                    touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
             if not solo:
                 meeting += 1
                 mine += barrier(counter, meeting, team)
@@ -573,6 +628,10 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             for k in range(3):
                 if not math.isfinite(vel[e, k]):
                     return NONFINITE, steps, e
+        for e in range(angvel.shape[0]):
+            for k in range(3):
+                if not math.isfinite(angvel[e, k]):
+                    return NONFINITE, steps, e
     if steps > 0:
         # the last step's pair forces, group forces and work, as the next step will find them
         for q in prange(team):
@@ -582,6 +641,12 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 force[e, 0] = fx
                 force[e, 1] = fy
                 force[e, 2] = fz
+                if rot:
+                    tx, ty, tz = pair_sum(e, leaf_torque, lptr, lpair, ltvec, cptr, cpair,
+                                          ctvec)
+                    torque[e, 0] = tx
+                    torque[e, 1] = ty
+                    torque[e, 2] = tz
         p_new = group_forces(B, bc, power, False)
         acc[EXT_WORK] += 0.5 * (shared[0] + p_new) * dt
         if made[3] > 0:
@@ -682,14 +747,21 @@ def _gershgorin(li, lj, kn, ks, mass, free):
     return top
 
 
-def critical_timestep(pos, mass, group, li, lj, kn, ks, alpha=1.0, iters=200, seed=0):
+def critical_timestep(pos, mass, group, li, lj, kn, ks, alpha=1.0, iters=200, seed=0,
+                      radius=None, inertia=None, beta_r=0.0, beta_t=0.0):
     """Critical step 2/omega_max of the linked specimen, platens clamped.
 
     omega_max^2 is the largest eigenvalue of M^-1 K with K assembled from the link stiffness
     blocks (normal stiffness times alpha, the stiffest branch of the law), estimated by power
     iteration; a Gershgorin bound gives a rigorous lower bound on dt_crit.  Returns
-    ``(dt_crit, dt_crit_lower_bound)``.
+    ``(dt_crit, dt_crit_lower_bound)``.  With ``radius`` and ``inertia`` (free rotations) the
+    6 degrees of freedom of each element: the shear stiffness at the contact point couples
+    translations and rotations, and the rolling and twisting stiffnesses
+    ``beta K_s R_a R_b`` join the rotations (:func:`_apply_stiffness6`).
     """
+    if radius is not None:
+        return _critical_timestep6(pos, mass, group, li, lj, kn, ks, alpha, iters, seed,
+                                   radius, inertia, beta_r, beta_t)
     li = np.asarray(li, np.int64)
     lj = np.asarray(lj, np.int64)
     d = pos[lj] - pos[li]
@@ -701,6 +773,164 @@ def critical_timestep(pos, mass, group, li, lj, kn, ks, alpha=1.0, iters=200, se
     start = rng.random((len(mass), 3)) - 0.5  # uniform: no libm call in the draw
     lam = _power_iteration(li, lj, kn_eff, ks, nrm, mass, free, iters, start)
     lam_bound = _gershgorin(li, lj, kn_eff, ks, mass, free)
+    dt = 2.0 / math.sqrt(lam) if lam > 0 else math.inf
+    dt_low = 2.0 / math.sqrt(lam_bound) if lam_bound > 0 else math.inf
+    return dt, dt_low
+
+
+@njit
+def _link_block6(x, l, a, b, nrm, arm_a, arm_b, kn, ks, kr, kt, y, free):
+    """y += K_l x for link l over the 6 degrees of freedom of its elements (x[:, :3]
+    translations, x[:, 3:] rotations): the relative displacement of the contact point
+    ``delta = (x_b - x_a) - (l_b th_b + l_a th_a) x n``, its force ``K_n delta_n n + K_s
+    delta_t`` (minus the force of a on b), the moments ``K_r dth_t + K_t dth_n n`` of the
+    relative rotation; free elements only."""
+    nx, ny, nz = nrm[l, 0], nrm[l, 1], nrm[l, 2]
+    cx = arm_b[l] * x[b, 3] + arm_a[l] * x[a, 3]
+    cy = arm_b[l] * x[b, 4] + arm_a[l] * x[a, 4]
+    cz = arm_b[l] * x[b, 5] + arm_a[l] * x[a, 5]
+    dx = x[b, 0] - x[a, 0] - (cy * nz - cz * ny)
+    dy = x[b, 1] - x[a, 1] - (cz * nx - cx * nz)
+    dz = x[b, 2] - x[a, 2] - (cx * ny - cy * nx)
+    dn = dx * nx + dy * ny + dz * nz
+    fx = ks[l] * dx + (kn[l] - ks[l]) * dn * nx
+    fy = ks[l] * dy + (kn[l] - ks[l]) * dn * ny
+    fz = ks[l] * dz + (kn[l] - ks[l]) * dn * nz
+    # d delta / d th_b = l_b [n]x: its transpose on f is l_b f x n (l_a for a)
+    gx = fy * nz - fz * ny
+    gy = fz * nx - fx * nz
+    gz = fx * ny - fy * nx
+    tx = x[b, 3] - x[a, 3]
+    ty = x[b, 4] - x[a, 4]
+    tz = x[b, 5] - x[a, 5]
+    tn = tx * nx + ty * ny + tz * nz
+    mx = kr[l] * tx + (kt[l] - kr[l]) * tn * nx
+    my = kr[l] * ty + (kt[l] - kr[l]) * tn * ny
+    mz = kr[l] * tz + (kt[l] - kr[l]) * tn * nz
+    if free[b]:
+        y[b, 0] += fx
+        y[b, 1] += fy
+        y[b, 2] += fz
+        y[b, 3] += arm_b[l] * gx + mx
+        y[b, 4] += arm_b[l] * gy + my
+        y[b, 5] += arm_b[l] * gz + mz
+    if free[a]:
+        y[a, 0] -= fx
+        y[a, 1] -= fy
+        y[a, 2] -= fz
+        y[a, 3] += arm_a[l] * gx - mx
+        y[a, 4] += arm_a[l] * gy - my
+        y[a, 5] += arm_a[l] * gz - mz
+
+
+@njit
+def _apply_stiffness6(x, y, li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, free):
+    """y = K x over the 6 degrees of freedom of every element (prescribed elements clamp)."""
+    for e in range(y.shape[0]):
+        for k in range(6):
+            y[e, k] = 0.0
+    for l in range(li.shape[0]):
+        _link_block6(x, l, li[l], lj[l], nrm, arm_a, arm_b, kn, ks, kr, kt, y, free)
+
+
+@njit
+def _power_iteration6(li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, mass, inertia, free, iters,
+                      seed_vec):
+    """Largest eigenvalue of M^-1/2 K M^-1/2 over 6 degrees of freedom per element (M: the
+    mass for translations, the moment of inertia for rotations)."""
+    n = mass.shape[0]
+    inv_sqrt = np.zeros((n, 6))
+    q = np.zeros((n, 6))
+    for e in range(n):
+        if free[e]:
+            for k in range(6):
+                inv_sqrt[e, k] = 1.0 / math.sqrt(mass[e] if k < 3 else inertia[e])
+                q[e, k] = seed_vec[e, k]
+    x = np.zeros((n, 6))
+    y = np.zeros((n, 6))
+    lam = 0.0
+    for it in range(iters):
+        norm2 = 0.0
+        for e in range(n):
+            for k in range(6):
+                norm2 += q[e, k] * q[e, k]
+        if norm2 == 0.0:
+            return 0.0
+        inv = 1.0 / math.sqrt(norm2)
+        for e in range(n):
+            for k in range(6):
+                q[e, k] *= inv
+                x[e, k] = q[e, k] * inv_sqrt[e, k]
+        _apply_stiffness6(x, y, li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, free)
+        lam = 0.0
+        for e in range(n):
+            for k in range(6):
+                y[e, k] *= inv_sqrt[e, k]
+                lam += q[e, k] * y[e, k]
+                q[e, k] = y[e, k]
+    return lam
+
+
+@njit
+def _gershgorin6(li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, mass, inertia, free):
+    """Gershgorin bound over 6 degrees of freedom: each link's 12 x 12 block assembled column
+    by column (:func:`_link_block6` on unit vectors), its absolute values summed by row,
+    scaled by M^-1/2 on both sides."""
+    n = mass.shape[0]
+    row = np.zeros((n, 6))
+    x = np.zeros((n, 6))
+    y = np.zeros((n, 6))
+    every = np.ones(n, np.bool_)
+    for l in range(li.shape[0]):
+        a = li[l]
+        b = lj[l]
+        for ec in (a, b):
+            for kc in range(6):
+                x[ec, kc] = 1.0
+                for k in range(6):
+                    y[a, k] = 0.0
+                    y[b, k] = 0.0
+                _link_block6(x, l, a, b, nrm, arm_a, arm_b, kn, ks, kr, kt, y, every)
+                x[ec, kc] = 0.0
+                if not free[ec]:
+                    continue
+                mc = mass[ec] if kc < 3 else inertia[ec]
+                for er in (a, b):
+                    if not free[er]:
+                        continue
+                    for k in range(6):
+                        mr = mass[er] if k < 3 else inertia[er]
+                        row[er, k] += abs(y[er, k]) / math.sqrt(mr * mc)
+    top = 0.0
+    for e in range(n):
+        for k in range(6):
+            if row[e, k] > top:
+                top = row[e, k]
+    return top
+
+
+def _critical_timestep6(pos, mass, group, li, lj, kn, ks, alpha, iters, seed, radius, inertia,
+                        beta_r, beta_t):
+    """:func:`critical_timestep` with free rotations (6 degrees of freedom per element)."""
+    li = np.asarray(li, np.int64)
+    lj = np.asarray(lj, np.int64)
+    d = pos[lj] - pos[li]
+    dist = np.sqrt(np.sum(d * d, axis=1))
+    nrm = d / dist[:, None]
+    arm_a = 0.5 * (dist + radius[li] - radius[lj])
+    arm_b = dist - arm_a
+    kn_eff = np.asarray(kn, float) * max(1.0, float(alpha))
+    ks = np.asarray(ks, float)
+    k0 = ks * radius[li] * radius[lj]
+    kr = beta_r * k0
+    kt = beta_t * k0
+    free = group == 0
+    rng = np.random.default_rng(seed)
+    start = rng.random((len(mass), 6)) - 0.5
+    lam = _power_iteration6(li, lj, nrm, arm_a, arm_b, kn_eff, ks, kr, kt, mass, inertia,
+                            free, iters, start)
+    lam_bound = _gershgorin6(li, lj, nrm, arm_a, arm_b, kn_eff, ks, kr, kt, mass, inertia,
+                             free)
     dt = 2.0 / math.sqrt(lam) if lam > 0 else math.inf
     dt_low = 2.0 / math.sqrt(lam_bound) if lam_bound > 0 else math.inf
     return dt, dt_low

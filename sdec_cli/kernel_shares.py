@@ -27,7 +27,9 @@ def _copies(sim, links: bool, contacts: bool):
     b, lk, c, g = sim.kernel_args()
     b = b._replace(pos=b.pos.copy(), vel=b.vel.copy(), force=b.force.copy(),
                    damp_work=b.damp_work.copy(), ext_work=b.ext_work.copy(),
-                   ref_pos=b.ref_pos.copy(), leaf_force=b.leaf_force.copy())
+                   ref_pos=b.ref_pos.copy(), leaf_force=b.leaf_force.copy(),
+                   angvel=b.angvel.copy(), torque=b.torque.copy(),
+                   leaf_torque=b.leaf_torque.copy(), spin_damp_work=b.spin_damp_work.copy())
     lk = lk._make(x.copy() for x in lk) if links else lk._make(x[:0] for x in lk)
     c = c._make(x.copy() for x in c) if contacts else c._make(x[:0] for x in c)
     if not links:

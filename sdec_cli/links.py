@@ -207,15 +207,25 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         i=i, j=j, d_eq=d_eq, area=area, state=np.zeros(m, np.int8), fs=np.zeros((m, 3)),
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
         rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), broken_step=np.full(m, -1, np.int64),
-        rupture_mode=np.zeros(m, np.int8),
+        rupture_mode=np.zeros(m, np.int8), **rotation_arrays(m, material.rotations == "free"),
         **link_parameter_arrays(m, breakable=breakable, tensile=tensile, cohesion=cohesion,
                                 beta=beta))
     law = uniform_parameters(
         kappa=kappa, xi=xi, tan_i=portable.tan_(math.radians(material.internal_friction)),
         tan_c=portable.tan_(math.radians(material.contact_friction)),
         alpha=material.unloading_factor, efac=material.energy_factor,
-        g_shear=material.shear_fracture_energy)
+        g_shear=material.shear_fracture_energy, rotations=material.rotations == "free",
+        beta_r=material.rolling_stiffness, eta_r=material.rolling_strength,
+        beta_t=material.twisting_stiffness, eta_t=material.twisting_strength)
     return links, law, report
+
+
+def rotation_arrays(m: int, free: bool) -> dict:
+    """The links' moment arrays (state.Links mr, mt, roll_work, tvec): m rows with free
+    rotations, none when they are blocked (the paper's model carries no moment)."""
+    k = m if free else 0
+    return dict(mr=np.zeros((k, 3)), mt=np.zeros(k), roll_work=np.zeros(k),
+                tvec=np.zeros((k, 3)))
 
 
 def _affine_inversion(voigt, material):

@@ -79,14 +79,44 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
 
 
 def energies(state: State, law) -> dict:
-    """Stored elastic energy and the dissipation by mechanism, J (``law``: integrate.Law)."""
+    """Stored elastic energy and the dissipation by mechanism, J (``law``: integrate.Law).
+    With free rotations also ``moment`` (the elastic energy of the rolling and twisting
+    springs) and ``rolling`` (their plastic work)."""
     e, lk, c = state.elements, state.links, state.contacts
     stored, soft, rupt, slip, comp = _pair_energies(
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
         lk.rupture_work, lk.slip_work, lk.law_id, lk.breakable, lk.tensile, lk.beta, c.i, c.j,
         c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac)
-    return dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
-                compaction=comp)
+    out = dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
+               compaction=comp)
+    if law.rotations:
+        out["moment"] = _moment_energy(e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.mr, lk.mt,
+                                       law.kappa * law.xi, law.beta_r, law.beta_t)
+        out["rolling"] = float(lk.roll_work.sum())
+    return out
+
+
+@njit
+def _moment_energy(radius, li, lj, d_eq, area, mr, mt, kappa_xi, beta_r, beta_t):
+    """Elastic energy of the links' rolling and twisting springs, |M_r|^2 / 2 K_r + M_t^2 /
+    2 K_t (K = beta K_s R_a R_b; a zero stiffness holds no moment)."""
+    total = 0.0
+    for l in range(li.shape[0]):
+        k0 = kappa_xi * area[l] / d_eq[l] * radius[li[l]] * radius[lj[l]]
+        if beta_r > 0.0:
+            total += 0.5 * (mr[l, 0] ** 2 + mr[l, 1] ** 2 + mr[l, 2] ** 2) / (beta_r * k0)
+        if beta_t > 0.0:
+            total += 0.5 * mt[l] * mt[l] / (beta_t * k0)
+    return total
+
+
+def rotational_kinetic_energy(state: State, dt: float) -> float:
+    """Kinetic energy of the rotations, ``1/2 I w_{n-1/2} . w_{n+1/2}`` (as
+    :func:`kinetic_energy`); 0 with rotations blocked."""
+    e = state.elements
+    if not len(e.inertia):
+        return 0.0
+    return _kinetic(e.angvel, e.torque, np.zeros_like(e.torque), e.inertia, e.bc_id, dt)
 
 
 def kinetic_energy(state: State, dt: float) -> float:
@@ -124,6 +154,11 @@ def balance_row(sim) -> dict:
     en = energies(st, sim.law)
     kin = kinetic_energy(st, sim.dt)
     damp = float(st.elements.damp_work.sum())
+    if sim.law.rotations:  # in the same columns: kinetic, elastic, damping, slip
+        kin += rotational_kinetic_energy(st, sim.dt)
+        en["elastic"] += en["moment"]
+        en["slip"] += en["rolling"]
+        damp += float(st.elements.spin_damp_work.sum())
     work = sim.external_work()
     accounted = (en["elastic"] + kin + damp + en["slip"] + en["softening"] + en["rupture"]
                  + en["compaction"])

@@ -150,9 +150,11 @@ class Simulation:
         if self.link_split[0][-1] != lk.m or self.contact_split[0][-1] != c.k:
             raise RuntimeError("leaf ranges out of date with the links or contacts")
         bodies = integrate.Bodies(e.pos, e.vel, e.force, e.radius, e.mass, e.damp_work,
-                                  e.bc_id, e.ext_force, e.ext_work, c.ref_pos, e.leaf_force)
+                                  e.bc_id, e.ext_force, e.ext_work, c.ref_pos, e.leaf_force,
+                                  e.angvel, e.torque, e.inertia, e.leaf_torque,
+                                  e.spin_damp_work)
         links = integrate.LinkArrays(*(getattr(lk, f) for f in integrate.LinkArrays._fields))
-        contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec)
+        contacts = integrate.ContactArrays(c.i, c.j, c.fs, c.fn, c.slip_work, c.fvec, c.tvec)
         (lr, lp, le, lc), (cr, cp, ce, cc) = self.link_split, self.contact_split
         leaves = integrate.Leaves(lr, cr, lp, le, lc, cp, ce, cc)
         return bodies, links, contacts, leaves
@@ -244,6 +246,7 @@ class Simulation:
         k = len(i)
         fs = np.zeros((k, 3))
         fvec = np.zeros((k, 3))
+        tvec = np.zeros((k if self.law.rotations else 0, 3))
         fn = np.zeros(k)
         slip = np.zeros(k)
         retired = old.retired_slip + float(old.slip_work.sum())
@@ -256,11 +259,13 @@ class Simulation:
             src = srt[pc[hit]]
             fs[hit] = old.fs[src]
             fvec[hit] = old.fvec[src]
+            if self.law.rotations:
+                tvec[hit] = old.tvec[src]
             fn[hit] = old.fn[src]
             slip[hit] = old.slip_work[src]
             retired -= float(slip.sum())
         st.contacts = Contacts(i.astype(np.int32), j.astype(np.int32), fs, fn, slip, fvec,
-                               e.pos.copy(), retired)
+                               e.pos.copy(), retired, tvec)
         self.rebuilds += 1
 
 
@@ -303,7 +308,7 @@ class Simulation:
             raise DeckError(Problem("state.h5", f"{wrong}: not what a run writes; expected "
                                     "the checkpoint of this run: start again with --force"))
         fixed = {"elements/radius", "elements/group", "elements/pos0", "elements/mass",
-                 "elements/kind", "links/i", "links/j", "links/d_eq", "links/area"}
+                 "elements/kind", "elements/inertia", "links/i", "links/j", "links/d_eq", "links/area"}
         fixed |= {f"links/{p.name}" for p in LINK_PARAMETERS if p.checkpoint == "fixed"}
         for prefix, obj in (("elements", st.elements), ("links", st.links)):
             for name, value in vars(obj).items():
@@ -319,13 +324,19 @@ class Simulation:
                                             "deck builds (a packing or input file changed?)"))
                 value[...] = saved
         c = {name: arrays[f"contacts/{name}"] for name in
-             ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos")}
+             ("i", "j", "fs", "fn", "slip_work", "fvec", "ref_pos", "tvec")}
+        rows = len(c["i"]) if self.law.rotations else 0
+        if c["tvec"].shape != (rows, 3):
+            raise DeckError(Problem("state.h5", "contacts/tvec has another shape: the "
+                                    "checkpoint is not of this deck (material.rotations?)"))
         order, self.contact_split = partition.leaf_split(c["i"], c["j"], self.leaf,
                                                          st.elements.n)
-        pair = {name: c[name][order] for name in ("i", "j", "fs", "fn", "slip_work", "fvec")}
+        names = ("i", "j", "fs", "fn", "slip_work", "fvec") + (("tvec",) if rows else ())
+        pair = {name: c[name][order] for name in names}
         st.contacts = Contacts(pair["i"].astype(np.int32), pair["j"].astype(np.int32),
                                pair["fs"], pair["fn"], pair["slip_work"], pair["fvec"],
-                               c["ref_pos"], float(attrs["retired_slip"]))
+                               c["ref_pos"], float(attrs["retired_slip"]),
+                               pair.get("tvec", np.zeros((0, 3))))
         self.acc[...] = arrays["simulation/acc"]
         self.bc = self.bc._replace(
             elems=np.flatnonzero(st.elements.bc_id != 0).astype(np.int64),
@@ -366,11 +377,16 @@ def build(deck, packing, specimen_volume: float, interior_mask=None) -> Simulati
     leaf = partition.element_leaves(pos, partition.link_weight(links.i, links.j, n))
     order, link_split = partition.leaf_split(links.i, links.j, leaf, n)
     for name, value in vars(links).items():
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and len(value) == links.m:  # (moments: 0 if blocked)
             setattr(links, name, np.ascontiguousarray(value[order]))
     kn = law.kappa * links.area / links.d_eq
+    spin = {}
+    if law.rotations:  # I = 2/5 m R^2, and the step of the 6 degrees of freedom per element
+        elements.free_rotations(mass)
+        spin = dict(radius=radius, inertia=elements.inertia, beta_r=law.beta_r,
+                    beta_t=law.beta_t)
     dt_crit, dt_bound = integrate.critical_timestep(pos, mass, group, links.i, links.j, kn,
-                                                    law.xi * kn, law.alpha)
+                                                    law.xi * kn, law.alpha, **spin)
     if not math.isfinite(dt_crit):  # no links at all: bound by 12 contacts per element
         kn_c = law.kappa * law.efac * math.pi * radius / 2.0
         dt_crit = dt_bound = float(2.0 / np.sqrt(np.max(2.0 * 12.0 * kn_c / mass)))

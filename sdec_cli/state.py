@@ -44,12 +44,36 @@ class Elements:
     # added (the step kernel's accumulator; force = leaf_force + the cut pairs ending on it)
     leaf_force: np.ndarray = None
     kind: np.ndarray = None  # (n,) int8, a code of KINDS (CONCRETE)
+    # free rotations (material.rotations = "free"; rows 0 when they are blocked): angular
+    # velocity over the last half step (rad/s), torque of the pair forces and moments at the
+    # current positions and the leaf's part of it (N m, as force / leaf_force), moment of
+    # inertia 2/5 m R^2 (kg m^2), energy dissipated by the local damping of the rotations (J)
+    angvel: np.ndarray = None     # (n, 3) or (0, 3)
+    torque: np.ndarray = None     # (n, 3) or (0, 3)
+    leaf_torque: np.ndarray = None  # (n, 3) or (0, 3)
+    inertia: np.ndarray = None    # (n,) or (0,)
+    spin_damp_work: np.ndarray = None  # (n,) or (0,)
 
     def __post_init__(self):
         if self.leaf_force is None:
             self.leaf_force = np.zeros_like(self.pos)
         if self.kind is None:
             self.kind = np.full(len(self.radius), CONCRETE, np.int8)
+        for name in ("angvel", "torque", "leaf_torque"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((0, 3)))
+        for name in ("inertia", "spin_damp_work"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(0))
+
+    def free_rotations(self, mass_for_inertia: np.ndarray) -> None:
+        """Give every element its rotational degrees of freedom (at rest): I = 2/5 m R^2."""
+        n = self.n
+        self.angvel = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self.leaf_torque = np.zeros((n, 3))
+        self.inertia = 0.4 * mass_for_inertia * self.radius * self.radius
+        self.spin_damp_work = np.zeros(n)
 
     @property
     def n(self) -> int:
@@ -92,6 +116,14 @@ LAW_PARAMETERS = (
     LawParameter("efac", float, False, 1.0, "deck", "interaction surface factor e (contacts)"),
     LawParameter("g_shear", float, False, 0.0, "deck",
                  "J/m^2, shear rupture after this sliding dissipation per surface; 0 never"),
+    LawParameter("rotations", bool, False, False, "deck",
+                 "True: free rotations with the moment transfer law (rotations.py)"),
+    LawParameter("beta_r", float, False, 0.0, "deck",
+                 "rolling stiffness K_r = beta_r K_s R_a R_b"),
+    LawParameter("eta_r", float, False, 0.0, "deck", "rolling strength factor"),
+    LawParameter("beta_t", float, False, 0.0, "deck",
+                 "twisting stiffness K_t = beta_t K_s R_a R_b"),
+    LawParameter("eta_t", float, False, 0.0, "deck", "twisting strength factor"),
 )
 
 # version of the checkpoint layout (state.h5; a newly declared array is a new layout): 2 since
@@ -99,8 +131,9 @@ LAW_PARAMETERS = (
 # own strengths and the file carries its checksum and the digest of its deck, 4 since the
 # pairs are in leaf order (partition.pair_order) and elements/leaf_force holds the leaf's part
 # of the pair forces, 5 since elements carry a kind (elements/kind) and links a law id
-# (links/law_id)
-STATE_FORMAT = 5
+# (links/law_id), 6 since elements may rotate (elements/angvel, torque, leaf_torque, inertia,
+# spin_damp_work; links/mr, mt, roll_work, tvec; contacts/tvec: rows 0 with rotations blocked)
+STATE_FORMAT = 6
 
 LINK_PARAMETERS = tuple(p for p in LAW_PARAMETERS if p.per_link)
 UNIFORM_PARAMETERS = tuple(p for p in LAW_PARAMETERS if not p.per_link)
@@ -182,6 +215,13 @@ _LINK_STATE = (
     ("broken_step", "(m,) int64, step at which the link broke; -1 while cohesive"),
     ("rupture_mode", "(m,) int8: 0 cohesive, 1 tension, 2 shear (it was sliding on its "
                      "Mohr-Coulomb limit when it broke)"),
+    # free rotations (0 rows when blocked): the moment of a on b, rolling part (tangent to n,
+    # carried with the normal as fs is) and twisting part (along n), their plastic work, and
+    # the torque of the pair on b (its force at the contact point and its moment)
+    ("mr", "(m, 3) or (0, 3) float64, N m, rolling moment on b"),
+    ("mt", "(m,) or (0,) float64, N m, twisting moment on b along n"),
+    ("roll_work", "(m,) or (0,) float64, J, dissipated by rolling and twisting"),
+    ("tvec", "(m, 3) or (0, 3) float64, N m, torque of the pair on b of the last step"),
 )
 Links = make_dataclass(
     "Links", [(name, np.ndarray) for name, _ in _LINK_STATE]
@@ -204,6 +244,11 @@ class Contacts:
     fvec: np.ndarray     # (k, 3) float64, N, force of a on b of the last step
     ref_pos: np.ndarray  # (n, 3) float64, m, positions when the list was built
     retired_slip: float = 0.0  # J, slip energy of contacts dropped at earlier rebuilds
+    tvec: np.ndarray = None  # (k, 3) or (0, 3) float64, N m, torque on b (free rotations)
+
+    def __post_init__(self):
+        if self.tvec is None:
+            self.tvec = np.zeros((0, 3))
 
     @property
     def k(self) -> int:
