@@ -8,8 +8,8 @@ law (:func:`sdec_cli.forces._link_range`, the paper's vectorised blocks, or
 written twice:
 
 1. before it, :func:`spin_shear` adds to the stored shear force (tangent to the previous normal
-   u) the shear increment of the spins, ``-K_s dt (-(l_a w_a + l_b w_b) x u)``: with the
-   translational increment the law adds, the shear displacement is that of the contact point,
+   u) the shear increment of the spins, carried back to u: with the translational increment
+   the law adds, the shear displacement is that of the contact point,
    ``(v_b + w_b x (c - x_b)) - (v_a + w_a x (c - x_a))``, with ``c - x_a = l_a n``,
    ``c - x_b = -l_b n`` (:func:`arms`, the middle of the overlap or gap, as eq. 19's);
 2. the law (normal force, shear force rotated with the normal, Mohr-Coulomb limit, rupture);
@@ -47,21 +47,44 @@ def arms(d, ra, rb):
 
 @njit_inline
 def spin_shear(a, b, pos, vel, angvel, radius, dt, ks, fs, p):
-    """Add to ``fs[p]`` (tangent to the previous normal u) the shear increment of the spins of
-    a and b over the step, ``-K_s dt (-(l_a w_a + l_b w_b) x u)``, tangent to u."""
-    ux = pos[b, 0] - pos[a, 0] - dt * (vel[b, 0] - vel[a, 0])
-    uy = pos[b, 1] - pos[a, 1] - dt * (vel[b, 1] - vel[a, 1])
-    uz = pos[b, 2] - pos[a, 2] - dt * (vel[b, 2] - vel[a, 2])
+    """Add to ``fs[p]`` (tangent to the previous normal u) the shear of the spins of a and b
+    over the step, so that the law, which rotates it to the current normal n and adds the
+    shear of the translations, makes the shear of the contact point's whole displacement.
+
+    The spins' displacement is ``s = -dt (g_a w_a + g_b w_b) x (U + W) / 2`` with U, W the
+    previous and current branch vectors and ``g = l / D`` the arms' shares (:func:`arms`):
+    with the mid-step branch, a rigid rotation's s cancels the chord ``W - U`` of the
+    translations to third order in its angle (``W - U = tan(dtheta / 2) w x (U + W)``).  Its
+    part tangent to n is carried back to u (:func:`sdec_cli.laws.rotate_core`, exact for a
+    tangent vector), so the law's rotation gives it back as it is."""
+    wx = pos[b, 0] - pos[a, 0]
+    wy = pos[b, 1] - pos[a, 1]
+    wz = pos[b, 2] - pos[a, 2]
+    ux = wx - dt * (vel[b, 0] - vel[a, 0])
+    uy = wy - dt * (vel[b, 1] - vel[a, 1])
+    uz = wz - dt * (vel[b, 2] - vel[a, 2])
+    d = math.sqrt(wx * wx + wy * wy + wz * wz)
     du = math.sqrt(ux * ux + uy * uy + uz * uz)
-    la, lb = arms(du, radius[a], radius[b])
-    inv = 1.0 / du
-    cx = la * angvel[a, 0] + lb * angvel[b, 0]
-    cy = la * angvel[a, 1] + lb * angvel[b, 1]
-    cz = la * angvel[a, 2] + lb * angvel[b, 2]
-    k = ks * dt * inv  # fs += K_s dt (c x u) / |u|
-    fs[p, 0] += k * (cy * uz - cz * uy)
-    fs[p, 1] += k * (cz * ux - cx * uz)
-    fs[p, 2] += k * (cx * uy - cy * ux)
+    la, lb = arms(d, radius[a], radius[b])
+    inv = 1.0 / d
+    ga = la * inv
+    gb = lb * inv
+    cx = ga * angvel[a, 0] + gb * angvel[b, 0]
+    cy = ga * angvel[a, 1] + gb * angvel[b, 1]
+    cz = ga * angvel[a, 2] + gb * angvel[b, 2]
+    mx = 0.5 * (ux + wx)
+    my = 0.5 * (uy + wy)
+    mz = 0.5 * (uz + wz)
+    k = ks * dt  # -K_s s = K_s dt c x m
+    s0 = k * (cy * mz - cz * my)
+    s1 = k * (cz * mx - cx * mz)
+    s2 = k * (cx * my - cy * mx)
+    sn = (s0 * wx + s1 * wy + s2 * wz) * inv * inv
+    r0, r1, r2, _ = rotate_core(s0 - sn * wx, s1 - sn * wy, s2 - sn * wz, wx, wy, wz, ux, uy,
+                                uz, d, du)
+    fs[p, 0] += r0
+    fs[p, 1] += r1
+    fs[p, 2] += r2
 
 
 @njit_inline
