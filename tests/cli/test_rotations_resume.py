@@ -35,7 +35,7 @@ def test_a_free_rotation_run_resumes_to_the_bit(tmp_path):
     r = cli_run(["run", TINY, "-o", str(ref)] + ARGS)
     assert r.exit_code == 0, r.output
     out = tmp_path / "cut"
-    r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=700"] + ARGS)
+    r = cli_run(["run", TINY, "-o", str(out), "--set", "run.max_steps=720"] + ARGS)
     assert r.exit_code == 0, r.output
     r = cli_run(["run", TINY, "-o", str(out), "--resume"] + ARGS)
     assert r.exit_code == 0, r.output
