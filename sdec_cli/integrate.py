@@ -683,39 +683,54 @@ def _apply_stiffness(x, y, li, lj, kn, ks, nrm, free):
 
 @njit
 def _power_iteration(li, lj, kn, ks, nrm, mass, free, iters, seed_vec):
-    """Largest eigenvalue of M^-1/2 K M^-1/2 (Rayleigh quotient of the power method).
+    """Largest eigenvalue of M^-1/2 K M^-1/2 (Rayleigh quotient of the power method), over
+    the translations."""
+    return _power_method(li, lj, nrm, nrm[:0, 0], nrm[:0, 0], kn, ks, ks[:0], ks[:0], mass,
+                         mass[:0], free, iters, seed_vec, 3)
+
+
+@njit
+def _power_method(li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, mass, inertia, free, iters,
+                  seed_vec, dof):
+    """Largest eigenvalue of M^-1/2 K M^-1/2 (Rayleigh quotient of the power method) over
+    ``dof`` degrees of freedom per element: 3, the translations (:func:`_apply_stiffness`), or
+    6 with the rotations (:func:`_apply_stiffness6`; M: the mass for translations, the moment
+    of inertia for rotations).
 
     Plain loops, no array expressions: numba compiles those with error paths that cost
     seconds of start-up.
     """
     n = mass.shape[0]
-    inv_sqrt_m = np.zeros(n)
-    q = np.zeros((n, 3))
+    inv_sqrt = np.zeros((n, dof))
+    q = np.zeros((n, dof))
     for e in range(n):
         if free[e]:
-            inv_sqrt_m[e] = 1.0 / math.sqrt(mass[e])
-            for k in range(3):
+            for k in range(dof):
+                inv_sqrt[e, k] = 1.0 / math.sqrt(mass[e] if k < 3 else inertia[e])
                 q[e, k] = seed_vec[e, k]
-    x = np.zeros((n, 3))
-    y = np.zeros((n, 3))
+    x = np.zeros((n, dof))
+    y = np.zeros((n, dof))
     lam = 0.0
     for it in range(iters):
         norm2 = 0.0
         for e in range(n):
-            for k in range(3):
+            for k in range(dof):
                 norm2 += q[e, k] * q[e, k]
         if norm2 == 0.0:
             return 0.0
         inv = 1.0 / math.sqrt(norm2)
         for e in range(n):
-            for k in range(3):
+            for k in range(dof):
                 q[e, k] *= inv
-                x[e, k] = q[e, k] * inv_sqrt_m[e]
-        _apply_stiffness(x, y, li, lj, kn, ks, nrm, free)
+                x[e, k] = q[e, k] * inv_sqrt[e, k]
+        if dof == 3:
+            _apply_stiffness(x, y, li, lj, kn, ks, nrm, free)
+        else:
+            _apply_stiffness6(x, y, li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, free)
         lam = 0.0
         for e in range(n):
-            for k in range(3):
-                y[e, k] *= inv_sqrt_m[e]
+            for k in range(dof):
+                y[e, k] *= inv_sqrt[e, k]
                 lam += q[e, k] * y[e, k]
                 q[e, k] = y[e, k]
     return lam
@@ -834,44 +849,6 @@ def _apply_stiffness6(x, y, li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, free):
 
 
 @njit
-def _power_iteration6(li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, mass, inertia, free, iters,
-                      seed_vec):
-    """Largest eigenvalue of M^-1/2 K M^-1/2 over 6 degrees of freedom per element (M: the
-    mass for translations, the moment of inertia for rotations)."""
-    n = mass.shape[0]
-    inv_sqrt = np.zeros((n, 6))
-    q = np.zeros((n, 6))
-    for e in range(n):
-        if free[e]:
-            for k in range(6):
-                inv_sqrt[e, k] = 1.0 / math.sqrt(mass[e] if k < 3 else inertia[e])
-                q[e, k] = seed_vec[e, k]
-    x = np.zeros((n, 6))
-    y = np.zeros((n, 6))
-    lam = 0.0
-    for it in range(iters):
-        norm2 = 0.0
-        for e in range(n):
-            for k in range(6):
-                norm2 += q[e, k] * q[e, k]
-        if norm2 == 0.0:
-            return 0.0
-        inv = 1.0 / math.sqrt(norm2)
-        for e in range(n):
-            for k in range(6):
-                q[e, k] *= inv
-                x[e, k] = q[e, k] * inv_sqrt[e, k]
-        _apply_stiffness6(x, y, li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, free)
-        lam = 0.0
-        for e in range(n):
-            for k in range(6):
-                y[e, k] *= inv_sqrt[e, k]
-                lam += q[e, k] * y[e, k]
-                q[e, k] = y[e, k]
-    return lam
-
-
-@njit
 def _gershgorin6(li, lj, nrm, arm_a, arm_b, kn, ks, kr, kt, mass, inertia, free):
     """Gershgorin bound over 6 degrees of freedom: each link's 12 x 12 block assembled column
     by column (:func:`_link_block6` on unit vectors), its absolute values summed by row,
@@ -927,8 +904,8 @@ def _critical_timestep6(pos, mass, group, li, lj, kn, ks, alpha, iters, seed, ra
     free = group == 0
     rng = np.random.default_rng(seed)
     start = rng.random((len(mass), 6)) - 0.5
-    lam = _power_iteration6(li, lj, nrm, arm_a, arm_b, kn_eff, ks, kr, kt, mass, inertia,
-                            free, iters, start)
+    lam = _power_method(li, lj, nrm, arm_a, arm_b, kn_eff, ks, kr, kt, mass, inertia, free,
+                        iters, start, 6)
     lam_bound = _gershgorin6(li, lj, nrm, arm_a, arm_b, kn_eff, ks, kr, kt, mass, inertia,
                              free)
     dt = 2.0 / math.sqrt(lam) if lam > 0 else math.inf

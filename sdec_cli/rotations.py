@@ -46,6 +46,20 @@ def arms(d, ra, rb):
 
 
 @njit_inline
+def branches(a, b, pos, vel, dt):
+    """The current branch vector W = x_b - x_a, the previous one U = W - dt (v_b - v_a) and
+    their lengths: ``(W, U, |W|, |U|)`` as 8 scalars."""
+    wx = pos[b, 0] - pos[a, 0]
+    wy = pos[b, 1] - pos[a, 1]
+    wz = pos[b, 2] - pos[a, 2]
+    ux = wx - dt * (vel[b, 0] - vel[a, 0])
+    uy = wy - dt * (vel[b, 1] - vel[a, 1])
+    uz = wz - dt * (vel[b, 2] - vel[a, 2])
+    return (wx, wy, wz, ux, uy, uz, math.sqrt(wx * wx + wy * wy + wz * wz),
+            math.sqrt(ux * ux + uy * uy + uz * uz))
+
+
+@njit_inline
 def spin_shear(a, b, pos, vel, angvel, radius, dt, ks, fs, p):
     """Add to ``fs[p]`` (tangent to the previous normal u) the shear of the spins of a and b
     over the step, so that the law, which rotates it to the current normal n and adds the
@@ -57,14 +71,7 @@ def spin_shear(a, b, pos, vel, angvel, radius, dt, ks, fs, p):
     translations to third order in its angle (``W - U = tan(dtheta / 2) w x (U + W)``).  Its
     part tangent to n is carried back to u (:func:`sdec_cli.laws.rotate_core`, exact for a
     tangent vector), so the law's rotation gives it back as it is."""
-    wx = pos[b, 0] - pos[a, 0]
-    wy = pos[b, 1] - pos[a, 1]
-    wz = pos[b, 2] - pos[a, 2]
-    ux = wx - dt * (vel[b, 0] - vel[a, 0])
-    uy = wy - dt * (vel[b, 1] - vel[a, 1])
-    uz = wz - dt * (vel[b, 2] - vel[a, 2])
-    d = math.sqrt(wx * wx + wy * wy + wz * wz)
-    du = math.sqrt(ux * ux + uy * uy + uz * uz)
+    wx, wy, wz, ux, uy, uz, d, du = branches(a, b, pos, vel, dt)
     la, lb = arms(d, radius[a], radius[b])
     inv = 1.0 / d
     ga = la * inv
@@ -148,14 +155,7 @@ def link_moment(l, a, b, pos, vel, angvel, radius, dt, ks, state, breakable, fn,
     as the shear force) minus ``K_r`` times the tangential relative rotation ``(w_b - w_a)
     dt``, the twisting part minus ``K_t`` times its normal part, each clipped at its strength
     (docs/model.md, "Free rotations"); returns the moment vector (m0, m1, m2)."""
-    wx = pos[b, 0] - pos[a, 0]
-    wy = pos[b, 1] - pos[a, 1]
-    wz = pos[b, 2] - pos[a, 2]
-    ux = wx - dt * (vel[b, 0] - vel[a, 0])
-    uy = wy - dt * (vel[b, 1] - vel[a, 1])
-    uz = wz - dt * (vel[b, 2] - vel[a, 2])
-    d = math.sqrt(wx * wx + wy * wy + wz * wz)
-    du = math.sqrt(ux * ux + uy * uy + uz * uz)
+    wx, wy, wz, ux, uy, uz, d, du = branches(a, b, pos, vel, dt)
     r0, r1, r2, inv = rotate_core(mr[l, 0], mr[l, 1], mr[l, 2], ux, uy, uz, wx, wy, wz, du, d)
     nx = wx * inv
     ny = wy * inv
