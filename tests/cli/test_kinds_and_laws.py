@@ -50,7 +50,7 @@ def _resume_with(tmp_path, checkpoint, change):
 
 def test_every_element_is_concrete_and_every_link_of_the_papers_law(checkpoint):
     _, (arrays, attrs) = checkpoint
-    assert attrs["state_format"] == 5
+    assert attrs["state_format"] >= 5  # 6 since the rotations (test_rotations_resume.py)
     kind, law = arrays["elements/kind"], arrays["links/law_id"]
     assert kind.dtype == np.int8 and law.dtype == np.int8
     assert len(kind) == len(arrays["elements/radius"]) and len(law) == len(arrays["links/i"])
@@ -80,7 +80,7 @@ def test_a_checkpoint_of_state_format_4_is_refused(tmp_path, checkpoint):
 
     r, touched = _resume_with(tmp_path, checkpoint, change)
     assert r.exit_code == 2, r.output
-    assert "state format 4" in r.output and "reads format 5 only" in r.output
+    assert "state format 4" in r.output and "reads format 6 only" in r.output
     assert not touched
 
 
