@@ -298,8 +298,9 @@ def test_lammps_is_for_the_benchmark_only():
 # the programme contract (programmes/base.py): programmes drive the Simulation through its
 # named methods and import no kernel; nothing outside programmes/ knows a programme's name
 
-KERNEL_MODULES = {f"sdec_cli.{k}" for k in ("laws", "forces", "integrate", "neighbours", "grow",
-                                             "partition", "portable_kernels", "team", "_jit")}
+KERNEL_MODULES = {f"sdec_cli.{k}" for k in ("laws", "forces", "rotations", "integrate",
+                                             "neighbours", "grow", "partition",
+                                             "portable_kernels", "team", "_jit")}
 
 
 def _modules(*names: str) -> list[str]:
