@@ -109,10 +109,24 @@ class Material:
     strength_spread: float = key(0.0, "coefficient of variation (std / mean) of the link "
                                  "strengths when strength_distribution is not none", ge=0, le=2)
     softening_law: str = key("paper", "tensile softening of a link: paper (extension to "
-                             "rupture (beta + 1) T / K_n, eq. 10) or fracture_energy (each link "
+                             "rupture (beta + 1) T / K_n, eq. 10), fracture_energy (each link "
                              "dissipates link_fracture_energy per unit surface: extension to "
-                             "rupture 2 G_l / T, whatever its length)",
-                             choices=("paper", "fracture_energy"))
+                             "rupture 2 G_l / T, whatever its length) or bilinear (the tail "
+                             "law: a steep first branch to a knee, a long low tail, the "
+                             "cohesion falling with the damage; its link energy by "
+                             "link_ductility)", choices=("paper", "fracture_energy", "bilinear"))
+    link_ductility: str = key("energy", "softening_law = \"bilinear\": how the link energy "
+                              "follows the link's strength T and length D; every link "
+                              "dissipates G_l (energy), softens over the same opening past "
+                              "its peak (opening: energy about G_l T / T_deck) or has the same "
+                              "beta (beta: about G_l (T / T_deck)^2 D / D_mean); G_l is the "
+                              "energy of a link of the deck's T and the mean length",
+                              choices=("energy", "opening", "beta"))
+    knee_stress: float = key(1.0 / 3.0, "softening_law = \"bilinear\": force at the knee over "
+                             "the peak force T A (Petersson: 1/3)", gt=0, lt=1)
+    knee_opening: float = key(2.0 / 9.0, "softening_law = \"bilinear\": opening past the peak "
+                              "at the knee over the whole softening opening (Petersson: "
+                              "0.8/3.6)", gt=0, lt=1)
     shear_fracture_energy: float = key(0.0, "G_II: a cohesive link also breaks (in shear) once its "
                                        "sliding has dissipated this much per unit interaction "
                                        "surface; 0 never (the paper: sliding does not break a "
@@ -595,6 +609,14 @@ def _keys_without_effect(deck: Deck, file: str) -> list[Problem]:
                            "effect with material.strength_distribution = \"none\": set "
                            "strength_distribution = \"weibull\" or \"lognormal\", or remove "
                            "strength_spread", file))
+    if m.softening_law != "bilinear":
+        for name in ("link_ductility", "knee_stress", "knee_opening"):
+            value, default = getattr(m, name), Material.__dataclass_fields__[name].default
+            if value != default:
+                shown = f'"{value}"' if isinstance(value, str) else _g3(value)
+                out.append(Problem(f"material.{name}", f"{shown} has no effect with "
+                                   f"material.softening_law = \"{m.softening_law}\": set "
+                                   f"softening_law = \"bilinear\", or remove {name}", file))
     synthetic = not (ld.incident_strain_file if ld.bars else ld.velocity_file)
     needs = {  # key: (in effect, what to set)
         "gauge_length": (ld.control == "gauge", 'loading.control = "gauge"'),
@@ -948,7 +970,8 @@ def reference_markdown() -> str:
             "(checked after the build) and at most the critical step.",
             "- A key given another value than its default must have an effect: "
             "`material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
-            "`\"lognormal\"`; of the `[loading]` keys a programme reads (*read by* above; the "
+            "`\"lognormal\"`; `link_ductility`, `knee_stress` and `knee_opening` need "
+            "`softening_law = \"bilinear\"`; of the `[loading]` keys a programme reads (*read by* above; the "
             "keys of other programmes are allowed, so that one deck runs several), "
             "`gauge_length` needs `control = \"gauge\"`, `control_rate` a servo "
             "(`control = \"gauge\"` or `\"lateral\"`), `control_time` a servo or the "

@@ -29,9 +29,10 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from sdec_cli._jit import njit, njit_inline, njit_loop
-from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, cohesive_energy, elastic_normal,
-                           limit_shear, link_update, pair_geometry, shear_trial)
-from sdec_cli.state import PAPER_LAW
+from sdec_cli.law_tail import tail_one
+from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
+                           elastic_normal, limit_shear, link_update, pair_geometry, shear_trial)
+from sdec_cli.state import PAPER_LAW, TAIL_LAW
 
 # The links go through the loop in blocks of BLOCK: first the common case of every link of the
 # block (cohesive, breakable, on an elastic or compression branch, below its shear limit) in
@@ -89,6 +90,10 @@ def link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     is its own function, called here); returns 1 if the link broke now, else 0."""
     if law_id[l] == PAPER_LAW:
         return link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
+                        fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
+                        broken_step, rupture_mode, law, step)
+    if law_id[l] == TAIL_LAW:
+        return tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                         fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
                         broken_step, rupture_mode, law, step)
     return 0
@@ -166,34 +171,16 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
 @njit_inline
 def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state, fs, fn, fvec,
                   d_min, soft, rupture_work, broken_step, rupture_mode, step):
-    """Break a cohesive link that slid its shear fracture energy, at the current positions.
-
-    It becomes the contact of a broken link at once: a compressed pair keeps pushing with the
-    contact force ``K_n (D_0 - D)``, ``D_0 = min(D_eq, R_a + R_b)`` (no force jump), and loses
-    its shear force.  What the link held beyond that contact's elastic energy (its elastic
-    normal and shear energy, plus what its softening and compaction dissipated) leaves the
-    books as rupture energy."""
+    """Break a cohesive link that slid its shear fracture energy, at the current positions
+    (:func:`sdec_cli.laws.break_in_shear`, with what the paper's law held in its normal
+    direction)."""
     a = li[l]
     b = lj[l]
     d, nx, ny, nz = pair_geometry(pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1],
                                   pos[b, 2])
     stored, diss = cohesive_energy(d, d_eq[l], kn, fmax, beta, alpha, d_min[l], soft[l])
-    shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / (xi * kn)
-    d0 = d_eq[l]
-    rsum = radius[a] + radius[b]
-    if rsum < d0:
-        d0 = rsum
-    fc = kn * (d0 - d) if d < d0 else 0.0
-    rupture_work[l] += stored + diss + shear - 0.5 * fc * fc / kn
-    for k in range(3):
-        fs[l, k] = 0.0
-    fvec[l, 0] = fc * nx
-    fvec[l, 1] = fc * ny
-    fvec[l, 2] = fc * nz
-    fn[l] = fc
-    state[l] = BROKEN
-    broken_step[l] = step
-    rupture_mode[l] = 2
+    break_in_shear(l, d, nx, ny, nz, stored + diss, radius, li, lj, d_eq, kn, xi, state, fs, fn,
+                   fvec, rupture_work, broken_step, rupture_mode, step)
 
 
 @njit_loop

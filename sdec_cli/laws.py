@@ -278,6 +278,33 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
     return fn, nx, ny, nz, f0, f1, f2, state, d_min, s, slip, 0.0
 
 
+@njit_inline
+def break_in_shear(l, d, nx, ny, nz, held, radius, li, lj, d_eq, kn, xi, state, fs, fn, fvec,
+                   rupture_work, broken_step, rupture_mode, step):
+    """Link l becomes at once the contact of a broken link (shear rupture, mode 2) at
+    distance d along n: a compressed pair keeps pushing with the contact force
+    ``K_n (D_0 - D)``, ``D_0 = min(D_eq, R_a + R_b)`` (no force jump), and loses its shear
+    force.  What the link held beyond that contact's elastic energy (``held``, its normal
+    energy stored and dissipated by its law, plus its shear energy) leaves the books as
+    rupture energy."""
+    shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / (xi * kn)
+    d0 = d_eq[l]
+    rsum = radius[li[l]] + radius[lj[l]]
+    if rsum < d0:
+        d0 = rsum
+    fc = kn * (d0 - d) if d < d0 else 0.0
+    rupture_work[l] += held + shear - 0.5 * fc * fc / kn
+    for k in range(3):
+        fs[l, k] = 0.0
+    fvec[l, 0] = fc * nx
+    fvec[l, 1] = fc * ny
+    fvec[l, 2] = fc * nz
+    fn[l] = fc
+    state[l] = BROKEN
+    broken_step[l] = step
+    rupture_mode[l] = 2
+
+
 @njit
 def cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s):
     """(stored, dissipated) normal energy of an unbroken link at distance d.
@@ -310,18 +337,21 @@ def cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s):
 
 def single_link(pa, pb, va, vb, dt, *, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0=None,
                 beta=1.0, alpha=1.0, breakable=True, state=INTACT, fs=(0.0, 0.0, 0.0),
-                d_min=None, s=0.0):
+                d_min=None, s=0.0, update=None, extra=()):
     """Evaluate one link alone (plain Python, for tests and users); returns a dict.
 
     Same arguments as :func:`link_update` with defaults; ``force_on_b`` is ``f_n n + f_s``.
+    ``update``: another law's function of the same arguments followed by ``extra``
+    (:func:`sdec_cli.law_tail.single_tail_link`).
     """
     d_min = d_eq if d_min is None else d_min
     d0 = d_eq if d0 is None else d0
+    update = link_update if update is None else update
     pa, pb, va, vb = (np.asarray(x, dtype=np.float64) for x in (pa, pb, va, vb))
-    out = link_update(pa[0], pa[1], pa[2], pb[0], pb[1], pb[2], va[0], va[1], va[2],
-                      vb[0], vb[1], vb[2], dt, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0,
-                      beta, alpha, breakable, state, float(fs[0]), float(fs[1]), float(fs[2]),
-                      d_min, s)
+    out = update(pa[0], pa[1], pa[2], pb[0], pb[1], pb[2], va[0], va[1], va[2],
+                 vb[0], vb[1], vb[2], dt, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0,
+                 beta, alpha, breakable, state, float(fs[0]), float(fs[1]), float(fs[2]),
+                 d_min, s, *extra)
     fn, nx, ny, nz, f0, f1, f2, state, d_min, s, slip, released = out
     n = np.array([nx, ny, nz])
     fs_arr = np.array([f0, f1, f2])

@@ -23,8 +23,10 @@ import numpy as np
 
 from sdec_cli import portable, portable_kernels
 from sdec_cli.errors import DeckError, Problem
+from sdec_cli.law_tail import tail_energy_factor
 from sdec_cli.neighbours import find_pairs
-from sdec_cli.state import SPECIMEN, Links, link_parameter_arrays, uniform_parameters
+from sdec_cli.state import (PAPER_LAW, SPECIMEN, TAIL_LAW, Links, link_parameter_arrays,
+                            uniform_parameters)
 
 _VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 
@@ -136,6 +138,8 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakabl
     ``softening_law = "fracture_energy"``: each link dissipates ``link_fracture_energy`` per
     unit interaction surface when it breaks, so its softening extension is ``2 G_l / T`` whatever
     its length, and ``beta = 2 G_l kappa / (T^2 D_eq) - 1`` (0, brittle, if negative).
+    ``"bilinear"``: the tail law's beta by ``link_ductility`` (:func:`tail_beta`), 0 if
+    negative.
     """
     m = len(d_eq)
     rng = np.random.default_rng([int(seed), 0x5DEC])  # a stream of its own, apart from packing
@@ -144,6 +148,9 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakabl
     cohesion = material.cohesion * strength_factors(m, dist, spread, rng)
     if material.softening_law == "fracture_energy":
         beta = 2.0 * material.link_fracture_energy * kappa / (tensile * tensile * d_eq) - 1.0
+    elif material.softening_law == "bilinear":
+        beta = tail_beta(material, tensile, d_eq, kappa, breakable)
+    if material.softening_law != "paper":
         short = beta < 0.0
         clamped = int(np.sum(short if breakable is None else short & breakable))
         beta = np.maximum(beta, 0.0)
@@ -151,6 +158,27 @@ def link_strengths(material, d_eq: np.ndarray, kappa: float, seed: int, breakabl
         beta = np.full(m, material.softening_factor)
         clamped = 0
     return tensile, cohesion, beta, clamped
+
+
+def tail_beta(material, tensile: np.ndarray, d_eq: np.ndarray, kappa: float, breakable=None):
+    """Per-link beta of the tail law (``softening_law = "bilinear"``; negative: too long or
+    too weak for its energy).  A link of strength T and length D softens over ``w = beta x_p``
+    past its peak ``x_p = T D / kappa`` and dissipates ``T x_p (1/2 + a beta)`` per unit
+    surface (``a``: law_tail.tail_energy_factor).  ``link_ductility``: ``energy``, every link
+    G_l; ``opening``, every link the w, and ``beta`` the beta, of a link of the deck's T and
+    the mean length of the breakable links that dissipates G_l."""
+    g = material.link_fracture_energy
+    a = tail_energy_factor(material.knee_stress, material.knee_opening)
+    x_p = tensile * d_eq / kappa
+    if material.link_ductility == "energy":
+        return (g / (tensile * x_p) - 0.5) / a
+    t0 = material.tensile_strength
+    d_mean = float(np.mean(d_eq if breakable is None or not breakable.any() else d_eq[breakable]))
+    x_p0 = t0 * d_mean / kappa
+    beta0 = (g / (t0 * x_p0) - 0.5) / a
+    if material.link_ductility == "beta":
+        return np.full(len(d_eq), beta0)
+    return beta0 * x_p0 / x_p  # the same opening w = beta0 x_p0
 
 
 def build_links(pos, radius, group, material, volume: float, interior_mask=None, seed: int = 0):
@@ -209,12 +237,14 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), broken_step=np.full(m, -1, np.int64),
         rupture_mode=np.zeros(m, np.int8),
         **link_parameter_arrays(m, breakable=breakable, tensile=tensile, cohesion=cohesion,
-                                beta=beta))
+                                beta=beta, law_id=TAIL_LAW if material.softening_law ==
+                                "bilinear" else PAPER_LAW))
     law = uniform_parameters(
         kappa=kappa, xi=xi, tan_i=portable.tan_(math.radians(material.internal_friction)),
         tan_c=portable.tan_(math.radians(material.contact_friction)),
         alpha=material.unloading_factor, efac=material.energy_factor,
-        g_shear=material.shear_fracture_energy)
+        g_shear=material.shear_fracture_energy, knee_stress=material.knee_stress,
+        knee_opening=material.knee_opening)
     return links, law, report
 
 

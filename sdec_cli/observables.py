@@ -15,8 +15,9 @@ import numpy as np
 from sdec_cli import portable, portable_kernels
 from sdec_cli._jit import njit
 from sdec_cli.forces import contact_stiffness
+from sdec_cli.law_tail import tail_energy
 from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
-from sdec_cli.state import PAPER_LAW, State
+from sdec_cli.state import PAPER_LAW, TAIL_LAW, State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 
@@ -24,7 +25,7 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
                    slip_work, law_id, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi,
-                   alpha, efac):
+                   alpha, efac, knee_stress, knee_opening):
     """(stored, softening, rupture, slip, compaction) energy of the links and contacts; a
     link's stored and dissipated energy by its law id (a closed switch over state.LAWS)."""
     stored = 0.0
@@ -42,7 +43,7 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
         shear = 0.5 * (fs[l, 0] ** 2 + fs[l, 1] ** 2 + fs[l, 2] ** 2) / ks
         slip += slip_work[l]
         rupt += rupture_work[l]
-        if law_id[l] != PAPER_LAW:  # no other law yet
+        if law_id[l] != PAPER_LAW and law_id[l] != TAIL_LAW:
             continue
         if not breakable[l]:  # glued platen link: linear elastic
             stored += 0.5 * kn * (d - d_eq[l]) ** 2 + shear
@@ -54,8 +55,12 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
                 stored += 0.5 * kn * (d0 - d) ** 2
             stored += shear
             continue
-        st, di = cohesive_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
-                                 d_min[l], soft[l])
+        if law_id[l] == TAIL_LAW:
+            st, di = tail_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
+                                 d_min[l], soft[l], knee_stress, knee_opening)
+        else:
+            st, di = cohesive_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
+                                     d_min[l], soft[l])
         stored += st + shear
         if soft[l] > 0.0:
             comp = d_eq[l] - d_min[l]
@@ -84,7 +89,8 @@ def energies(state: State, law) -> dict:
     stored, soft, rupt, slip, comp = _pair_energies(
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
         lk.rupture_work, lk.slip_work, lk.law_id, lk.breakable, lk.tensile, lk.beta, c.i, c.j,
-        c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac)
+        c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac, law.knee_stress,
+        law.knee_opening)
     return dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                 compaction=comp)
 

@@ -23,8 +23,9 @@ SPECIMEN, BOTTOM, TOP = 0, 1, 2
 # kind or law is a new entry here and its own kernel (the step dispatches on the code)
 KINDS = ("concrete",)
 CONCRETE = 0
-LAWS = ("paper",)   # the paper's cohesive law with softening, rupture and friction (laws.py)
-PAPER_LAW = 0
+LAWS = ("paper",   # the paper's cohesive law with softening, rupture and friction (laws.py)
+        "tail")    # bilinear softening with a tail, damaged shear capacity (law_tail.py)
+PAPER_LAW, TAIL_LAW = 0, 1
 
 
 @dataclass
@@ -92,6 +93,10 @@ LAW_PARAMETERS = (
     LawParameter("efac", float, False, 1.0, "deck", "interaction surface factor e (contacts)"),
     LawParameter("g_shear", float, False, 0.0, "deck",
                  "J/m^2, shear rupture after this sliding dissipation per surface; 0 never"),
+    LawParameter("knee_stress", float, False, 1.0 / 3.0, "deck",
+                 "tail law: force at the knee over T A"),
+    LawParameter("knee_opening", float, False, 2.0 / 9.0, "deck",
+                 "tail law: opening past the peak at the knee over the whole, beta x_p"),
 )
 
 # version of the checkpoint layout (state.h5; a newly declared array is a new layout): 2 since

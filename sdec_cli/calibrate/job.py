@@ -75,6 +75,11 @@ def _check_deck(deck: Deck, deck_path: str) -> None:
                                 'factor of the paper law (eqs. 6-7, 21); "affine" already '
                                 "scales each packing's stiffness to the deck's E, so there is "
                                 'no e to identify: use stiffness_law = "paper"', deck_path))
+    if m.softening_law == "bilinear":
+        raise DeckError(Problem("material.softening_law", '"bilinear": calibrate identifies '
+                                'G_l (or beta) of the "paper" and "fracture_energy" softening '
+                                "only; set the bilinear law's link_fracture_energy by hand "
+                                "(docs/fracture.md)", deck_path))
     if deck.specimen.packing_file:
         raise DeckError(Problem("specimen.packing_file", "calibrate makes its own packings "
                                 "from the seeds run.seed + k; remove packing_file", deck_path))
