@@ -122,7 +122,7 @@ def test_no_import_cycle():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-KERNELS = ("laws", "forces", "integrate", "neighbours", "grow", "partition")
+KERNELS = ("laws", "law_tail", "forces", "integrate", "neighbours", "grow", "partition")
 NO_NUMBA = ("runner", "programmes", "calibrate", "plot", "jobs", "cli")
 
 
