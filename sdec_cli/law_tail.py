@@ -130,8 +130,9 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
              rupture_mode, law, step):
     """Update link l of the tail law (:func:`sdec_cli.forces.link_one`'s arguments and
-    bookkeeping); returns 1 if it broke now, else 0.  Its rupture mode is shear when it was
-    on its damaged Mohr-Coulomb limit at the step before."""
+    bookkeeping); returns 1 if it broke now, else 0.  Its rupture mode is shear (2) when its
+    sliding dissipated more than the normal energy it held at rupture, else tension (1); a
+    shear rupture (``g_shear``) is mode 2."""
     a = np.uint64(li[l])
     b = np.uint64(lj[l])
     de = d_eq[l]
@@ -158,10 +159,9 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         fmax, coh, law.tan_i, law.tan_c, d0, b_l, law.alpha, breakable[l], was,
         fs0, fs1, fs2, d_min[l], s_was, ks, kw)
     if st == BROKEN and was != BROKEN:
-        x_p = fmax / kn
-        lim = remaining(s_was, x_p, b_l * x_p, fmax, ks, kw) * coh + fn[l] * law.tan_i
-        rupture_mode[l] = 2 if lim > 0.0 and (fs0 * fs0 + fs1 * fs1 + fs2 * fs2
-                                               >= 0.98 * lim * lim) else 1
+        # the damaged limit vanishes at rupture, so every sheared link ends on it: shear mode
+        # when the link dissipated more by sliding than its normal law held
+        rupture_mode[l] = 2 if slip_work[l] + slip > rel else 1
     fs[l, 0] = f0
     fs[l, 1] = f1
     fs[l, 2] = f2

@@ -3,6 +3,7 @@
 
     python studies/fracture/tail.py BATCH_DIR[=LABEL] ... [--by KEY[,KEY...]] [--rows]
 
+(a run folder instead of a batch folder is one job)
 Per job (``--rows``) or per group of the override keys ``--by`` (mean ± std over the seeds),
 from each job's history.csv and the batch's results.csv:
 
@@ -27,6 +28,7 @@ import argparse
 import collections
 import csv
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +80,18 @@ def measures(folder: Path, gauge_length: float) -> dict:
     return out
 
 
+def jobs(path: Path):
+    """The rows of a batch's results.csv, or of one run folder (its summary.toml)."""
+    if not (path / "results.csv").exists():
+        with open(path / "summary.toml", "rb") as f:
+            res = tomllib.load(f)
+        flat = {f"result.{k}": v for table in res.values() if isinstance(table, dict)
+                for k, v in table.items()}
+        return [dict(flat, status="done", folder=".")]
+    with open(path / "results.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
 COLUMNS = [("peak", "sigma_t MPa", 1e-6, "{:.2f}"), ("E", "E(2-10 %) GPa", 1e-9, "{:.1f}"),
            ("eps_pk", "eps_pk/(sig/E)", 1, "{:.2f}"), ("E70", "E70/E", 1, "{:.3f}"),
            ("KU", "K/U post-peak", 1, "{:.3f}"), ("crack", "G crack J/m2", 1, "{:.1f}"),
@@ -96,16 +110,15 @@ def main(argv=None):
     for spec in args.batches:
         path, _, label = spec.partition("=")
         batch = Path(path)
-        with open(batch / "results.csv", newline="") as f:
-            for r in csv.DictReader(f):
-                if r["status"] != "done":
-                    continue
-                m = measures(batch / r["folder"], float(r["result.gauge_length_m"]))
-                m["crack"] = float(r["result.crack_fracture_energy_J_per_m2"])
-                name = [label or batch.name] + [r.get(k, "") for k in keys]
-                if args.rows:
-                    name.append(f"seed {r.get('run.seed', '')}")
-                groups.setdefault(tuple(name), []).append(m)
+        for r in jobs(batch):
+            if r["status"] != "done":
+                continue
+            m = measures(batch / r["folder"], float(r["result.gauge_length_m"]))
+            m["crack"] = float(r["result.crack_fracture_energy_J_per_m2"])
+            name = [label or batch.name] + [r.get(k, "") for k in keys]
+            if args.rows:
+                name.append(f"seed {r.get('run.seed', '')}")
+            groups.setdefault(tuple(name), []).append(m)
     head = ["batch"] + keys + (["job"] if args.rows else []) + ["n"] + [c[1] for c in COLUMNS]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))

@@ -255,6 +255,15 @@ def test_the_step_runs_each_tail_link_through_its_law(material):
             continue  # broke by its shear fracture energy: the kernel's own branch
         assert links.fn[l] == want["fn"], l
         np.testing.assert_array_equal(links.fs[l], want["fs"])
+    # the mode of a normal rupture: shear when the sliding dissipated more than the link held
+    now = (before.state != BROKEN) & (links.state == BROKEN) & (
+        links.rupture_work - before.rupture_work > 0)
+    held = links.rupture_work - before.rupture_work
+    normal = now & ~((links.rupture_mode == 2) & (sim.law.g_shear > 0)
+                     & (links.slip_work >= sim.law.g_shear * links.area))
+    assert normal.any()
+    np.testing.assert_array_equal(links.rupture_mode[normal],
+                                  np.where(links.slip_work[normal] > held[normal], 2, 1))
     states = set(zip(before.state.tolist(), links.state.tolist()))
     assert {(INTACT, SOFTENING), (SOFTENING, BROKEN), (BROKEN, BROKEN)} <= states
     assert broke == int(np.sum((before.state != BROKEN) & (links.state == BROKEN))) > 0
