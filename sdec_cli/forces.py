@@ -31,7 +31,8 @@ from numba.np.arrayobj import make_array, populate_array
 from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.law_tail import tail_one
 from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
-                           elastic_normal, limit_shear, link_update, pair_geometry, shear_trial)
+                           elastic_normal, limit_shear, link_update, pair_geometry, settle_link,
+                           shear_trial, store_link)
 from sdec_cli.state import PAPER_LAW, TAIL_LAW
 
 # The links go through the loop in blocks of BLOCK: first the common case of every link of the
@@ -142,13 +143,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         lim = c_l * ar + fn[l] * tan_i
         rupture_mode[l] = 2 if lim > 0.0 and (fs0 * fs0 + fs1 * fs1 + fs2 * fs2
                                                >= 0.98 * lim * lim) else 1
-    fs[l, 0] = f0
-    fs[l, 1] = f1
-    fs[l, 2] = f2
-    fn[l] = f_n
-    fvec[l, 0] = f_n * nx + f0
-    fvec[l, 1] = f_n * ny + f1
-    fvec[l, 2] = f_n * nz + f2
+    store_link(l, f_n, nx, ny, nz, f0, f1, f2, fs, fn, fvec)
     d_min[l] = dmin  # a test first would mispredict: d_min changes at most compressed links
     if s != soft[l]:
         soft[l] = s
@@ -159,13 +154,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
                           fs, fn, fvec, d_min, soft, rupture_work, broken_step, rupture_mode,
                           step)
             return 1
-    if st != was:
-        state[l] = st
-        if st == BROKEN:
-            rupture_work[l] += rel
-            broken_step[l] = step
-            return 1
-    return 0
+    return settle_link(l, st, was, rel, state, rupture_work, broken_step, step)
 
 
 @njit_inline

@@ -28,8 +28,8 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
 from sdec_cli.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
-                           limit_shear, link_update, pair_geometry, shear_trial,
-                           single_link, zero_force_distance)
+                           limit_shear, link_update, pair_geometry, settle_link, shear_trial,
+                           single_link, store_link, zero_force_distance)
 
 
 def tail_energy_factor(ks: float, kw: float) -> float:
@@ -162,13 +162,7 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
         # the damaged limit vanishes at rupture, so every sheared link ends on it: shear mode
         # when the link dissipated more by sliding than its normal law held
         rupture_mode[l] = 2 if slip_work[l] + slip > rel else 1
-    fs[l, 0] = f0
-    fs[l, 1] = f1
-    fs[l, 2] = f2
-    fn[l] = f_n
-    fvec[l, 0] = f_n * nx + f0
-    fvec[l, 1] = f_n * ny + f1
-    fvec[l, 2] = f_n * nz + f2
+    store_link(l, f_n, nx, ny, nz, f0, f1, f2, fs, fn, fvec)
     d_min[l] = dmin
     soft[l] = s
     if slip != 0.0:
@@ -180,13 +174,7 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
             break_in_shear(l, d, ux, uy, uz, stored + diss, radius, li, lj, d_eq, kn, law.xi,
                            state, fs, fn, fvec, rupture_work, broken_step, rupture_mode, step)
             return 1
-    if st != was:
-        state[l] = st
-        if st == BROKEN:
-            rupture_work[l] += rel
-            broken_step[l] = step
-            return 1
-    return 0
+    return settle_link(l, st, was, rel, state, rupture_work, broken_step, step)
 
 
 def single_tail_link(pa, pb, va, vb, dt, *, ks=1.0 / 3.0, kw=2.0 / 9.0, **kw_args):

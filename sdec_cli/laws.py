@@ -279,6 +279,31 @@ def link_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
 
 
 @njit_inline
+def store_link(l, f_n, nx, ny, nz, f0, f1, f2, fs, fn, fvec):
+    """Link l's new shear force, normal force and force of a on b into its slots."""
+    fs[l, 0] = f0
+    fs[l, 1] = f1
+    fs[l, 2] = f2
+    fn[l] = f_n
+    fvec[l, 0] = f_n * nx + f0
+    fvec[l, 1] = f_n * ny + f1
+    fvec[l, 2] = f_n * nz + f2
+
+
+@njit_inline
+def settle_link(l, st, was, released, state, rupture_work, broken_step, step):
+    """Link l's new state into its slot; a link that broke now books what it held
+    (``released``) as rupture energy and its step; returns 1 if it broke now, else 0."""
+    if st != was:
+        state[l] = st
+        if st == BROKEN:
+            rupture_work[l] += released
+            broken_step[l] = step
+            return 1
+    return 0
+
+
+@njit_inline
 def break_in_shear(l, d, nx, ny, nz, held, radius, li, lj, d_eq, kn, xi, state, fs, fn, fvec,
                    rupture_work, broken_step, rupture_mode, step):
     """Link l becomes at once the contact of a broken link (shear rupture, mode 2) at
