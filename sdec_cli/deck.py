@@ -111,10 +111,24 @@ class Material:
     strength_spread: float = key(0.0, "coefficient of variation (std / mean) of the link "
                                  "strengths when strength_distribution is not none", ge=0, le=2)
     softening_law: str = key("paper", "tensile softening of a link: paper (extension to "
-                             "rupture (beta + 1) T / K_n, eq. 10) or fracture_energy (each link "
+                             "rupture (beta + 1) T / K_n, eq. 10), fracture_energy (each link "
                              "dissipates link_fracture_energy per unit surface: extension to "
-                             "rupture 2 G_l / T, whatever its length)",
-                             choices=("paper", "fracture_energy"))
+                             "rupture 2 G_l / T, whatever its length) or bilinear (the tail "
+                             "law: a steep first branch to a knee, a long low tail, the "
+                             "cohesion falling with the damage; its link energy by "
+                             "link_ductility)", choices=("paper", "fracture_energy", "bilinear"))
+    link_ductility: str = key("energy", "softening_law = \"bilinear\": how the link energy "
+                              "follows the link's strength T and length D; every link "
+                              "dissipates G_l (energy), softens over the same opening past "
+                              "its peak (opening: energy about G_l T / T_deck) or has the same "
+                              "beta (beta: about G_l (T / T_deck)^2 D / D_mean); G_l is the "
+                              "energy of a link of the deck's T and the mean length",
+                              choices=("energy", "opening", "beta"))
+    knee_stress: float = key(1.0 / 3.0, "softening_law = \"bilinear\": force at the knee over "
+                             "the peak force T A (Petersson: 1/3)", gt=0, lt=1)
+    knee_opening: float = key(2.0 / 9.0, "softening_law = \"bilinear\": opening past the peak "
+                              "at the knee over the whole softening opening (Petersson: "
+                              "0.8/3.6)", gt=0, lt=1)
     shear_fracture_energy: float = key(0.0, "G_II: a cohesive link also breaks (in shear) once its "
                                        "sliding has dissipated this much per unit interaction "
                                        "surface; 0 never (the paper: sliding does not break a "
@@ -383,6 +397,14 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
                 out.append(Problem(f"material.{f.name}", f"{_g3(value)} has no effect with "
                                    "material.rotations = \"blocked\": set rotations = "
                                    f"\"free\", or remove {f.name}", file))
+    if m.softening_law != "bilinear":
+        for name in ("link_ductility", "knee_stress", "knee_opening"):
+            value, default = getattr(m, name), Material.__dataclass_fields__[name].default
+            if value != default:
+                shown = f'"{value}"' if isinstance(value, str) else _g3(value)
+                out.append(Problem(f"material.{name}", f"{shown} has no effect with "
+                                   f"material.softening_law = \"{m.softening_law}\": set "
+                                   f"softening_law = \"bilinear\", or remove {name}", file))
     out += with_file(programme.keys_without_effect(deck), file)
     if m.stiffness_law == "affine" and m.stiffness_ratio == 0 and m.poisson_ratio >= 0.25:
         out.append(Problem("material.poisson_ratio", f"the affine stiffness law reaches at most "
@@ -683,6 +705,8 @@ def reference_markdown() -> str:
             "- A key given another value than its default must have an effect: "
             "`material.strength_spread > 0` needs `strength_distribution = \"weibull\"` or "
             "`\"lognormal\"`; `rolling_*` and `twisting_*` need `rotations = \"free\"`; "
+            "`link_ductility`, `knee_stress` and `knee_opening` need "
+            "`softening_law = \"bilinear\"`; "
             "of the `[loading]` keys a programme reads (*read by* above; the "
             "keys of other programmes are allowed, so that one deck runs several), a key "
             "that needs another one (*needs* in the rules above) is refused without it.",

@@ -23,8 +23,9 @@ SPECIMEN, BOTTOM, TOP = 0, 1, 2
 # kind or law is a new entry here and its own kernel (the step dispatches on the code)
 KINDS = ("concrete",)
 CONCRETE = 0
-LAWS = ("paper",)   # the paper's cohesive law with softening, rupture and friction (laws.py)
-PAPER_LAW = 0
+LAWS = ("paper",   # the paper's cohesive law with softening, rupture and friction (laws.py)
+        "tail")    # bilinear softening with a tail, damaged shear capacity (law_tail.py)
+PAPER_LAW, TAIL_LAW = 0, 1
 
 
 @dataclass
@@ -124,6 +125,10 @@ LAW_PARAMETERS = (
     LawParameter("beta_t", float, False, 0.0, "deck",
                  "twisting stiffness K_t = beta_t K_s R_a R_b"),
     LawParameter("eta_t", float, False, 0.0, "deck", "twisting strength factor"),
+    LawParameter("knee_stress", float, False, 1.0 / 3.0, "deck",
+                 "tail law: force at the knee over T A"),
+    LawParameter("knee_opening", float, False, 2.0 / 9.0, "deck",
+                 "tail law: opening past the peak at the knee over the whole, beta x_p"),
 )
 
 # version of the checkpoint layout (state.h5; a newly declared array is a new layout): 2 since
