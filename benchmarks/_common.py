@@ -37,7 +37,7 @@ SPECIMENS = {
 def build(name: str, extra=()):
     """(deck, simulation) of a benchmark specimen, packing from the cache when possible."""
     from sdec_cli.deck import load_deck
-    from sdec_cli.assembly import build_simulation
+    from sdec_cli.specimen.assembly import build_simulation
 
     # one thread unless told (run.threads = 0 would be every core); scripts set their counts
     deck = load_deck(ROOT / "decks" / "compression.toml",
@@ -49,7 +49,7 @@ def build(name: str, extra=()):
 def build_loading(name: str, steps: int):
     """(deck, simulation) of a benchmark specimen under compression at 1/s after ``steps``
     steps (the kernels compiled, the specimen at rest and loading)."""
-    from sdec_cli import integrate
+    from sdec_cli.kernels import integrate
 
     deck, sim = build(name)
     sim.prescribe(2, integrate.RAMP, [-deck.specimen.height, 1e-5, 1e9])

@@ -30,7 +30,7 @@ from _common import build_loading, peak_memory_mib, record, timed  # noqa: E402
 def common_case_pass():
     """The vectorised part of the step's link pass alone: forces.link_block over every link,
     into its stack buffer (no store into the link arrays, no scatter)."""
-    from sdec_cli import forces
+    from sdec_cli.kernels import forces
     from sdec_cli._jit import njit_loop
 
     @njit_loop
@@ -56,7 +56,8 @@ def main():
     ap.add_argument("--specimens", default="2000,6200")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
-    from sdec_cli import forces, integrate, kernel_shares, partition
+    from sdec_cli.kernels import forces, integrate, partition
+    from sdec_cli import kernel_shares
 
     rows = []
     for name in args.specimens.split(","):

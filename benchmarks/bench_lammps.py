@@ -155,7 +155,7 @@ def ladder_kernels():
 
     import numba
 
-    from sdec_cli.laws import shear_trial
+    from sdec_cli.kernels.laws import shear_trial
 
     @numba.njit(error_model="numpy")
     def central(pos, li, lj, d_eq, kn, fvec):
@@ -198,7 +198,7 @@ def sdec_ladder(sim) -> dict:
     """CPU ns per link of: a central spring, + sdec's shear trial, sdec's whole link law one
     link after the other (forces.link_forces, no scatter), and the step's link pass
     (forces.link_leaves: blocks of links, vectorised, with the scatter)."""
-    from sdec_cli import forces, partition
+    from sdec_cli.kernels import forces, partition
 
     central, central_shear = ladder_kernels()
     e, lk = sim.state.elements, sim.state.links
@@ -223,7 +223,8 @@ def sdec_ladder(sim) -> dict:
 def sdec_breakdown(sim, steps: int) -> dict:
     """CPU seconds per step of bench_kernels.py's passes on this simulation (1 thread; CPU
     time, since on a shared machine a long measurement is preempted more than a short one)."""
-    from sdec_cli import forces, kernel_shares, partition
+    from sdec_cli.kernels import forces, partition
+    from sdec_cli import kernel_shares
 
     kb, kl, _, kg = sim.kernel_args()
     kf = kb._replace(leaf_force=kb.leaf_force.copy())

@@ -25,7 +25,7 @@ from _common import build_loading, record  # noqa: E402
 
 
 def serial_part():
-    from sdec_cli import integrate
+    from sdec_cli.kernels import integrate
 
     @numba.njit(cache=False)
     def serial(nsteps, dt, B, bc, vel_g, power):
@@ -58,7 +58,7 @@ def main():
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--repeat", type=int, default=300)
     args = ap.parse_args()
-    from sdec_cli import integrate
+    from sdec_cli.kernels import integrate
 
     numba.set_num_threads(1)
     serial = serial_part()

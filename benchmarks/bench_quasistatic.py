@@ -27,7 +27,7 @@ def main():
     ap.add_argument("--set", dest="sets", action="append", default=[])
     args = ap.parse_args()
     from sdec_cli.deck import load_deck
-    from sdec_cli.runner import simulate
+    from sdec_cli.commands.runner import simulate
 
     rows, first = [], None
     for rate in (float(r) for r in args.rates.split(",")):

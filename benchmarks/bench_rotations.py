@@ -10,7 +10,7 @@ import os, sys, time
 sys.path.insert(0, os.path.dirname(__file__))
 import numba, numpy as np
 from _common import build
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 numba.set_num_threads(1)
 sims = {}
 for mode in ("blocked", "free"):

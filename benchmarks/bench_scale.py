@@ -36,9 +36,9 @@ def main():
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--threads", default="1,2")
     args = ap.parse_args()
-    from sdec_cli import integrate
+    from sdec_cli.kernels import integrate
     from sdec_cli.deck import load_deck
-    from sdec_cli.assembly import get_packing
+    from sdec_cli.specimen.assembly import get_packing
     from sdec_cli.specimen.geometry import specimen_volume
     from sdec_cli.simulation import build
 

@@ -28,7 +28,7 @@ ONE = """
 import sys
 sys.path.insert(0, {root!r})
 from sdec_cli.deck import load_deck
-from sdec_cli.runner import simulate
+from sdec_cli.commands.runner import simulate
 d = load_deck({deck!r}, ["run.threads={k}", "run.max_steps={steps}", "output.history_every=500"])
 s = simulate(d)
 print(s["run"]["link_updates_per_s"] / 1e6)

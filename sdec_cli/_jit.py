@@ -39,14 +39,14 @@ def _kernel_cache_dir() -> Path:
 
 
 # How long an OpenMP thread spins before it sleeps.  The step kernel opens one parallel loop per
-# call (its threads then meet at sdec_cli.team's barrier, which spins briefly and yields the
+# call (its threads then meet at sdec_cli.kernels.team's barrier, which spins briefly and yields the
 # core), so OpenMP's own waiting happens only between calls and around the small loops of the
 # other kernels.  libgomp's default spin (300 000) made threads that wait between parallel loops
 # steal the cores of other processes (0.04-0.8x with runs beside, benchmarks/results.md,
 # "Threads"); GOMP_SPINCOUNT=1000 lets them sleep at once.  A user's own setting wins.
 if not (os.environ.get("GOMP_SPINCOUNT") or os.environ.get("OMP_WAIT_POLICY")):
     os.environ["GOMP_SPINCOUNT"] = "1000"
-# The step kernel's team (sdec_cli.team) needs every thread it asks for running at once: an
+# The step kernel's team (sdec_cli.kernels.team) needs every thread it asks for running at once: an
 # OpenMP runtime that hands out fewer leaves its first meeting waiting forever (measured: a hang
 # with OMP_DYNAMIC=true, which libgomp applies from the load average, and with
 # OMP_THREAD_LIMIT=1 on 2 threads).  So dynamic adjustment is off, whatever the user set, and

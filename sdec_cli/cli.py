@@ -1,7 +1,7 @@
 """The ``sdec`` command line: a thin click group.
 
-Each command parses its arguments and calls one function of :mod:`sdec_cli.jobs` (``run``:
-:mod:`sdec_cli.runner`); nothing else
+Each command parses its arguments and calls one function of :mod:`sdec_cli.commands.jobs` (``run``:
+:mod:`sdec_cli.commands.runner`); nothing else
 happens here.  :class:`~sdec_cli.errors.SdecError` becomes a one-line (or one-block) message on
 stderr and its exit code: 0 ok, 1 run failure, 2 bad deck or usage.
 """
@@ -27,7 +27,7 @@ class _Named(click.Path):
         self.what = what
 
     def convert(self, value, param, ctx):
-        from sdec_cli.folders import check_name
+        from sdec_cli.io.folders import check_name
 
         try:
             check_name(str(value), self.what)
@@ -81,7 +81,7 @@ def cli():
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar or messages on the terminal.")
 def run(deck, outdir, overrides, force, resume, quiet):
     """Build the specimen of DECK and run its loading programme."""
-    from sdec_cli import runner
+    from sdec_cli.commands import runner
 
     runner.run_deck(deck, outdir, list(overrides), force=force, resume=resume, quiet=quiet)
 
@@ -93,7 +93,7 @@ def run(deck, outdir, overrides, force, resume, quiet):
               help="Validate only; do not build the packing and links.")
 def check(deck, overrides, no_build):
     """Validate DECK and print the resolved deck and derived quantities."""
-    from sdec_cli import jobs
+    from sdec_cli.commands import jobs
 
     click.echo(jobs.check_job(deck, list(overrides), build=not no_build))
 
@@ -103,7 +103,7 @@ def check(deck, overrides, no_build):
 def new(programme):
     """Print a commented template deck for PROGRAMME on stdout (cyclic: compression with
     unloading-reloading cycles)."""
-    from sdec_cli import jobs
+    from sdec_cli.commands import jobs
 
     click.echo(jobs.new_template(programme))
 
@@ -116,7 +116,7 @@ def new(programme):
 @click.option("--force", is_flag=True, help="Replace an existing output folder.")
 def pack(deck, outdir, overrides, force):
     """Build the packing of DECK: packing.h5, packing.vtu, size histogram, quality report."""
-    from sdec_cli import jobs
+    from sdec_cli.commands import jobs
 
     click.echo(jobs.pack_job(deck, outdir, list(overrides), force=force))
 
@@ -187,7 +187,7 @@ def calibrate(deck, samples, workers, scheduler, outdir, overrides, force, quiet
 def batch(deck, grids, table, overrides, outdir, workers, scheduler, quiet):
     """Run a parameter study of DECK: one run folder per job, results.csv; finished jobs are
     skipped on a rerun (needs sdec[cluster] for Dask; serial without it)."""
-    from sdec_cli import batch as bt
+    from sdec_cli.commands import batch as bt
 
     bt.batch_job(deck, list(grids), table, list(overrides), outdir, workers, scheduler, quiet)
 
@@ -202,7 +202,7 @@ def batch(deck, grids, table, overrides, outdir, workers, scheduler, quiet):
 def plot(run_dir, x, y):
     """Write PNG figures of a run, calibration or batch folder (needs the optional extra
     sdec[plot])."""
-    from sdec_cli import jobs
+    from sdec_cli.commands import jobs
 
     for path in jobs.plot_job(run_dir, x, y):
         click.echo(path)
@@ -210,7 +210,7 @@ def plot(run_dir, x, y):
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
-    from sdec_cli.runlog import stop_on_signals
+    from sdec_cli.io.runlog import stop_on_signals
 
     try:
         with stop_on_signals():  # SIGINT and SIGTERM: one message and exit 1, within 2 s

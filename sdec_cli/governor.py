@@ -1,7 +1,7 @@
 """``run.threads = 0``: every core while every core is faster, one thread when it is not.
 
 Threads of one time step work in lockstep: they meet several times per step
-(:mod:`sdec_cli.team`).  On a machine with as many other CPU-bound processes as cores, or a
+(:mod:`sdec_cli.kernels.team`).  On a machine with as many other CPU-bound processes as cores, or a
 virtual machine whose host gives it less than its cores, the operating system runs each thread
 only part of the time, and a step waits for the thread that is not running: measured on the
 2-core machine, 2 threads then ran at 0.08-1.05x of 1 thread (benchmarks/results.md,
@@ -12,7 +12,7 @@ bits for every thread count, so the count may change between any two kernel call
 (``PROBE_SECONDS`` of stepping) on the other count (1 thread if on all cores, all cores if on
 1), compares its speed with that of the call just before, and keeps the faster count when it is
 at least ``MARGIN`` faster (``MARGIN_TO_ONE`` for one thread).  A call in which the kernel found a thread missing its meetings
-(:func:`sdec_cli.integrate.advance` then goes on with one thread) moves to one thread at once.  A probe that loses doubles the time to the next one (from
+(:func:`sdec_cli.kernels.integrate.advance` then goes on with one thread) moves to one thread at once.  A probe that loses doubles the time to the next one (from
 ``PROBE_INTERVAL`` up to ``MAX_PROBE_INTERVAL``), so a machine whose state does not change
 costs a few per cent of one probe every half minute; a probe that wins starts again from the
 shortest interval.  Plain Python, no numba: the count is set through ``set_threads``.

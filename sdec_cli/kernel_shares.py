@@ -2,7 +2,7 @@
 run for the performance line (docs/architecture.md, "Performance line").
 
 The step kernel is one fused call, so its phases cannot be timed inside it.  Instead
-:func:`sample` runs the same compiled kernel (:func:`sdec_cli.integrate.advance`, no new
+:func:`sample` runs the same compiled kernel (:func:`sdec_cli.kernels.integrate.advance`, no new
 compilation) a few steps three times on copies of the final state: with no pair at all
 (integration: kick, drift, damping, boundaries), with the links only and with the contacts
 only.  The differences give the link and contact times; the three are then shares of the
@@ -16,7 +16,7 @@ import time
 import numpy as np
 from numba import get_num_threads
 
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 
 # the sample costs about this share of the stepping time (three passes of `steps` steps)
 SAMPLE_SHARE = 0.003

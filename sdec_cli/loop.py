@@ -44,7 +44,7 @@ import numpy as np
 
 from sdec_cli.errors import SdecError, UnstableError
 from sdec_cli.governor import Governor
-from sdec_cli.runlog import RunLog, Signals, prov_text
+from sdec_cli.io.runlog import RunLog, Signals, prov_text
 
 # longest stretch of stepping between two returns to Python, in wall seconds: SIGINT/SIGTERM
 # are honoured between kernel calls.  A call is planned from the speed of the one before, and on
@@ -206,7 +206,7 @@ class Snapshots(Output):
     always were."""
 
     def __init__(self, run: Run):
-        from sdec_cli.writers import SnapshotWriter
+        from sdec_cli.io.writers import SnapshotWriter
 
         o = run.deck.output
         self.trigger = Every(o.snapshot_every)
@@ -243,14 +243,14 @@ class Snapshots(Output):
 
 class Cracks(Output):
     """``output.cracks``: with every snapshot, ``snapshots/cracks_<step>.vtp`` (every crack so
-    far, and its ``.vtu`` twin) and ``cracks.pvd`` (sdec_cli.cracks)."""
+    far, and its ``.vtu`` twin) and ``cracks.pvd`` (sdec_cli.io.cracks)."""
 
     @classmethod
     def open(cls, run: Run) -> Output | None:
         return cls(run) if run.out is not None and run.deck.output.cracks else None
 
     def __init__(self, run: Run):
-        from sdec_cli.cracks import CrackWriter
+        from sdec_cli.io.cracks import CrackWriter
 
         self.trigger = Every(run.deck.output.snapshot_every)
         self.writer = CrackWriter(run.out, resume_step=run.resume_step,
@@ -351,7 +351,7 @@ class Run:
                             "again with --force") from None
 
     def _open_history(self) -> None:
-        from sdec_cli.writers import HistoryWriter, read_history
+        from sdec_cli.io.writers import HistoryWriter, read_history
 
         self.hist = _NoHistory()
         if self.out is None:

@@ -12,11 +12,12 @@ import math
 
 import numpy as np
 
-from sdec_cli import portable, portable_kernels
+from sdec_cli import portable
+from sdec_cli.kernels import portable_kernels
 from sdec_cli._jit import njit
-from sdec_cli.forces import contact_stiffness
-from sdec_cli.law_tail import tail_energy
-from sdec_cli.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
+from sdec_cli.kernels.forces import contact_stiffness
+from sdec_cli.kernels.law_tail import tail_energy
+from sdec_cli.kernels.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
 from sdec_cli.state import PAPER_LAW, TAIL_LAW, State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
@@ -154,7 +155,7 @@ def _kinetic(vel, force, ext_force, mass, bc_id, dt):
 def balance_row(sim) -> dict:
     """The energy and link-count columns every programme's history shares (J, counts), and
     the kinetic over the elastic energy."""
-    from sdec_cli.integrate import TOUCHING
+    from sdec_cli.kernels.integrate import TOUCHING
 
     st = sim.state
     en = energies(st, sim.law)

@@ -16,11 +16,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numba import get_num_threads
 
-from sdec_cli import integrate, kernel_shares, partition, portable
+from sdec_cli.kernels import integrate, partition
+from sdec_cli import kernel_shares, portable
 from sdec_cli._jit import use_threads
 from sdec_cli.errors import DeckError, Problem, UnstableError
-from sdec_cli.links import LinkReport, build_links
-from sdec_cli.neighbours import cell_size, find_pairs
+from sdec_cli.specimen.links import LinkReport, build_links
+from sdec_cli.kernels.neighbours import cell_size, find_pairs
 from sdec_cli.programmes import programme_class
 from sdec_cli.state import (BOTTOM, LINK_PARAMETERS, SPECIMEN, STATE_FORMAT, TOP, Clock,
                             Contacts, Elements, State, checkpoint_problem, shortcuts)
@@ -59,7 +60,7 @@ def free_boundary(n_groups: int = N_GROUPS, table=None) -> integrate.Boundary:
 class Simulation:
     """A built specimen and its boundary conditions, stepped by :meth:`advance`.
 
-    Boundary conditions are data (:class:`sdec_cli.integrate.Boundary`): every element has a
+    Boundary conditions are data (:class:`sdec_cli.kernels.integrate.Boundary`): every element has a
     group id (``state.elements.bc_id``, 0 free), each group g >= 1 a prescribed velocity set with
     :meth:`prescribe`; free elements may carry applied forces (``state.elements.ext_force``,
     then :meth:`applied_forces_changed`).  Programmes set these between kernel calls; the
@@ -71,7 +72,7 @@ class Simulation:
     dt: float
     dt_crit: float
     dt_crit_bound: float
-    leaf: np.ndarray        # (n,) int32: partition leaf of each element (sdec_cli.partition)
+    leaf: np.ndarray        # (n,) int32: partition leaf of each element (sdec_cli.kernels.partition)
     link_split: tuple        # (ranges, ptr, elem, code) of the links (partition.leaf_split)
     n_spec: int
     n_bottom: int
@@ -186,7 +187,7 @@ class Simulation:
 
     # ---- stepping ---------------------------------------------------------------------------
     def kernel_args(self):
-        """The grouped arguments of :func:`sdec_cli.integrate.advance`."""
+        """The grouped arguments of :func:`sdec_cli.kernels.integrate.advance`."""
         st = self.state
         e, lk, c = st.elements, st.links, st.contacts  # contacts change at rebuilds
         # the leaf ranges must cover these pairs exactly, or leaves could overlap (a race)

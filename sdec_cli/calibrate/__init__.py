@@ -19,9 +19,9 @@ Figs. 5-7 (:func:`plot_calibration`).
 The submodules, each with one concern (imports go down this list, never up):
 
 - :mod:`~sdec_cli.calibrate.samples` - one sample: :func:`run_sample` (a run in memory through
-  :func:`sdec_cli.runner.simulate`) and :func:`affine_sample` (build only), pure functions of
+  :func:`sdec_cli.commands.runner.simulate`) and :func:`affine_sample` (build only), pure functions of
   (deck dict, seed); the by-name trampoline the executors submit, and :class:`SampleRunner`,
-  the samples on an executor of :mod:`sdec_cli.executors` (serial, Dask LocalCluster or an
+  the samples on an executor of :mod:`sdec_cli.commands.executors` (serial, Dask LocalCluster or an
   existing scheduler, as for ``sdec batch``) with one retry of a failed sample.
 - :mod:`~sdec_cli.calibrate.procedure` - the identification: :class:`Targets`, the formulas
   (eqs. 20-21, set statistics, secant steps) and :class:`Calibration` (the stages, the rounds,
@@ -31,9 +31,9 @@ The submodules, each with one concern (imports go down this list, never up):
 - :mod:`~sdec_cli.calibrate.job` - :func:`calibrate_job`, the command: checks, folder, log,
   executor, procedure, reports.
 
-This package imports :mod:`sdec_cli.runner`, :mod:`~sdec_cli.assembly`, :mod:`~sdec_cli.runlog`,
-:mod:`~sdec_cli.deck`, :mod:`~sdec_cli.writers`, :mod:`~sdec_cli.programmes` and the build
-helpers of :mod:`~sdec_cli.specimen`, :mod:`~sdec_cli.executors` and :mod:`~sdec_cli.links`, never :mod:`sdec_cli.jobs` or
+This package imports :mod:`sdec_cli.commands.runner`, :mod:`~sdec_cli.specimen.assembly`, :mod:`~sdec_cli.io.runlog`,
+:mod:`~sdec_cli.deck`, :mod:`~sdec_cli.io.writers`, :mod:`~sdec_cli.programmes` and the build
+helpers of :mod:`~sdec_cli.specimen`, :mod:`~sdec_cli.commands.executors` and :mod:`~sdec_cli.specimen.links`, never :mod:`sdec_cli.commands.jobs` or
 :mod:`sdec_cli.cli` (which import it).
 """
 

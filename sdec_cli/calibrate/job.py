@@ -16,7 +16,7 @@ from sdec_cli.calibrate.samples import SampleRunner
 from sdec_cli.deck import Deck, load_deck
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
 from sdec_cli.estimate import check_fits
-from sdec_cli.executors import check_workers, make_executor
+from sdec_cli.commands.executors import check_workers, make_executor
 
 MAX_SAMPLES = 10_000  # packings of one calibration (each one run per stage and round)
 MAX_ROUNDS = 1_000  # --iterations and --passes
@@ -110,8 +110,8 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
     the checked peak strain) was not reached.
     Returns the output folder.
     """
-    from sdec_cli.folders import fresh_folder, record
-    from sdec_cli.runlog import RunLog
+    from sdec_cli.io.folders import fresh_folder, record
+    from sdec_cli.io.runlog import RunLog
 
     if samples < 1 or iterations < 1 or passes < 1 or subset < 1:
         raise UsageError("samples, iterations, passes and subset must be >= 1")
@@ -155,8 +155,8 @@ def calibrate_job(deck_path: str, samples: int = 20, workers: int | None = None,
             write_outputs(cal, out, "stopped", str(exc), executor.description)
             log.file_only(f"error: {exc}")  # the CLI prints it
             raise
-        except KeyboardInterrupt:  # SIGINT or SIGTERM (sdec_cli.runlog.stop_on_signals)
-            from sdec_cli.runlog import last_signal
+        except KeyboardInterrupt:  # SIGINT or SIGTERM (sdec_cli.io.runlog.stop_on_signals)
+            from sdec_cli.io.runlog import last_signal
 
             error = SdecError(f"calibration stopped by {last_signal() or 'SIGINT'}; the runs "
                               f"made so far are in {out / 'calibration.toml'} (status stopped)")

@@ -45,7 +45,7 @@ from sdec_cli import portable
 from sdec_cli.calibrate.samples import ELASTIC_STRENGTH, FOLLOWED_TO
 from sdec_cli.deck import Deck, resolved_dict
 from sdec_cli.errors import SdecError
-from sdec_cli.links import paper_kappa
+from sdec_cli.specimen.links import paper_kappa
 from sdec_cli.programmes import programme_class
 from sdec_cli.programmes.registry import COMPRESSION, TENSION
 

@@ -417,7 +417,7 @@ def write_outputs(cal: Calibration, out: Path, status: str, note: str,
     """Write calibration.toml, samples.csv and (unless stopped) calibrated.toml into ``out``."""
     import tomli_w
 
-    from sdec_cli.writers import write_text_atomic, write_toml_atomic
+    from sdec_cli.io.writers import write_text_atomic, write_toml_atomic
 
     rec = calibration_record(cal, status, note, executor)
     rows = sample_rows(cal)
@@ -443,7 +443,7 @@ def plot_calibration(folder: Path) -> list[str]:
         rec = tomllib.loads((folder / "calibration.toml").read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise UsageError(f"cannot read {folder / 'calibration.toml'}: {exc}") from None
-    from sdec_cli.plot import _pyplot
+    from sdec_cli.io.plot import _pyplot
 
     plt = _pyplot()  # a UsageError without matplotlib
     from matplotlib.ticker import MaxNLocator

@@ -1,10 +1,10 @@
 """One calibration sample: a pure function of (resolved deck dict, seed).
 
-:func:`run_sample` runs the sample's deck in memory (:func:`sdec_cli.runner.simulate`) and
+:func:`run_sample` runs the sample's deck in memory (:func:`sdec_cli.commands.runner.simulate`) and
 returns the plain numbers the identification needs; :func:`affine_sample` only builds the
 packing and its links for the affine estimate.  Both may run in this process or on a Dask
 worker, which reaches them through :func:`call` by name; :class:`SampleRunner` hands them to an
-executor of :mod:`sdec_cli.executors` (shared with ``sdec batch``).
+executor of :mod:`sdec_cli.commands.executors` (shared with ``sdec batch``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 from sdec_cli.deck import Deck, parse_deck
-from sdec_cli.links import paper_kappa
+from sdec_cli.specimen.links import paper_kappa
 
 # strengths "set to very high values, so the material remains elastic" (paper)
 ELASTIC_STRENGTH = 1e15
@@ -34,7 +34,7 @@ def _deck_of(resolved: dict, seed: int) -> Deck:
 def run_sample(resolved: dict, seed: int) -> dict:
     """Run one sample in memory and return what the calibration needs (plain floats)."""
     from sdec_cli.specimen.geometry import specimen_section, specimen_volume
-    from sdec_cli.runner import simulate
+    from sdec_cli.commands.runner import simulate
 
     deck = _deck_of(resolved, seed)
     t0 = time.perf_counter()
@@ -93,8 +93,8 @@ def affine_sample(resolved: dict, seed: int) -> dict:
     """The affine estimate on one packing, without a run: the xi whose Voigt Poisson ratio is
     the deck's, and the energy factor that makes the Voigt modulus of the paper law at that xi
     the deck's E.  Also builds (and caches) the packing for the runs that follow."""
-    from sdec_cli import assembly
-    from sdec_cli.links import build_links
+    from sdec_cli.specimen import assembly
+    from sdec_cli.specimen.links import build_links
     from sdec_cli.specimen.geometry import specimen_volume
 
     deck = _deck_of(resolved, seed)
@@ -138,7 +138,7 @@ def call(name: str, resolved: dict, seed: int) -> dict:
 
 
 class SampleRunner:
-    """The samples on an executor of :mod:`sdec_cli.executors`, as the procedure asks for
+    """The samples on an executor of :mod:`sdec_cli.commands.executors`, as the procedure asks for
     them: ``run(fn, tasks, done, failed)`` with ``tasks`` a list of (seed, resolved deck dict),
     ``done(index, seed, result)`` and ``failed(index, seed, attempt, exc)``, which raises to
     stop; a failed sample is submitted once more."""

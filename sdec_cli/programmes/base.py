@@ -31,7 +31,7 @@ anything is built; no numba is imported for them, so that ``sdec new``, ``sdec c
   peak stress);
 * ``figures``, ``figures_for(summary, control, history)``, ``figure_columns``,
   ``draw_figure(...)`` and ``plot_sign``: what ``sdec plot`` draws (the figures of
-  :mod:`sdec_cli.plot`, or the programme's own), the sign that makes its loading positive,
+  :mod:`sdec_cli.io.plot`, or the programme's own), the sign that makes its loading positive,
   and ``from_history(history)``: whether a history without summary and deck is this
   programme's;
 * ``rules_doc``: its lines of the "Rules across keys" of docs/deck.md.

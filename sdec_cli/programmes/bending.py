@@ -530,7 +530,7 @@ class Bending(PlatenProgramme):
     def crack_path(self, peak_step: int) -> dict:
         """Share of the broken links within d/4 of the mid-span plane, the height they reach
         (over the ligament, from the notch tip) and where the first ones broke."""
-        from sdec_cli.cracks import crack_table
+        from sdec_cli.io.cracks import crack_table
 
         g = self.g
         t = crack_table(self.sim, self.load_axis)
@@ -679,7 +679,7 @@ FIGURE_AXES = {"load_cmod": ("cmod_m", "crack-mouth opening CMOD [um]"),
 def draw_figure(name: str, plt, h: dict, run_dir, res: dict) -> str:
     """load_cmod.png (load against the CMOD) or load_deflection.png (against the load-point
     deflection, the work of fracture said), the peak marked."""
-    from sdec_cli import plot
+    from sdec_cli.io import plot
 
     col, label = FIGURE_AXES[name]
     load = list(h["load_N"])

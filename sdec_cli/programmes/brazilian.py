@@ -215,7 +215,7 @@ class Brazilian(PlatenProgramme):
     def crack_pattern(self, peak_step: int) -> dict:
         """Where the cracks are: the share within +-D/8 of the loaded diameter (|x| < D/8) and
         the mean angle of their normals to x (0 for a clean splitting crack)."""
-        from sdec_cli.cracks import crack_table
+        from sdec_cli.io.cracks import crack_table
 
         t = crack_table(self.sim, self.load_axis)
         n = len(t["step"])

@@ -1,13 +1,13 @@
 """The figures of a Hopkinson run (``sdec plot``): ``forces.png`` (face forces and broken
 links against time, the paper's Fig. 14), ``stress_strain.png`` (eqs. 26-27, Fig. 15),
 ``damage.png`` (broken fraction against the stress) and, bar-coupled, ``waves.png``.
-matplotlib comes in as ``plt`` from :mod:`sdec_cli.plot`."""
+matplotlib comes in as ``plt`` from :mod:`sdec_cli.io.plot`."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from sdec_cli import plot
+from sdec_cli.io import plot
 
 
 def draw(name: str, plt, h: dict, run_dir: Path, res: dict) -> list[str]:

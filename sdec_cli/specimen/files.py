@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdec_cli import grow, portable
+from sdec_cli.kernels import grow
+from sdec_cli import portable
 from sdec_cli.errors import DeckError, Problem
 from sdec_cli.specimen.geometry import MAX_ELEMENTS, Packing
 from sdec_cli.specimen.quality import overlaps
@@ -20,7 +21,7 @@ _FILE_KEY = "specimen.packing_file"
 
 
 def _digest(arrays: dict, seed, specimen: dict, quality: dict) -> str:
-    from sdec_cli.integrity import content_digest
+    from sdec_cli.io.integrity import content_digest
 
     return content_digest(arrays, {"seed": seed, "specimen": specimen, "quality": quality})
 
@@ -31,7 +32,7 @@ def write_packing_h5(path, packing: Packing) -> None:
     their dicts as attributes."""
     import h5py
 
-    from sdec_cli.integrity import CHECKSUM_ATTR, plain
+    from sdec_cli.io.integrity import CHECKSUM_ATTR, plain
 
     arrays = {"pos": np.asarray(packing.pos, dtype=np.float64),
               "radius": np.asarray(packing.radius, dtype=np.float64),
@@ -63,7 +64,7 @@ def read_packing_h5(path) -> Packing:
     Shapes and declared sizes are checked before any array is read."""
     import h5py
 
-    from sdec_cli.integrity import CHECKSUM_ATTR, oversized_dataset, plain
+    from sdec_cli.io.integrity import CHECKSUM_ATTR, oversized_dataset, plain
 
     def bad(msg):
         return DeckError(Problem(_FILE_KEY, f"{path}: {msg}"))

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sdec_cli import grow, portable, portable_kernels
+from sdec_cli.kernels import grow, portable_kernels
+from sdec_cli import portable
 from sdec_cli.errors import PackingError, Problem
 
 MAX_ELEMENTS = 20_000_000

@@ -10,9 +10,10 @@ import math
 
 import numpy as np
 
-from sdec_cli import grow, portable
+from sdec_cli.kernels import grow
+from sdec_cli import portable
 from sdec_cli.errors import PackingError, Problem
-from sdec_cli.neighbours import RowBuilder, morton_order
+from sdec_cli.kernels.neighbours import RowBuilder, morton_order
 from sdec_cli.specimen.geometry import (MAX_ELEMENTS, MAX_REACHABLE, Packing, check_sizes,
                                         container, dimension_text, draw_radii,
                                         mean_element_volume, min_dimension, specimen_dict,

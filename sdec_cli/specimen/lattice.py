@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 
-from sdec_cli import grow, portable
+from sdec_cli.kernels import grow
+from sdec_cli import portable
 
 
 _FCC_BASIS = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]])

@@ -9,8 +9,9 @@ import math
 
 import numpy as np
 
-from sdec_cli import grow, portable, portable_kernels
-from sdec_cli.neighbours import find_pairs
+from sdec_cli.kernels import grow, portable_kernels
+from sdec_cli import portable
+from sdec_cli.kernels.neighbours import find_pairs
 from sdec_cli.specimen.geometry import container, specimen_volume
 from sdec_cli.state import SPECIMEN
 

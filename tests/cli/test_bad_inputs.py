@@ -123,7 +123,7 @@ HOSTILE_STATES = {
 
 @pytest.mark.parametrize("edit", list(HOSTILE_STATES), ids=[f.__name__[1:] for f in HOSTILE_STATES])
 def test_hostile_state(edit, short_run, tmp_path):
-    from sdec_cli.writers import read_state_h5, write_state_h5
+    from sdec_cli.io.writers import read_state_h5, write_state_h5
 
     out = tmp_path / "run"
     shutil.copytree(short_run, out)
@@ -141,7 +141,7 @@ def test_hostile_state(edit, short_run, tmp_path):
 
 def test_the_state_of_a_run_resumes(short_run, tmp_path):
     """The checks refuse nothing a run writes (the same file rewritten unchanged)."""
-    from sdec_cli.writers import read_state_h5, write_state_h5
+    from sdec_cli.io.writers import read_state_h5, write_state_h5
 
     out = tmp_path / "run"
     shutil.copytree(short_run, out)

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import batch as bt
-from sdec_cli import runner
+from sdec_cli.commands import batch as bt
+from sdec_cli.commands import runner
 from sdec_cli.cli import cli
 from sdec_cli.deck import load_deck
 from sdec_cli.errors import UnstableError
@@ -289,4 +289,4 @@ def test_the_batch_page_documents_the_command():
                    "--quiet", "results.csv", "jobs.csv", "--x", "--y"):
         assert option in doc, option
     assert "docs/batch.md" in (ROOT / "README.md").read_text()
-    assert "`batch.py`" in (ROOT / "docs" / "architecture.md").read_text()
+    assert "`commands/batch.py`" in (ROOT / "docs" / "architecture.md").read_text()

@@ -104,7 +104,7 @@ def test_meshio_reads_the_twins_of_the_crack_snapshots(run_dir):
 
 
 def test_a_resume_drops_the_crack_files_after_the_checkpoint(tmp_path):
-    from sdec_cli.cracks import CrackWriter
+    from sdec_cli.io.cracks import CrackWriter
 
     snaps = tmp_path / "snapshots"
     snaps.mkdir()

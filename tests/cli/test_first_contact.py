@@ -8,7 +8,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from sdec_cli.cli import cli
-from sdec_cli.runner import result_line
+from sdec_cli.commands.runner import result_line
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = str(ROOT / "decks" / "tiny.toml")

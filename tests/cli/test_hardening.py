@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import assembly
+from sdec_cli.specimen import assembly
 from sdec_cli.cli import cli
 from sdec_cli.deck import load_deck
-from sdec_cli.folders import MARKER, FolderLock
+from sdec_cli.io.folders import MARKER, FolderLock
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = str(ROOT / "decks" / "tiny.toml")
@@ -402,7 +402,7 @@ def test_a_run_that_cannot_fit_is_refused_before_the_build(command, tmp_path, mo
 
 @pytest.mark.parametrize("quiet", [False, True])
 def test_progress_lines_without_a_tty(quiet, tmp_path, monkeypatch, capsys):
-    from sdec_cli import runlog
+    from sdec_cli.io import runlog
 
     clock = [100.0]
     monkeypatch.setattr(runlog.time, "monotonic", lambda: clock[0])
@@ -486,7 +486,7 @@ def test_scheduler_address_held_by_something_else(fake_server, command, tmp_path
     import time
 
     pytest.importorskip("distributed")
-    from sdec_cli import executors
+    from sdec_cli.commands import executors
 
     mode, address = fake_server
     limit = 10.0

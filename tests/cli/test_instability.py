@@ -6,7 +6,7 @@ import h5py
 import pytest
 from click.testing import CliRunner
 
-import sdec_cli.runner as runner
+import sdec_cli.commands.runner as runner
 from sdec_cli.cli import cli
 from sdec_cli.errors import UnstableError
 
@@ -72,7 +72,7 @@ def test_unwritable_run_folder_gives_exit_2_before_the_build(tmp_path):
 def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):
     import errno
 
-    from sdec_cli import writers
+    from sdec_cli.io import writers
 
     real = writers.HistoryWriter.write
     calls = {"n": 0}
@@ -93,7 +93,7 @@ def test_disk_full_gives_exit_1_and_a_clear_message(tmp_path, monkeypatch):
 def test_the_likely_cause_of_a_blow_up_is_named():
     """The time step when it is above the critical one; the load when a platen moves at more
     than 1 % of the wave speed; the time step or the stiffness otherwise."""
-    from sdec_cli.assembly import build_simulation
+    from sdec_cli.specimen.assembly import build_simulation
     from sdec_cli.deck import load_deck
 
     _, _, sim = build_simulation(load_deck(TINY))
@@ -163,7 +163,7 @@ def test_a_signal_inside_a_compilation_still_gives_the_message():
     import signal
 
     from sdec_cli.errors import SdecError
-    from sdec_cli.runlog import StopWhileBuilding
+    from sdec_cli.io.runlog import StopWhileBuilding
 
     def compile_like_numba():
         try:
@@ -185,7 +185,7 @@ def test_a_swallowed_signal_still_stops_at_the_end_of_the_build():
     import signal
 
     from sdec_cli.errors import SdecError
-    from sdec_cli.runlog import StopWhileBuilding
+    from sdec_cli.io.runlog import StopWhileBuilding
 
     def swallowing_callback():
         try:

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 from sdec_cli.cli import cli
 from sdec_cli.state import (KINDS, LAW_PARAMETERS, LAWS, LINK_PARAMETERS, Links,
                             UNIFORM_PARAMETERS, link_parameter_arrays, uniform_parameters)
-from sdec_cli.writers import read_state_h5, write_state_h5
+from sdec_cli.io.writers import read_state_h5, write_state_h5
 
 TINY = str(Path(__file__).resolve().parents[2] / "decks" / "tiny.toml")
 ARGS = ["--set", "run.checkpoint_every=200", "--set", "run.max_steps=200", "--quiet"]

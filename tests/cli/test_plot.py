@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import plot as plot_module
+from sdec_cli.io import plot as plot_module
 from sdec_cli.cli import cli
 
 pytest.importorskip("matplotlib")

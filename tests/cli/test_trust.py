@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import batch as bt
-from sdec_cli import folders, runlog
+from sdec_cli.commands import batch as bt
+from sdec_cli.io import folders, runlog
 from sdec_cli.cli import cli
-from sdec_cli.folders import LOCK, MANIFEST, MARKER, FolderLock
+from sdec_cli.io.folders import LOCK, MANIFEST, MARKER, FolderLock
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = str(ROOT / "decks" / "tiny.toml")
@@ -292,7 +292,7 @@ def test_the_compile_line_only_with_a_cold_cache(tmp_path, monkeypatch):
     (cache / "sdec_cli_x" / "integrate.advance-446.py311.nbi").write_bytes(b"")
     assert runlog.step_kernels_cached()
     monkeypatch.undo()
-    from sdec_cli import runner
+    from sdec_cli.commands import runner
 
     for cold in (True, False):
         monkeypatch.setattr(runner, "step_kernels_cached", lambda: not cold)
@@ -435,7 +435,7 @@ def test_signal_handling_is_put_back_after_a_command(monkeypatch):
 def test_the_watchdog_ends_a_main_thread_that_cannot_act_on_the_signal(tmp_path):
     """The main thread inside one long kernel call (nogil, as sdec's kernels are), where no
     Python handler runs: the watchdog thread ends the process with the message, exit 1."""
-    code = ("import numba; from sdec_cli.runlog import stop_on_signals\n"
+    code = ("import numba; from sdec_cli.io.runlog import stop_on_signals\n"
             "@numba.njit(nogil=True)\n"
             "def spin(n):\n"
             "    s = 0.0\n"

@@ -1,4 +1,4 @@
-"""`--workers` means one thing for `sdec calibrate` and `sdec batch` (sdec_cli/executors.py):
+"""`--workers` means one thing for `sdec calibrate` and `sdec batch` (sdec_cli/commands/executors.py):
 N tasks at a time in Dask worker processes, 1 one after the other in this process, 0 and below
 refused with one message; the executors' retry rule; the same bits serially and on Dask."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import executors
+from sdec_cli.commands import executors
 from sdec_cli.cli import cli
 from sdec_cli.errors import UsageError
 

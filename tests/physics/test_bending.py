@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from sdec_cli.cli import cli
 from sdec_cli.deck import load_deck, parse_deck
-from sdec_cli.links import build_links
+from sdec_cli.specimen.links import build_links
 from sdec_cli.specimen.geometry import Packing
 from sdec_cli.programmes import bending as bd
 from sdec_cli.state import BOTTOM, SPECIMEN, TOP

@@ -7,9 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 from sdec_cli.deck import parse_deck
-from sdec_cli.links import link_strengths, strength_factors
+from sdec_cli.specimen.links import link_strengths, strength_factors
 from sdec_cli.simulation import build
 
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdec_cli import assembly
+from sdec_cli.specimen import assembly
 from sdec_cli.deck import load_deck
 from sdec_cli.observables import element_stress
 from sdec_cli.programmes.brazilian import STRIP_HALF_WIDTH, Brazilian
-from sdec_cli.runner import simulate
+from sdec_cli.commands.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["specimen.elements=600", "specimen.compacity=0.55", "output.snapshot_every=0"]

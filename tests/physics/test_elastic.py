@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from sdec_cli.deck import load_deck
-from sdec_cli.assembly import build_simulation
+from sdec_cli.specimen.assembly import build_simulation
 from sdec_cli.programmes.uniaxial import Uniaxial
 
 ROOT = Path(__file__).resolve().parents[2]

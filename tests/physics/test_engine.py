@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sdec_cli import forces, integrate
+from sdec_cli.kernels import forces, integrate
 from sdec_cli.deck import parse_deck
 from sdec_cli.observables import element_stress, energies, kinetic_energy
 from sdec_cli.simulation import build
@@ -174,8 +174,8 @@ def test_link_blocks_give_the_bits_of_the_scalar_law(softening_law):
     whole law for the others) gives, link for link, the bits of forces.link_forces (the whole
     law, link_one, on every link), on links in every state: intact in tension and compression,
     unloading (alpha = 2), softening, near the peak, rupturing, broken, sliding, glued."""
-    from sdec_cli import partition
-    from sdec_cli.laws import BROKEN, INTACT, SOFTENING
+    from sdec_cli.kernels import partition
+    from sdec_cli.kernels.laws import BROKEN, INTACT, SOFTENING
 
     r = 1e-3
     pos = cubic_lattice(6, 6, 6, r)

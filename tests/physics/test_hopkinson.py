@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 from sdec_cli.cli import cli
 from sdec_cli.deck import parse_deck
 from sdec_cli.errors import DeckError
-from sdec_cli.assembly import build_simulation
+from sdec_cli.specimen.assembly import build_simulation
 from sdec_cli.programmes import make_programme, validate_inputs
 from sdec_cli.programmes.hopkinson import (BAR_COLUMNS, COLUMNS, bar_properties, pulse_shape,
                                            read_table_csv, wave_arrival)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from sdec_cli.laws import BROKEN, INTACT, SOFTENING, rotate_shear, single_link
+from sdec_cli.kernels.laws import BROKEN, INTACT, SOFTENING, rotate_shear, single_link
 
 D_EQ = 1e-3
 KN = 1e6
@@ -264,7 +264,7 @@ def test_fast_normal_path_selects_the_branch_and_declines_the_rare_ones():
     # cohesive_normal where it accepts (ok), and it declines softening, rupture, the secant of
     # a damaged link in tension and NaN (the link loop then calls cohesive_normal).
     # alpha = 2, D_min = D_eq - 2 um: D_z = D_eq - (1 - 1/2) 2 um = D_eq - 1 um.
-    from sdec_cli.laws import cohesive_normal, elastic_normal
+    from sdec_cli.kernels.laws import cohesive_normal, elastic_normal
 
     d_min = D_EQ - 2e-6
     cases = [  # (D, s, ok, F_n by hand)

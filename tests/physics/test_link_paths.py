@@ -16,9 +16,9 @@ import numba
 import numpy as np
 import pytest
 
-from sdec_cli import forces
+from sdec_cli.kernels import forces
 from sdec_cli.deck import parse_deck
-from sdec_cli.laws import BROKEN, INTACT, SOFTENING
+from sdec_cli.kernels.laws import BROKEN, INTACT, SOFTENING
 from sdec_cli.simulation import build
 
 B = forces.BLOCK
@@ -143,7 +143,7 @@ def test_a_link_of_another_law_is_never_taken_as_the_papers():
     """The law-id switch (forces.link_law): with every link in the block's common case, the
     links given a law id that no law has yet are left as they were by the step's link pass
     and by the scalar reference, the others get their force."""
-    from sdec_cli import partition
+    from sdec_cli.kernels import partition
     from sdec_cli.state import LAWS, shortcuts
 
     sim = _random_state({}, 3)

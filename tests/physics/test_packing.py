@@ -6,9 +6,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sdec_cli import grow
+from sdec_cli.kernels import grow
 from sdec_cli.errors import DeckError, PackingError
-from sdec_cli.neighbours import find_pairs
+from sdec_cli.kernels.neighbours import find_pairs
 from sdec_cli.specimen.files import read_packing_h5, write_histogram_csv, write_packing_h5, \
     write_packing_vtu
 from sdec_cli.specimen.geometry import Packing, mean_element_volume, specimen_section, \

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numba
 import pytest
 
-from sdec_cli import grow
+from sdec_cli.kernels import grow
 from sdec_cli.deck import load_deck
 from sdec_cli.specimen.growth import build_packing
 

@@ -1,4 +1,4 @@
-"""Free rotations (material.rotations = "free", sdec_cli/rotations.py): two-element cases
+"""Free rotations (material.rotations = "free", sdec_cli/kernels/rotations.py): two-element cases
 worked out by hand (rolling and twisting moments, their plastic limits, the torque of a shear
 force, a rigid rotation of a pair), a whole specimen rotated rigidly, energy conservation
 without damping, thread-count independence and the critical step.

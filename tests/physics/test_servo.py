@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sdec_cli.deck import load_deck
-from sdec_cli.runner import simulate
+from sdec_cli.commands.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "decks" / "tiny.toml"
@@ -84,7 +84,7 @@ def test_post_peak_damping_changes_the_damping_after_the_peak_only(gauge_run):
 def test_post_peak_damping_is_applied_again_on_resume():
     """A checkpoint taken after the switch: the programme's state brings the lower damping back
     onto a simulation built again from the deck (which starts at loading.damping)."""
-    from sdec_cli import assembly
+    from sdec_cli.specimen import assembly
     from sdec_cli.programmes import make_programme
 
     deck = load_deck(TINY, ['loading.programme="tension"', 'loading.control="gauge"',

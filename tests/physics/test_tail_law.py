@@ -1,4 +1,4 @@
-"""The tail law (state.TAIL_LAW, sdec_cli/law_tail.py) on two elements, every branch against
+"""The tail law (state.TAIL_LAW, sdec_cli/kernels/law_tail.py) on two elements, every branch against
 numbers worked out by hand, its energy to rupture, and the build's ductility rules.
 
 Set-up unless a test says otherwise: a at the origin, b on the x axis; D_eq = 1 mm; K_n = 1e6
@@ -14,11 +14,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sdec_cli import forces
+from sdec_cli.kernels import forces
 from sdec_cli.deck import parse_deck
-from sdec_cli.law_tail import single_tail_link, tail_energy, tail_energy_factor
-from sdec_cli.laws import BROKEN, INTACT, SOFTENING, single_link
-from sdec_cli.links import tail_beta
+from sdec_cli.kernels.law_tail import single_tail_link, tail_energy, tail_energy_factor
+from sdec_cli.kernels.laws import BROKEN, INTACT, SOFTENING, single_link
+from sdec_cli.specimen.links import tail_beta
 from sdec_cli.simulation import build
 from sdec_cli.state import PAPER_LAW, TAIL_LAW
 

@@ -1,5 +1,5 @@
 """The step gives the same bits on 1, 2, 16 and 64 threads (no race, one order for every sum:
-sdec_cli.integrate.advance, sdec_cli.partition.incidence), and the same deck gives the same
+sdec_cli.kernels.integrate.advance, sdec_cli.kernels.partition.incidence), and the same deck gives the same
 result twice, also when thread 0 goes on alone (a busy machine, forced here).  numba allows
 more threads than cores: a subprocess with NUMBA_NUM_THREADS=64."""
 
@@ -22,7 +22,7 @@ import numba
 import numpy as np
 from sdec_cli import integrate
 from sdec_cli.deck import load_deck
-from sdec_cli.runner import simulate
+from sdec_cli.commands.runner import simulate
 from test_engine import make_sim
 
 

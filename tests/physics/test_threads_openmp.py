@@ -1,5 +1,5 @@
 """An OpenMP setting that would give the step's team fewer threads than it asks for (a hang:
-every thread of sdec_cli.team must run at once) is overridden or obeyed: a step in a process
+every thread of sdec_cli.kernels.team must run at once) is overridden or obeyed: a step in a process
 of its own with that setting."""
 
 import os

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdec_cli.assembly import build_simulation
+from sdec_cli.specimen.assembly import build_simulation
 from sdec_cli.deck import load_deck
 from sdec_cli.programmes import make_programme
-from sdec_cli.runner import simulate
+from sdec_cli.commands.runner import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "decks" / "tiny.toml"

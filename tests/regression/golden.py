@@ -65,7 +65,7 @@ def machine() -> str:
 
 def run_case(deck_rel: str, overrides: list[str]) -> tuple[dict, dict]:
     from sdec_cli.deck import load_deck
-    from sdec_cli.runner import simulate
+    from sdec_cli.commands.runner import simulate
 
     deck = load_deck(str(ROOT / deck_rel), overrides)
     summary = simulate(deck)

@@ -71,7 +71,7 @@ registry.NAMES = registry.NAMES + ("squeeze",)  # the registry line
 from sdec_cli.deck import load_deck, reference_markdown, template
 from sdec_cli.errors import DeckError
 from sdec_cli.estimate import estimate
-from sdec_cli.runner import result_line, simulate
+from sdec_cli.commands.runner import result_line, simulate
 
 out = {{"template": template("squeeze"), "docs": reference_markdown()}}
 tiny = {root!r} + "/decks/tiny.toml"

@@ -116,8 +116,8 @@ def test_the_graph_reader_sees_lazy_relative_and_from_imports(tmp_path):
     names = imported_names(src, "sdec_cli.pkg.m")
     assert {"os", "numba", "sdec_cli.pkg.sibling", "sdec_cli.calibrate.report"} <= names
     edges, external = import_graph()
-    assert "sdec_cli.calibrate" in edges["sdec_cli.jobs"]  # a function-level import
-    assert "sdec_cli.runner" in edges["sdec_cli.calibrate.samples"]
+    assert "sdec_cli.calibrate" in edges["sdec_cli.commands.jobs"]  # a function-level import
+    assert "sdec_cli.commands.runner" in edges["sdec_cli.calibrate.samples"]
     assert "numba" in external["sdec_cli._jit"]
 
 
@@ -135,9 +135,9 @@ DOC = PACKAGE.parent / "docs" / "architecture.md"
 # what a word of the column forbids: third-party packages (or stdlib modules) by top-level name
 IO_PACKAGES = {"h5py", "meshio", "tomli_w", "tomllib", "csv", "json", "pickle", "shutil",
                "click", "matplotlib"}
-IO_MODULES = {"writers", "runlog", "folders", "integrity", "cracks", "plot"}
-PHYSICS_MODULES = {"simulation", "links", "observables", "kernel_shares", "governor", "loop",
-                   "assembly", "runner", "programmes", "specimen", "calibrate", "batch"}
+IO_MODULES = {"io"}  # the package: writers, runlog, folders, integrity, cracks, plot
+PHYSICS_MODULES = {"simulation", "observables", "kernel_shares", "governor", "loop",
+                   "specimen", "commands.runner", "commands.batch", "programmes", "calibrate"}
 
 
 def _doc_names(cell: str) -> list[str]:
@@ -263,12 +263,12 @@ def test_the_table_reader_can_fail():
             "| `deck.py` | | — |\n| `r.py` | | anything (pure data) |\n\n## Next\n")
     rows = module_table(text)
     assert [r[0] for r in rows][:2] == [["sdec_cli.a"], ["sdec_cli.k"]] and rows[1][1]
-    mods = ["a", "k", "b", "p", "p.q", "e", "deck", "r", "writers"]
+    mods = ["a", "k", "b", "p", "p.q", "e", "deck", "r", "io", "io.writers"]
     edges = {f"sdec_cli.{m}": set() for m in mods}
     external = {f"sdec_cli.{m}": set() for m in mods}
     assert table_violations(rows, edges, external) == {}
     edges["sdec_cli.a"] = {"sdec_cli.b"}
-    edges["sdec_cli.k"] = {"sdec_cli.deck", "sdec_cli.writers"}
+    edges["sdec_cli.k"] = {"sdec_cli.deck", "sdec_cli.io.writers"}
     external["sdec_cli.k"] = {"h5py", "numpy"}
     edges["sdec_cli.b"] = {"sdec_cli.k"}
     edges["sdec_cli.p"] = {"sdec_cli.k"}
@@ -276,7 +276,8 @@ def test_the_table_reader_can_fail():
     edges["sdec_cli.e"] = {"sdec_cli.deck"}
     external["sdec_cli.r"] = {"dataclasses", "numpy"}
     assert table_violations(rows, edges, external) == {
-        "sdec_cli.a": ["sdec_cli.b"], "sdec_cli.k": ["h5py", "sdec_cli.deck", "sdec_cli.writers"],
+        "sdec_cli.a": ["sdec_cli.b"],
+        "sdec_cli.k": ["h5py", "sdec_cli.deck", "sdec_cli.io.writers"],
         "sdec_cli.b": ["sdec_cli.k"], "sdec_cli.p": ["sdec_cli.k"], "sdec_cli.p.q": ["numba"],
         "sdec_cli.e": ["sdec_cli.deck"], "sdec_cli.r": ["numpy"]}
     with pytest.raises(AssertionError, match="no meaning"):
@@ -298,9 +299,8 @@ def test_lammps_is_for_the_benchmark_only():
 # the programme contract (programmes/base.py): programmes drive the Simulation through its
 # named methods and import no kernel; nothing outside programmes/ knows a programme's name
 
-KERNEL_MODULES = {f"sdec_cli.{k}" for k in ("laws", "law_tail", "forces", "rotations",
-                                             "integrate", "neighbours", "grow", "partition",
-                                             "portable_kernels", "team", "_jit")}
+KERNEL_MODULES = {m for m in package_modules() if m.startswith("sdec_cli.kernels.")} | {
+    "sdec_cli._jit"}
 
 
 def _modules(*names: str) -> list[str]:
@@ -317,7 +317,7 @@ def test_programmes_import_no_kernel_module():
     bad = {m: sorted(edges[m] & KERNEL_MODULES) for m in mods if edges[m] & KERNEL_MODULES}
     assert not bad, f"programmes importing kernel modules: {bad}"
     # the rule can fail: integrate is a kernel module the Simulation imports
-    assert "sdec_cli.integrate" in edges["sdec_cli.simulation"] & KERNEL_MODULES
+    assert "sdec_cli.kernels.integrate" in edges["sdec_cli.simulation"] & KERNEL_MODULES
 
 
 def _bc_uses(path: Path) -> list[int]:
@@ -335,7 +335,7 @@ def test_programmes_set_motions_through_simulation_methods_only():
 
 WORDS = re.compile(r"\b(triaxial|hopkinson|brazilian)\b", re.I)  # no other meaning
 # string constants outside programmes/ equal to a programme name, and why they may be
-ALLOWED = {("sdec_cli.cracks", "tension"): "a crack's mode (cracks.MODE_NAMES), not a programme"}
+ALLOWED = {("sdec_cli.io.cracks", "tension"): "a crack's mode (cracks.MODE_NAMES), not a programme"}
 
 
 def programme_names_in(path: Path, module: str, names) -> list[tuple[int, str]]:
@@ -379,7 +379,7 @@ def test_the_name_scan_finds_a_name(tmp_path):
 def test_the_declarations_import_no_numba():
     """deck, plot and every programme's class (its keys, checks, figures) load without numba:
     `sdec new`, `sdec check --no-build` and `sdec plot` stay light."""
-    code = ("import sys\nimport sdec_cli.deck, sdec_cli.plot, sdec_cli.estimate\n"
+    code = ("import sys\nimport sdec_cli.deck, sdec_cli.io.plot, sdec_cli.estimate\n"
             "from sdec_cli.programmes import programme_classes\n"
             "assert len(programme_classes()) >= 5\n"
             "print('numba' in sys.modules)\n")

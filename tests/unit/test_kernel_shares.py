@@ -9,8 +9,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sdec_cli import kernel_shares, runner
-from sdec_cli.assembly import build_simulation
+from sdec_cli import kernel_shares
+from sdec_cli.commands import runner
+from sdec_cli.specimen.assembly import build_simulation
 from sdec_cli.deck import load_deck
 
 TINY = Path(__file__).resolve().parents[2] / "decks" / "tiny.toml"

@@ -13,7 +13,7 @@ import pytest
 from sdec_cli import loop
 from sdec_cli.errors import SdecError
 from sdec_cli.loop import AnyOf, AtStep, Every, Minutes, Output, Run, When
-from sdec_cli.runlog import RunLog
+from sdec_cli.io.runlog import RunLog
 
 
 def test_every_fires_on_multiples_and_never_for_zero():
@@ -203,4 +203,4 @@ def test_a_signal_writes_the_checkpoint_then_stops_and_the_history_resumes(monke
 def test_the_loop_does_not_import_the_plots():
     source = Path(loop.__file__).read_text()
     names = {n.module for n in ast.walk(ast.parse(source)) if isinstance(n, ast.ImportFrom)}
-    assert "sdec_cli.writers" in names and "sdec_cli.plot" not in names
+    assert "sdec_cli.io.writers" in names and "sdec_cli.io.plot" not in names

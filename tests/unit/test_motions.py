@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 from sdec_cli.simulation import Simulation, free_boundary
 
 

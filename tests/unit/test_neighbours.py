@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sdec_cli.neighbours import RowBuilder, find_pairs, morton_order, neighbour_rows
+from sdec_cli.kernels.neighbours import RowBuilder, find_pairs, morton_order, neighbour_rows
 
 
 def naive_pairs(pos, radius, factor, skin):

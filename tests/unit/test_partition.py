@@ -4,8 +4,8 @@ the work is spread over 64 threads."""
 
 import numpy as np
 
-from sdec_cli import integrate, partition
-from sdec_cli.neighbours import find_pairs, morton_order
+from sdec_cli.kernels import integrate, partition
+from sdec_cli.kernels.neighbours import find_pairs, morton_order
 
 
 def packing(n, seed=1):

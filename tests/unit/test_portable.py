@@ -7,7 +7,8 @@ import random
 import numpy as np
 import pytest
 
-from sdec_cli import portable, portable_kernels
+from sdec_cli import portable
+from sdec_cli.kernels import portable_kernels
 
 
 def _ulps(got, want):

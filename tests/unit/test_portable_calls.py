@@ -9,7 +9,7 @@
   numpy's scalar ``**`` call the C library's ``pow``, even for ``x ** 2``);
 - no random draw that goes through them (``rng.normal``, ``rng.weibull``, ...).
 
-They go through ``sdec_cli.portable`` (scalars) and ``sdec_cli.portable_kernels`` (arrays)
+They go through ``sdec_cli.portable`` (scalars) and ``sdec_cli.kernels.portable_kernels`` (arrays)
 instead.  Compiled kernels may raise to an integer literal power (numba multiplies).  Figures
 are exempt.  ``test_the_rule_finds_each_kind`` shows the rule can fail."""
 

@@ -14,7 +14,7 @@ import pytest
 import tomllib
 
 from sdec_cli.errors import SdecError, UsageError
-from sdec_cli.writers import (
+from sdec_cli.io.writers import (
     HistoryWriter,
     SnapshotWriter,
     atomic_path,

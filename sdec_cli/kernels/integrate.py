@@ -3,9 +3,9 @@
 One call of :func:`advance` makes many steps without returning to Python: per step it sets the
 platen velocities from the programme, completes each element's pair force and kicks and drifts
 it (translations only: rotations are blocked, as in the paper), then computes the link and
-contact forces at the new positions leaf by leaf (:mod:`sdec_cli.partition`), and sums the
+contact forces at the new positions leaf by leaf (:mod:`sdec_cli.kernels.partition`), and sums the
 platen forces and the external work.  One parallel loop per call, its threads meeting between
-the phases of each step (:mod:`sdec_cli.team`), and bit-identical results whatever the number
+the phases of each step (:mod:`sdec_cli.kernels.team`), and bit-identical results whatever the number
 of threads (see :func:`advance`).  It returns ``(status, steps made, info)`` instead of raising:
 
 * ``DONE``: all steps made; ``info`` the number of them that thread 0 made alone, because a
@@ -33,10 +33,10 @@ from typing import NamedTuple
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
-from sdec_cli.forces import contact_leaves, link_leaves
-from sdec_cli.rotations import spin_contact_leaves, spin_link_leaves
+from sdec_cli.kernels.forces import contact_leaves, link_leaves
+from sdec_cli.kernels.rotations import spin_contact_leaves, spin_link_leaves
 from sdec_cli.state import SHORTCUT_PARAMETERS, UNIFORM_PARAMETERS, Links
-from sdec_cli.team import barrier, cycles
+from sdec_cli.kernels.team import barrier, cycles
 
 DONE, REBUILD, NONFINITE = 0, 1, 2
 
@@ -95,9 +95,9 @@ class ContactArrays(NamedTuple):
 
 
 class Leaves(NamedTuple):
-    """The leaves of the parallel step (sdec_cli.partition): the pair ranges of each leaf, and
+    """The leaves of the parallel step (sdec_cli.kernels.partition): the pair ranges of each leaf, and
     the cut pairs by their element j, element by element in the fixed order of its force sum
-    (:func:`sdec_cli.partition.incidence`: element ``elem[q]`` adds the fvec of pair
+    (:func:`sdec_cli.kernels.partition.incidence`: element ``elem[q]`` adds the fvec of pair
     ``pair[q]``, for q in ``ptr[e]:ptr[e+1]``)."""
 
     links: np.ndarray         # (2 LEAVES + 1,) int64: interior, then cut links of each leaf
@@ -468,7 +468,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
 
     One parallel loop for the whole call: one iteration per thread, the threads meeting at a
-    barrier (:func:`sdec_cli.team.barrier`) between the phases of each step.  Per step: (1) each thread takes an even range of elements
+    barrier (:func:`sdec_cli.kernels.team.barrier`) between the phases of each step.  Per step: (1) each thread takes an even range of elements
     (:func:`step_elements`): their pair force completed (``leaf_force`` holds what their leaf
     added; the cut pairs of other leaves ending on them are added, :func:`add_cut`), then each
     free element kicked under it, the applied and the damping forces, and drifted, and each
@@ -477,12 +477,12 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     work (:func:`step_groups`; with elastic bars, whose speed depends on these forces, the
     groups' speeds and moves come only then, and a meeting follows); (2) each thread an even
     range of leaves, the pair forces at the new positions, each into its own slot and onto its
-    elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.partition`, ``A``:
+    elements in the leaf (into ``leaf_force``: :mod:`sdec_cli.kernels.partition`, ``A``:
     :class:`Leaves`); meeting.  No element is written by two threads and every sum has one
     order, so the bits do not depend on the number of threads.  When the team has spent more
     than ``law.solo_share`` of its time waiting at the meetings over a window of
     ``law.solo_after`` cycles (a thread not running: a busy machine; x86-64 only,
-    :func:`sdec_cli.team.cycles`), the others leave and thread 0 makes the rest of the call
+    :func:`sdec_cli.kernels.team.cycles`), the others leave and thread 0 makes the rest of the call
     alone, through the same ranges in the same order (the same bits); ``info`` counts those
     steps.  Before returning, one more parallel loop completes ``force`` (:func:`pair_sum`), the
     group forces and the work of the last step.

@@ -32,7 +32,7 @@ import numpy as np
 import tomli_w
 
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
-from sdec_cli.integrity import CHECKSUM_ATTR, content_digest, oversized_dataset, plain
+from sdec_cli.io.integrity import CHECKSUM_ATTR, content_digest, oversized_dataset, plain
 
 __all__ = [
     "atomic_path",

@@ -42,7 +42,7 @@ def packing_key(deck: Deck) -> str:
 def get_packing(deck: Deck, log=None):
     """The deck's packing: from specimen.packing_file, the cache, or built and cached."""
     from sdec_cli.specimen import files, growth
-    from sdec_cli.writers import atomic_path
+    from sdec_cli.io.writers import atomic_path
 
     gamma = deck.material.interaction_range
     if deck.specimen.packing_file:

@@ -23,9 +23,9 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from sdec_cli.cracks import MODE_NAMES, SHEAR, TENSION
+from sdec_cli.io.cracks import MODE_NAMES, SHEAR, TENSION
 from sdec_cli.errors import UsageError
-from sdec_cli.writers import HISTORY, read_csv_rows, read_history, read_text
+from sdec_cli.io.writers import HISTORY, read_csv_rows, read_history, read_text
 
 
 def _pyplot():
@@ -262,7 +262,7 @@ def finish_figure(fig, ax, path: Path, legend_size=None) -> str:
 
 
 def save_figure(fig, path: Path) -> str:
-    from sdec_cli.writers import atomic_path
+    from sdec_cli.io.writers import atomic_path
 
     fig.tight_layout()
     with atomic_path(path) as tmp:  # a full disk leaves the old figure, not half a new one

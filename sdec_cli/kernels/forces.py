@@ -1,20 +1,20 @@
 """[kernels] Pair loops: link and contact forces, and their scatter inside a leaf.
 
 Each pair writes its own slots (its force vector ``fvec`` and its history) and adds its force
-onto its elements in its leaf (their ``leaf_force``), which only its leaf's thread writes (:mod:`sdec_cli.partition`):
+onto its elements in its leaf (their ``leaf_force``), which only its leaf's thread writes (:mod:`sdec_cli.kernels.partition`):
 both for a pair interior to the leaf (:func:`scatter_one`), its i for a cut pair
-(:func:`react_one`; its j adds it later, :func:`sdec_cli.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
-pairs of a range of leaves; the step kernel (:mod:`sdec_cli.integrate`) calls them once per
+(:func:`react_one`; its j adds it later, :func:`sdec_cli.kernels.integrate.add_cut`).  :func:`link_leaves` and :func:`contact_leaves` run the
+pairs of a range of leaves; the step kernel (:mod:`sdec_cli.kernels.integrate`) calls them once per
 thread.  The links go by blocks of ``BLOCK`` (:func:`link_block`, :func:`_link_range`: their
 common case vectorised, the whole law :func:`link_one` for the others, the same bits) when
 every link is of the paper's law; else :func:`law_leaves` takes each link through the law of
 its law id (:func:`link_law`, a closed switch).  The ``link_forces`` wrapper
 (:func:`link_law` on every link, no scatter) is the scalar reference of tests and
 benchmarks.  The arrays come grouped in the
-named tuples of :mod:`sdec_cli.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
+named tuples of :mod:`sdec_cli.kernels.integrate` (``B`` bodies, ``L`` links, ``C`` contacts, ``law``)
 and are unpacked here, so the compiled loops see plain arrays.  Imports numba (flags via ``_jit``;
 its extension API for the stack buffer of a block),
-numpy, :mod:`sdec_cli.laws` and the law codes of :mod:`sdec_cli.state`.
+numpy, :mod:`sdec_cli.kernels.laws` and the law codes of :mod:`sdec_cli.state`.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from sdec_cli._jit import njit, njit_inline, njit_loop
-from sdec_cli.law_tail import tail_one
-from sdec_cli.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
+from sdec_cli.kernels.law_tail import tail_one
+from sdec_cli.kernels.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
                            elastic_normal, limit_shear, link_update, pair_geometry, settle_link,
                            shear_trial, store_link)
 from sdec_cli.state import PAPER_LAW, TAIL_LAW
@@ -161,7 +161,7 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
 def shear_rupture(l, pos, radius, li, lj, d_eq, kn, xi, fmax, beta, alpha, state, fs, fn, fvec,
                   d_min, soft, rupture_work, broken_step, rupture_mode, step):
     """Break a cohesive link that slid its shear fracture energy, at the current positions
-    (:func:`sdec_cli.laws.break_in_shear`, with what the paper's law held in its normal
+    (:func:`sdec_cli.kernels.laws.break_in_shear`, with what the paper's law held in its normal
     direction)."""
     a = li[l]
     b = lj[l]
@@ -265,8 +265,8 @@ def link_block(l0, n, buf, pos, vel, dt, li, lj, d_eq, area, state, fsf, d_min, 
     """Links l0 .. l0+n-1 (n <= BLOCK) in their common case, into ``buf``.
 
     The arithmetic of :func:`link_one` (the paper's law: it runs only when every link is of
-    that law, ``law.paper_only``) (through :func:`sdec_cli.laws.shear_trial` and
-    :func:`sdec_cli.laws.elastic_normal`) for a cohesive breakable link whose normal force is
+    that law, ``law.paper_only``) (through :func:`sdec_cli.kernels.laws.shear_trial` and
+    :func:`sdec_cli.kernels.laws.elastic_normal`) for a cohesive breakable link whose normal force is
     on the compression or elastic tension line, whose trial shear force is within its
     Mohr-Coulomb limit (eq. 13, which then leaves it unchanged) and whose state does not
     change, or a glued platen link; row ``_OK`` is 1 where that holds, else 0 (and the other

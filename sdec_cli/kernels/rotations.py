@@ -3,8 +3,8 @@
 With ``material.rotations = "free"`` (``Law.rotations``) every element has an angular velocity
 and the pair passes of the step are the ones here; with rotations blocked (the paper's model)
 none of this runs.  Each pair pass wraps the pass of the translational law, whatever its normal
-law (:func:`sdec_cli.forces._link_range`, the paper's vectorised blocks, or
-:func:`sdec_cli.forces._law_range`, the law-id switch), so the normal and shear laws are not
+law (:func:`sdec_cli.kernels.forces._link_range`, the paper's vectorised blocks, or
+:func:`sdec_cli.kernels.forces._law_range`, the law-id switch), so the normal and shear laws are not
 written twice:
 
 1. before it, :func:`spin_shear` adds to the stored shear force (tangent to the previous normal
@@ -32,9 +32,9 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit_inline, njit_loop
-from sdec_cli.forces import (_contact_part, _law_range, _link_range, block_buffer,
+from sdec_cli.kernels.forces import (_contact_part, _law_range, _link_range, block_buffer,
                              contact_stiffness, link_value)
-from sdec_cli.laws import BROKEN, INTACT, rotate_core
+from sdec_cli.kernels.laws import BROKEN, INTACT, rotate_core
 
 
 @njit_inline
@@ -69,7 +69,7 @@ def spin_shear(a, b, pos, vel, angvel, radius, dt, ks, fs, p):
     previous and current branch vectors and ``g = l / D`` the arms' shares (:func:`arms`):
     with the mid-step branch, a rigid rotation's s cancels the chord ``W - U`` of the
     translations to third order in its angle (``W - U = tan(dtheta / 2) w x (U + W)``).  Its
-    part tangent to n is carried back to u (:func:`sdec_cli.laws.rotate_core`, exact for a
+    part tangent to n is carried back to u (:func:`sdec_cli.kernels.laws.rotate_core`, exact for a
     tangent vector), so the law's rotation gives it back as it is."""
     wx, wy, wz, ux, uy, uz, d, du = branches(a, b, pos, vel, dt)
     la, lb = arms(d, radius[a], radius[b])
@@ -151,7 +151,7 @@ def torques(p, a, b, pos, radius, fvec, m0, m1, m2, tvec, torque, scatter):
 def link_moment(l, a, b, pos, vel, angvel, radius, dt, ks, state, breakable, fn, mr, mt,
                 roll_work, t_area, c_area, law):
     """Advance the moment of link l (of a on b) over the step at the current positions, after
-    its force: the rolling part carried with the normal (:func:`sdec_cli.laws.rotate_core`,
+    its force: the rolling part carried with the normal (:func:`sdec_cli.kernels.laws.rotate_core`,
     as the shear force) minus ``K_r`` times the tangential relative rotation ``(w_b - w_a)
     dt``, the twisting part minus ``K_t`` times its normal part, each clipped at its strength
     (docs/model.md, "Free rotations"); returns the moment vector (m0, m1, m2)."""
@@ -240,7 +240,7 @@ def _spin_link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, 
 
 @njit_loop
 def spin_link_leaves(c0, c1, ptr, B, L, dt, law, step):
-    """:func:`sdec_cli.forces.link_leaves` with free rotations (:func:`_spin_link_range`):
+    """:func:`sdec_cli.kernels.forces.link_leaves` with free rotations (:func:`_spin_link_range`):
     forces into ``fvec`` and onto the leaf's elements, torques into ``tvec`` and onto their
     ``leaf_torque``; returns how many links broke."""
     fsf = L.fs.reshape(L.fs.shape[0] * 3)
@@ -285,7 +285,7 @@ def _spin_contact_part(k0, k1, B, C, dt, law, scatter):
 
 @njit_loop
 def spin_contact_leaves(c0, c1, ptr, B, C, dt, law):
-    """:func:`sdec_cli.forces.contact_leaves` with free rotations (:func:`_spin_contact_part`);
+    """:func:`sdec_cli.kernels.forces.contact_leaves` with free rotations (:func:`_spin_contact_part`);
     returns how many contacts touch."""
     touching = 0
     for c in range(c0, c1):

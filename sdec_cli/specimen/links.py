@@ -22,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdec_cli import portable, portable_kernels
+from sdec_cli import portable
+from sdec_cli.kernels import portable_kernels
 from sdec_cli.errors import DeckError, Problem
-from sdec_cli.law_tail import tail_energy_factor
-from sdec_cli.neighbours import find_pairs
+from sdec_cli.kernels.law_tail import tail_energy_factor
+from sdec_cli.kernels.neighbours import find_pairs
 from sdec_cli.state import (PAPER_LAW, SPECIMEN, TAIL_LAW, Links, link_parameter_arrays,
                             uniform_parameters)
 

@@ -2,10 +2,10 @@
 a shear capacity that falls with the tensile damage, one link at a time (docs/model.md,
 "Softening with a tail").
 
-Symbols as in :mod:`sdec_cli.laws`; besides, ``ks`` (``Law.knee_stress``) and ``kw``
+Symbols as in :mod:`sdec_cli.kernels.laws`; besides, ``ks`` (``Law.knee_stress``) and ``kw``
 (``Law.knee_opening``).  A link of strength ``F_max = T A`` is elastic up to ``x_p = F_max /
 K_n`` (as the paper's); past the peak it softens over the opening ``w = beta x_p`` (``beta``
-per link, set at the build by the ductility rule, :func:`sdec_cli.links.tail_beta`) along the
+per link, set at the build by the ductility rule, :func:`sdec_cli.specimen.links.tail_beta`) along the
 envelope ``F_max g(u)``, ``u = (x - x_p) / w``:
 
 * first branch ``g = 1 - (1 - ks) u / kw`` for ``u <= kw`` (steep: to ``ks`` at the knee),
@@ -19,7 +19,7 @@ rupture per unit surface is ``T (x_p / 2 + w (ks + kw) / 2)`` (:func:`tail_energ
 falls with the tensile damage ``d = 1 - g(u_s)`` (``u_s`` the largest opening reached):
 ``F_s_max = (1 - d) c A + F_n tan(phi_i)``, so a link reaches its rupture without shear force
 and no shear-spring energy is released there.  Imports numba (via ``_jit``) and
-:mod:`sdec_cli.laws`.
+:mod:`sdec_cli.kernels.laws`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
-from sdec_cli.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
+from sdec_cli.kernels.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
                            limit_shear, link_update, pair_geometry, settle_link, shear_trial,
                            single_link, store_link, zero_force_distance)
 
@@ -57,7 +57,7 @@ def remaining(s, x_p, w, fmax, ks, kw):
 @njit
 def tail_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s, ks, kw):
     """Normal force of a cohesive tail-law link and its updated history, as
-    :func:`sdec_cli.laws.cohesive_normal`: ``(f_n, d_min, s, broken)``."""
+    :func:`sdec_cli.kernels.laws.cohesive_normal`: ``(f_n, d_min, s, broken)``."""
     d_min1 = d if d < d_min else d_min
     x = d - zero_force_distance(d_eq, d_min1, alpha)
     if x <= 0.0:  # compression: the paper's law
@@ -77,7 +77,7 @@ def tail_normal(d, d_eq, kn, fmax, beta, alpha, d_min, s, ks, kw):
 @njit
 def tail_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s, ks, kw):
     """(stored, dissipated) normal energy of an unbroken tail-law link at distance d, as
-    :func:`sdec_cli.laws.cohesive_energy`: dissipated by compaction, and by softening the
+    :func:`sdec_cli.kernels.laws.cohesive_energy`: dissipated by compaction, and by softening the
     area under the path up to s less what the secant gives back."""
     stored, diss = cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, 0.0)
     if s <= 0.0:
@@ -102,7 +102,7 @@ def tail_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s, ks, kw):
 def tail_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, d_eq, kn, xi,
                 fmax, coh, tan_i, tan_c, d0, beta, alpha, breakable, state, fs0, fs1, fs2,
                 d_min, s, ks, kw):
-    """:func:`sdec_cli.laws.link_update` for a tail-law link (same arguments and results,
+    """:func:`sdec_cli.kernels.laws.link_update` for a tail-law link (same arguments and results,
     ``ks, kw`` the knee): the paper's for a glued or a broken link, else the tail's normal
     force and the damaged shear limit."""
     if (not breakable) or state == BROKEN:
@@ -129,7 +129,7 @@ def tail_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
 def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
              rupture_mode, law, step):
-    """Update link l of the tail law (:func:`sdec_cli.forces.link_one`'s arguments and
+    """Update link l of the tail law (:func:`sdec_cli.kernels.forces.link_one`'s arguments and
     bookkeeping); returns 1 if it broke now, else 0.  Its rupture mode is shear (2) when its
     sliding dissipated more than the normal energy it held at rupture, else tension (1); a
     shear rupture (``g_shear``) is mode 2."""
@@ -179,5 +179,5 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
 
 def single_tail_link(pa, pb, va, vb, dt, *, ks=1.0 / 3.0, kw=2.0 / 9.0, **kw_args):
     """Evaluate one tail-law link alone (plain Python, for tests and users): the arguments
-    and the dict of :func:`sdec_cli.laws.single_link`, and the knee ``ks, kw``."""
+    and the dict of :func:`sdec_cli.kernels.laws.single_link`, and the knee ``ks, kw``."""
     return single_link(pa, pb, va, vb, dt, update=tail_update, extra=(ks, kw), **kw_args)

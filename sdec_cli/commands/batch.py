@@ -12,7 +12,7 @@ today (``run.threads`` and the sdec version aside): a rerun skips it, an interru
 job is run again from the start.  Folder names are unique (case-insensitively) among the jobs
 and duplicate jobs are refused, so two jobs never share a folder.
 
-Where the jobs run (and what ``--workers`` means) is :mod:`sdec_cli.executors`, shared with
+Where the jobs run (and what ``--workers`` means) is :mod:`sdec_cli.commands.executors`, shared with
 ``sdec calibrate``; without Dask, or with ``--workers 1``, the jobs run one after the other in
 this process.
 """
@@ -33,7 +33,7 @@ from pathlib import Path
 
 from sdec_cli.deck import load_deck, parse_override, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
-from sdec_cli.executors import check_workers, make_executor
+from sdec_cli.commands.executors import check_workers, make_executor
 
 MAX_JOBS = 100_000  # jobs of one batch (a grid's product or a table's rows), checked first
 MAX_TABLE_BYTES = 64 << 20  # a --table larger than this is refused before it is read
@@ -228,7 +228,7 @@ def run_job(deck_path: str, folder: str, overrides: list[str]) -> dict:
     the same deck left one, else from the start (replacing what sdec wrote there); report,
     never raise (except KeyboardInterrupt).  The summary scalars come back with the report, so
     the caller needs no access to the worker's files."""
-    from sdec_cli import runner
+    from sdec_cli.commands import runner
 
     t0 = time.perf_counter()
     report = {"ok": False, "exit_code": 1, "message": "", "values": {}}
@@ -298,7 +298,7 @@ def _cell(v) -> str:
 
 def write_results(out: Path, jobs: list[Job], keys: list[str]) -> None:
     """``results.csv``: a row a job, its override columns, then the summary scalars."""
-    from sdec_cli.writers import write_text_atomic
+    from sdec_cli.io.writers import write_text_atomic
 
     values: list[str] = []
     for job in jobs:
@@ -318,7 +318,7 @@ def _write_index(out: Path, deck_path: str, jobs: list[Job], keys: list[str],
                  base: list[str]) -> None:
     import tomli_w
 
-    from sdec_cli.writers import write_text_atomic
+    from sdec_cli.io.writers import write_text_atomic
 
     write_text_atomic(out / "jobs.csv", _csv(["job", "folder", "overrides"], [
         [j.id, j.folder, " ".join(j.set_items())] for j in jobs]))
@@ -346,7 +346,7 @@ def _check_disk(out: Path, jobs: list[Job]) -> None:
 
 
 def _interrupted(jobs: list[Job], out: Path) -> SdecError:
-    from sdec_cli.runlog import last_signal
+    from sdec_cli.io.runlog import last_signal
 
     done = sum(j.status == "done" for j in jobs)
     return SdecError(f"batch stopped by {last_signal() or 'SIGINT'}: {done} of {len(jobs)} jobs "
@@ -362,8 +362,8 @@ def batch_job(deck_path: str, grids: list[str] = (), table: str | None = None,
     """``sdec batch``: validate every job, skip the finished ones, run the others, keep
     ``results.csv`` current.  Raises SdecError (exit 1) if a job failed or the batch was
     stopped by a signal; returns the folder."""
-    from sdec_cli import folders
-    from sdec_cli.runlog import RunLog
+    from sdec_cli.io import folders
+    from sdec_cli.io.runlog import RunLog
 
     if bool(grids) == bool(table):
         raise UsageError("give either --grid KEY=V1,V2,... (one or more) or --table FILE.csv")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 
 from sdec_cli.errors import UsageError
-from sdec_cli.scheduler import close_dask, dask_client
+from sdec_cli.commands.scheduler import close_dask, dask_client
 
 CONNECT_TIMEOUT = 10.0  # s, to reach a --scheduler
 WORKERS_TIMEOUT = 60.0  # s, for a reached scheduler to show one worker

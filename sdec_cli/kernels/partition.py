@@ -7,7 +7,7 @@ of its ``i``.  Links (at build) and contacts (at each rebuild) are stored leaf b
 leaf's interior pairs first, then its cut pairs, keeping their order within each part
 (:func:`pair_order`; the checkpoint holds them in this order).
 
-The step kernel (:func:`sdec_cli.integrate.advance`) computes the pairs leaf by leaf, the
+The step kernel (:func:`sdec_cli.kernels.integrate.advance`) computes the pairs leaf by leaf, the
 leaves in parallel: an interior pair adds its force straight onto its two elements (only its
 own leaf's thread writes them), a cut pair onto its ``i`` (in the same leaf) and into its own
 slot, and its ``j`` adds it at the next kick, in the fixed order of :func:`incidence`.  So
@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from sdec_cli._jit import njit
-from sdec_cli.neighbours import morton_order
+from sdec_cli.kernels.neighbours import morton_order
 
 LEAVES = 64  # fixed, so that the pair order (hence the bits) is the same on every machine
 

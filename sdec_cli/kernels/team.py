@@ -3,7 +3,7 @@
 numba's ``prange`` forks and joins the OpenMP team at every parallel loop.  A step of a small
 specimen lasts 0.1-1 ms, so a thread that waits between two loops must either spin (and then
 steals the core from other processes on a busy machine) or sleep (and then takes a large part of
-a step to wake: benchmarks/results.md, "Threads").  :func:`sdec_cli.integrate.advance` instead
+a step to wake: benchmarks/results.md, "Threads").  :func:`sdec_cli.kernels.integrate.advance` instead
 opens one ``prange`` over the threads for a whole kernel call, and its threads meet at
 :func:`barrier` between the phases of a step: a thread that arrives first spins briefly and then
 gives its core away (``sched_yield``) until the others arrive, so a quiet machine pays a few

@@ -2,7 +2,7 @@
 Bezrukov, Bargiel & Stoyan (2002), in the spirit of Jodrey & Tory (1985).
 
 Owns the relaxation sweeps only; the lattice, the radii and the schedule's parameters live in
-``packing.py``.  Kernel module: imports numba (thread count only), numpy and ``sdec_cli._jit``.
+``sdec_cli.specimen``.  Kernel module: imports numba (thread count only), numpy and ``sdec_cli._jit``.
 
 Vocabulary (radii are the *target* radii ``r_i``; a common factor scales them all):
 - ``f_out`` the outer factor: spheres of radii ``f_out r_i`` are pushed apart where they overlap;

@@ -77,7 +77,7 @@ def crack_summary(sim, axis=Z_AXIS) -> dict:
 
 
 def write_crack_csv(path: Path, sim, axis=Z_AXIS) -> None:
-    from sdec_cli.writers import write_text_atomic
+    from sdec_cli.io.writers import write_text_atomic
 
     t = crack_table(sim, axis)
     lines = [",".join(CSV_COLUMNS)]
@@ -163,7 +163,7 @@ class CrackWriter:
     are dropped."""
 
     def __init__(self, out: Path, resume_step: int | None = None, provenance: str = ""):
-        from sdec_cli.writers import Collection
+        from sdec_cli.io.writers import Collection
 
         self.out = Path(out)
         self.dir = self.out / "snapshots"
@@ -182,7 +182,7 @@ class CrackWriter:
         return [(t, f) for _, t, f in self.pvd.entries]
 
     def write(self, sim, programme=None) -> None:
-        from sdec_cli.writers import write_text_atomic
+        from sdec_cli.io.writers import write_text_atomic
 
         table = crack_table(sim, load_axis(programme))
         name = f"snapshots/cracks_{sim.step:08d}.vtp"

@@ -367,7 +367,7 @@ def single_link(pa, pb, va, vb, dt, *, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0
 
     Same arguments as :func:`link_update` with defaults; ``force_on_b`` is ``f_n n + f_s``.
     ``update``: another law's function of the same arguments followed by ``extra``
-    (:func:`sdec_cli.law_tail.single_tail_link`).
+    (:func:`sdec_cli.kernels.law_tail.single_tail_link`).
     """
     d_min = d_eq if d_min is None else d_min
     d0 = d_eq if d0 is None else d0

@@ -1,6 +1,6 @@
-"""What the ``check``, ``pack`` and ``plot`` commands do (``run`` is :mod:`sdec_cli.runner`,
-``calibrate`` :mod:`sdec_cli.calibrate`, ``batch`` :mod:`sdec_cli.batch`); the build they
-share is :mod:`sdec_cli.assembly`.
+"""What the ``check``, ``pack`` and ``plot`` commands do (``run`` is :mod:`sdec_cli.commands.runner`,
+``calibrate`` :mod:`sdec_cli.calibrate`, ``batch`` :mod:`sdec_cli.commands.batch`); the build they
+share is :mod:`sdec_cli.specimen.assembly`.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import tomli_w
 
-from sdec_cli.assembly import build_simulation, describe_build
+from sdec_cli.specimen.assembly import build_simulation, describe_build
 from sdec_cli.deck import load_deck, resolved_dict
 from sdec_cli.errors import UsageError
 from sdec_cli.estimate import check_fits
@@ -62,9 +62,9 @@ def check_job(deck_path: str, overrides: list[str], build: bool = True) -> str:
 
 
 def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bool) -> str:
-    from sdec_cli import folders
+    from sdec_cli.io import folders
     from sdec_cli.specimen import files, growth
-    from sdec_cli.writers import atomic_path, write_toml_atomic
+    from sdec_cli.io.writers import atomic_path, write_toml_atomic
 
     deck = load_deck(deck_path, overrides)
     out = Path(outdir or Path("runs") / f"{Path(deck_path).stem}-packing")
@@ -109,11 +109,11 @@ def pack_job(deck_path: str, outdir: str | None, overrides: list[str], force: bo
 def plot_job(run_dir: str, x: str | None = None, y: str | None = None) -> list[str]:
     """Figures of a run, calibration or batch folder; a folder that cannot take them is a
     UsageError and no partial figure is left."""
-    from sdec_cli.folders import check_writable
+    from sdec_cli.io.folders import check_writable
 
     folder = Path(run_dir)
     if (folder / "results.csv").is_file():
-        from sdec_cli.plot import plot_batch
+        from sdec_cli.io.plot import plot_batch
 
         return [plot_batch(folder, x, y)]
     if x is not None or y is not None:
@@ -133,7 +133,7 @@ def plot_job(run_dir: str, x: str | None = None, y: str | None = None) -> list[s
             except (KeyError, IndexError, TypeError, ValueError) as exc:
                 raise UsageError(f"{folder / 'calibration.toml'} is not what sdec calibrate "
                                  f"writes ({type(exc).__name__}: {exc})") from None
-        from sdec_cli.plot import plot_run
+        from sdec_cli.io.plot import plot_run
 
         return plot_run(folder)
     except (OSError, UsageError) as exc:

@@ -24,11 +24,11 @@ from pathlib import Path
 from sdec_cli import __version__
 from sdec_cli.deck import Deck, load_deck, resolved_dict
 from sdec_cli.errors import DeckError, Problem, SdecError, UsageError
-from sdec_cli.assembly import build_simulation, describe_build
-from sdec_cli.cracks import crack_summary, load_axis, write_crack_csv
+from sdec_cli.specimen.assembly import build_simulation, describe_build
+from sdec_cli.io.cracks import crack_summary, load_axis, write_crack_csv
 from sdec_cli.estimate import check_disk, check_fits
 from sdec_cli.loop import Run
-from sdec_cli.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
+from sdec_cli.io.runlog import (COMPILE_SECONDS, RunLog, StopWhileBuilding, prov_text, provenance,
                              step_kernels_cached)
 from sdec_cli.programmes import check_available, make_programme, programme_class, validate_inputs
 from sdec_cli.programmes.base import Programme
@@ -56,8 +56,8 @@ def run_deck(deck_path: str, outdir: str | None, overrides: list[str], force: bo
     """Validate, prepare the run folder, run; returns the folder."""
     import tomli_w
 
-    from sdec_cli import folders
-    from sdec_cli.writers import write_text_atomic
+    from sdec_cli.io import folders
+    from sdec_cli.io.writers import write_text_atomic
 
     deck = load_deck(deck_path, overrides)
     check_available(deck.loading.programme)
@@ -248,9 +248,9 @@ def _summary(deck: Deck, built: dict, rows: list, wall: float, reason: str,
 
 def restore(deck: Deck, out: Path, built: dict, log: RunLog) -> None:
     """Load the checkpoint of ``out`` into the built simulation (raises before any write)."""
-    from sdec_cli.folders import folder_id
-    from sdec_cli.integrity import deck_digest
-    from sdec_cli.writers import read_state_h5
+    from sdec_cli.io.folders import folder_id
+    from sdec_cli.io.integrity import deck_digest
+    from sdec_cli.io.writers import read_state_h5
 
     sim, programme = built["sim"], built["programme"]
     arrays, attrs = read_state_h5(out / "state.h5")
@@ -284,7 +284,7 @@ def run_in_folder(deck: Deck, out: Path, log: RunLog, built: dict, resume: bool 
                   deck_path: str = "") -> dict:
     """Restore if resuming, run the programme, write the summary; returns it.  ``deck_path``:
     what follows ``sdec run`` in the resume hint (the deck and its ``--set`` overrides)."""
-    from sdec_cli.writers import write_toml_atomic
+    from sdec_cli.io.writers import write_toml_atomic
 
     sim, programme = built["sim"], built["programme"]
     counters = built.get("counters", {"history_rows": 0, "wall": 0.0})
@@ -323,9 +323,9 @@ def result_line(res: dict) -> str:
 
 def checkpoint(path: Path, sim, deck: Deck, programme, history_rows: int, wall: float,
                finished: str = "") -> None:
-    from sdec_cli.folders import folder_id, record
-    from sdec_cli.integrity import deck_digest
-    from sdec_cli.writers import write_state_h5
+    from sdec_cli.io.folders import folder_id, record
+    from sdec_cli.io.integrity import deck_digest
+    from sdec_cli.io.writers import write_state_h5
 
     attrs = dict(sim.state_attrs(), **provenance(deck), history_rows=history_rows,
                  deck_sha256=deck_digest(resolved_dict(deck), RESUMABLE_CHANGES),
