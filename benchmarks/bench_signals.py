@@ -45,7 +45,9 @@ def history_rows(path: Path) -> int:
 # and the checkpoint: where the seconds between the signal and the exit go
 TRACED = """
 import sys, time
-from sdec_cli import runlog, runner, simulation
+from sdec_cli import simulation
+from sdec_cli.commands import runner
+from sdec_cli.io import runlog
 from sdec_cli.cli import main
 
 def stamp(*what):

@@ -20,7 +20,7 @@ import hashlib, json, sys
 sys.path[:0] = [{root!r}, {here!r}]
 import numba
 import numpy as np
-from sdec_cli import integrate
+from sdec_cli.kernels import integrate
 from sdec_cli.deck import load_deck
 from sdec_cli.commands.runner import simulate
 from test_engine import make_sim
