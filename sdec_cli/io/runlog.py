@@ -34,8 +34,9 @@ def prov_text(deck) -> str:
 
 PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of the run
 PROGRESS_SECONDS = 5.0  # ... and at least every this many seconds (also when it does not move)
-# the kernels' first compilation (packing and step), measured: 16 + 43 s on 2 cores
-COMPILE_SECONDS = 60
+# the kernels' first compilation (packing and step), measured: a whole `sdec run decks/tiny.toml`
+# with an empty cache 244 s on 2 cores since the free rotations and the tail law (95 s before)
+COMPILE_SECONDS = 240
 _ETA = re.compile(r"ETA <= (\S+) s")
 
 
