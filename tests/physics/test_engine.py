@@ -1,5 +1,6 @@
 """The whole engine: free flight, energy conservation, wave speed, element stress, moduli."""
 
+import hashlib
 import math
 from types import SimpleNamespace
 
@@ -10,6 +11,14 @@ from sdec_cli.kernels import forces, integrate
 from sdec_cli.deck import parse_deck
 from sdec_cli.observables import element_stress, energies, kinetic_energy
 from sdec_cli.simulation import build
+
+
+def digest(arrays: dict) -> str:
+    """sha256 of named arrays in key order: the bits of a state (the thread-count tests)."""
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        h.update(key.encode() + np.ascontiguousarray(arrays[key]).tobytes())
+    return h.hexdigest()
 
 STRONG = {"tensile_strength": 1e15, "cohesion": 1e15}
 

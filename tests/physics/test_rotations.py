@@ -268,17 +268,11 @@ def test_critical_step_counts_the_rotations_and_bounds_it():
 
 
 PROBE = """
-import hashlib, json, sys
+import json, sys
 sys.path[:0] = [{root!r}, {here!r}]
 import numba
 import numpy as np
-from test_engine import make_sim
-
-def digest(arrays):
-    h = hashlib.sha256()
-    for key in sorted(arrays):
-        h.update(key.encode() + np.ascontiguousarray(arrays[key]).tobytes())
-    return h.hexdigest()
+from test_engine import digest, make_sim
 
 out = {{}}
 for k in (1, 2, 16):

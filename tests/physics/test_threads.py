@@ -16,21 +16,15 @@ ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 
 PROBE = """
-import hashlib, json, sys
+import json, sys
 sys.path[:0] = [{root!r}, {here!r}]
 import numba
 import numpy as np
 from sdec_cli.kernels import integrate
 from sdec_cli.deck import load_deck
 from sdec_cli.commands.runner import simulate
-from test_engine import make_sim
+from test_engine import digest, make_sim
 
-
-def digest(arrays):
-    h = hashlib.sha256()
-    for key in sorted(arrays):
-        h.update(key.encode() + np.ascontiguousarray(arrays[key]).tobytes())
-    return h.hexdigest()
 
 
 def branches(threads, solo=False):
