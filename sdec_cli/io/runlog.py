@@ -35,8 +35,10 @@ def prov_text(deck) -> str:
 PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of the run
 PROGRESS_SECONDS = 5.0  # ... and at least every this many seconds (also when it does not move)
 # the kernels' first compilation (packing and step), measured: a whole `sdec run decks/tiny.toml`
-# with an empty cache 244 s on 2 cores since the free rotations and the tail law (95 s before)
-COMPILE_SECONDS = 240
+# with an empty cache 87-89 s on 2 cores (the paper's law, rotations blocked); a variant of the
+# step kernel compiles on its first use (integrate.variant): free rotations +44 s, the tail law
+# +41 s, both +29 s (benchmarks/results.md, "First compilation")
+COMPILE_SECONDS = 90
 _ETA = re.compile(r"ETA <= (\S+) s")
 
 
@@ -146,7 +148,7 @@ def step_kernels_cached() -> bool:
 
     folder = Path(numba.config.CACHE_DIR or "")
     try:
-        return bool(numba.config.CACHE_DIR) and any(folder.rglob("integrate.advance-*.nbi"))
+        return bool(numba.config.CACHE_DIR) and any(folder.rglob("integrate.advance_variant-*.nbi"))
     except OSError:
         return False
 

@@ -407,11 +407,9 @@ def link_leaves(c0, c1, ptr, B, L, dt, law, step):
 
     A function of its own, called once per thread from the step kernel's parallel loop; the
     links of each part of a leaf go by blocks of BLOCK (:func:`_link_range`) when every link is
-    of the paper's law (``law.paper_only``), else one by one through the law-id switch
-    (:func:`law_leaves`): the vectorised common case is the paper's.
+    of the paper's law (``law.paper_only``; else the step kernel calls :func:`law_leaves`,
+    one by one through the law-id switch): the vectorised common case is the paper's.
     """
-    if not law.paper_only:
-        return law_leaves(c0, c1, ptr, B, L, dt, law, step)
     fsf = L.fs.reshape(L.fs.shape[0] * 3)
     fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
     ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)

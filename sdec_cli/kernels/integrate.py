@@ -33,8 +33,9 @@ from typing import NamedTuple
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
-from sdec_cli.kernels.forces import contact_leaves, link_leaves
-from sdec_cli.kernels.rotations import spin_contact_leaves, spin_link_leaves
+from sdec_cli.kernels.forces import contact_leaves, law_leaves, link_leaves
+from sdec_cli.kernels.rotations import (spin_contact_shear, spin_contact_torques,
+                                       spin_link_shear, spin_link_torques)
 from sdec_cli.state import SHORTCUT_PARAMETERS, UNIFORM_PARAMETERS, Links
 from sdec_cli.kernels.team import barrier, cycles
 
@@ -463,9 +464,33 @@ def step_groups(s, t, dt, early, parts, B, bc, law, acc, power, vel_g, top, shar
     return 1 if math.sqrt(d1) + math.sqrt(d2) > law.trigger else 0
 
 
-@pjit
+# The variants of the step kernel.  numba compiles every branch of a function, taken or not,
+# unless the branch tests whether an argument is None and that argument's type is None: then the
+# branch is pruned before typing (numba's dead-branch pruning, also through inlined callees).
+# So the step kernel takes markers (None or True): ``spin`` (free rotations), and for the links'
+# law a pair of which exactly one is None, ``mixed`` and ``paper``; numba compiles (and caches) one specialisation per combination on first use, each
+# with only its own passes: a run of the paper's law with blocked rotations compiles neither the
+# free-rotation passes nor the law-id switch.  The marker that is not None is True.
+Variant = namedtuple("Variant", ["spin", "mixed", "paper"])
+
+
+def variant(law) -> Variant:
+    """The markers of ``law``'s kernel variant: free or blocked rotations (``law.rotations``),
+    links of several laws (the law-id switch) or of the paper's only (``law.paper_only``)."""
+    return Variant(True if law.rotations else None, None if law.paper_only else True,
+                   True if law.paper_only else None)
+
+
 def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
+    """Make up to ``nsteps`` steps from step ``step0`` (:func:`advance_variant`, the variant of
+    ``law``); returns ``(status, steps_made, info)``."""
+    return advance_variant(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts, *variant(law))
+
+
+@pjit
+def advance_variant(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts, spin, mixed, paper):
     """Make up to ``nsteps`` steps from step ``step0``; returns ``(status, steps_made, info)``.
+    ``spin`` .. ``paper``: the markers of the variant (:data:`Variant`, :func:`variant`).
 
     One parallel loop for the whole call: one iteration per thread, the threads meeting at a
     barrier (:func:`sdec_cli.kernels.team.barrier`) between the phases of each step.  Per step: (1) each thread takes an even range of elements
@@ -498,7 +523,6 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
     """
     damping = law.damping
     has_ext = law.has_ext
-    rot = law.rotations
     angvel, torque, inertia, leaf_torque = B.angvel, B.torque, B.inertia, B.leaf_torque
     spin_damp_work, ltvec, ctvec = B.spin_damp_work, L.tvec, C.tvec
     # plain arrays in the parallel loops (numba's parfor does not write through the fields of
@@ -556,7 +580,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                               bc_id, ext_force, ext_work, ref_pos, lptr, lelem, lpair, lfvec,
                               cptr, celem, cpair, cfvec, power, vg, dt, damping, has_ext, top,
                               bad)
-                if rot:
+                if spin is not None:
                     bad[r] += spin_elements(r, team, n, bc_id, angvel, torque, inertia,
                                             leaf_torque, spin_damp_work, lptr, lelem, lpair,
                                             ltvec, cptr, celem, cpair, ctvec, dt, damping)
@@ -600,12 +624,17 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
             # its leaf only, which no other thread writes
             for r in range(r0, r1):
                 c0, c1 = part_range(leaves, team, r)
-                if rot:  # free rotations: rotations.py wraps the same passes
-                    broken[r] += spin_link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
-                    touching[r] = spin_contact_leaves(c0, c1, cranges, B, C, dt, law)
-                else:
+                if spin is not None:  # free rotations: the spins' shear (rotations.py)
+                    spin_link_shear(c0, c1, lranges, B, L, dt, law)
+                    spin_contact_shear(c0, c1, cranges, B, C, dt, law)
+                if paper is not None:  # vectorised blocks of the paper's law
                     broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
-                    touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
+                if mixed is not None:  # each link through the law of its law id
+                    broken[r] += law_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
+                touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
+                if spin is not None:  # their moments and torques
+                    spin_link_torques(c0, c1, lranges, B, L, dt, law)
+                    spin_contact_torques(c0, c1, cranges, B, C)
             if not solo:
                 meeting += 1
                 mine += barrier(counter, meeting, team)
@@ -641,7 +670,7 @@ def advance(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts):
                 force[e, 0] = fx
                 force[e, 1] = fy
                 force[e, 2] = fz
-                if rot:
+                if spin is not None:
                     tx, ty, tz = pair_sum(e, leaf_torque, lptr, lpair, ltvec, cptr, cpair,
                                           ctvec)
                     torque[e, 0] = tx

@@ -1,19 +1,20 @@
 """[kernels] Free rotations: the relative motion at the contact point and the moment transfer law.
 
 With ``material.rotations = "free"`` (``Law.rotations``) every element has an angular velocity
-and the pair passes of the step are the ones here; with rotations blocked (the paper's model)
-none of this runs.  Each pair pass wraps the pass of the translational law, whatever its normal
-law (:func:`sdec_cli.kernels.forces._link_range`, the paper's vectorised blocks, or
-:func:`sdec_cli.kernels.forces._law_range`, the law-id switch), so the normal and shear laws are not
-written twice:
+the step kernel runs the passes here around the pair passes of the translational law, whatever
+its normal law (:func:`sdec_cli.kernels.forces.link_leaves`, the paper's vectorised blocks, or
+:func:`sdec_cli.kernels.forces.law_leaves`, the law-id switch; the same compiled passes as with
+rotations blocked), so the normal and shear laws are not written twice; with rotations blocked
+(the paper's model) none of this runs (nor is it compiled: integrate.variant):
 
-1. before it, :func:`spin_shear` adds to the stored shear force (tangent to the previous normal
+1. before it, :func:`spin_shear` (:func:`spin_link_shear`, :func:`spin_contact_shear`) adds to the stored shear force (tangent to the previous normal
    u) the shear increment of the spins, carried back to u: with the translational increment
    the law adds, the shear displacement is that of the contact point,
    ``(v_b + w_b x (c - x_b)) - (v_a + w_a x (c - x_a))``, with ``c - x_a = l_a n``,
    ``c - x_b = -l_b n`` (:func:`arms`, the middle of the overlap or gap, as eq. 19's);
 2. the law (normal force, shear force rotated with the normal, Mohr-Coulomb limit, rupture);
-3. after it, :func:`link_moment`: the rolling moment (tangent to n) carried with the normal as
+3. after it (:func:`spin_link_torques`, :func:`spin_contact_torques`),
+   :func:`link_moment`: the rolling moment (tangent to n) carried with the normal as
    the shear force is, plus ``-K_r`` times the tangential relative rotation over the step, the
    twisting moment (along n) plus ``-K_t`` times its normal part, each clipped at its strength
    (the excess energy is their plastic work, ``roll_work``); and the torques of the pair,
@@ -32,8 +33,7 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit_inline, njit_loop
-from sdec_cli.kernels.forces import (_contact_part, _law_range, _link_range, block_buffer,
-                             contact_stiffness, link_value)
+from sdec_cli.kernels.forces import contact_stiffness, link_value
 from sdec_cli.kernels.laws import BROKEN, INTACT, rotate_core
 
 
@@ -203,15 +203,15 @@ def link_moment(l, a, b, pos, vel, angvel, radius, dt, ks, state, breakable, fn,
     return m0 + tw * nx, m1 + tw * ny, m2 + tw * nz
 
 
-@njit_inline
-def _spin_link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step):
-    """Links l_start .. l_end-1 with free rotations: the spins' shear increment, the law of
-    the links (the paper's blocks when every link is of the paper's law, else the law-id
-    switch), then their moments and torques."""
+@njit_loop
+def spin_link_shear(c0, c1, ptr, B, L, dt, law):
+    """Before the link pass: the spins' shear increment (:func:`spin_shear`) of the links of
+    leaves c0 .. c1-1 (``ptr``: their ranges, interior then cut links of each leaf, one run of
+    links), but of a broken one whose elements are apart."""
     pos, vel, radius, angvel = B.pos, B.vel, B.radius, B.angvel
     li, lj = L.i, L.j
     xi_kappa = law.xi * law.kappa
-    for l in range(l_start, l_end):
+    for l in range(ptr[2 * c0], ptr[2 * c1]):
         a = li[l]
         b = lj[l]
         ks = xi_kappa * L.area[l] / L.d_eq[l]
@@ -220,10 +220,13 @@ def _spin_link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, 
             if apart(a, b, pos, d0):
                 continue
         spin_shear(a, b, pos, vel, angvel, radius, dt, ks, L.fs, l)
-    if law.paper_only:
-        nb = _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
-    else:
-        nb = _law_range(l_start, l_end, scatter, B, L, dt, law, step)
+
+
+@njit_inline
+def _link_torques(l_start, l_end, scatter, B, L, dt, law):
+    pos, vel, radius, angvel = B.pos, B.vel, B.radius, B.angvel
+    li, lj = L.i, L.j
+    xi_kappa = law.xi * law.kappa
     for l in range(l_start, l_end):
         a = li[l]
         b = lj[l]
@@ -235,34 +238,24 @@ def _spin_link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, 
                                  L.breakable, L.fn, L.mr, L.mt, L.roll_work, t_area, c_area,
                                  law)
         torques(l, a, b, pos, radius, L.fvec, m0, m1, m2, L.tvec, B.leaf_torque, scatter)
-    return nb
 
 
 @njit_loop
-def spin_link_leaves(c0, c1, ptr, B, L, dt, law, step):
-    """:func:`sdec_cli.kernels.forces.link_leaves` with free rotations (:func:`_spin_link_range`):
-    forces into ``fvec`` and onto the leaf's elements, torques into ``tvec`` and onto their
-    ``leaf_torque``; returns how many links broke."""
-    fsf = L.fs.reshape(L.fs.shape[0] * 3)
-    fvf = L.fvec.reshape(L.fvec.shape[0] * 3)
-    ff = B.leaf_force.reshape(B.leaf_force.shape[0] * 3)
-    buf = block_buffer()
-    nb = 0
+def spin_link_torques(c0, c1, ptr, B, L, dt, law):
+    """After the link pass: the moments of the links of leaves c0 .. c1-1 (:func:`link_moment`)
+    and their torques into ``tvec`` and onto the leaf's elements (``leaf_torque``: both for an
+    interior link, its a for a cut one), in link order."""
     for c in range(c0, c1):
-        nb += _spin_link_range(ptr[2 * c], ptr[2 * c + 1], True, buf, B, L, fsf, fvf, ff, dt,
-                               law, step)
-        nb += _spin_link_range(ptr[2 * c + 1], ptr[2 * c + 2], False, buf, B, L, fsf, fvf, ff,
-                               dt, law, step)
-    return nb
+        _link_torques(ptr[2 * c], ptr[2 * c + 1], True, B, L, dt, law)
+        _link_torques(ptr[2 * c + 1], ptr[2 * c + 2], False, B, L, dt, law)
 
 
-@njit_inline
-def _spin_contact_part(k0, k1, B, C, dt, law, scatter):
-    """Contacts k0 .. k1-1 with free rotations: the spins' shear increment of the touching
-    ones, the frictional contact law, their torques (no moment: never-linked pairs roll
-    freely)."""
+@njit_loop
+def spin_contact_shear(c0, c1, ptr, B, C, dt, law):
+    """Before the contact pass: the spins' shear increment of the touching contacts of leaves
+    c0 .. c1-1."""
     pos, vel, radius, angvel = B.pos, B.vel, B.radius, B.angvel
-    for c in range(k0, k1):
+    for c in range(ptr[2 * c0], ptr[2 * c1]):
         a = C.i[c]
         b = C.j[c]
         ra = radius[a]
@@ -271,7 +264,11 @@ def _spin_contact_part(k0, k1, B, C, dt, law, scatter):
             continue
         ks = law.xi * contact_stiffness(ra, rb, law.kappa, law.efac)
         spin_shear(a, b, pos, vel, angvel, radius, dt, ks, C.fs, c)
-    touching = _contact_part(k0, k1, B, C, dt, law, scatter)
+
+
+@njit_inline
+def _contact_torques(k0, k1, scatter, B, C):
+    pos, radius = B.pos, B.radius
     for c in range(k0, k1):
         if C.fn[c] != 0.0 or C.fvec[c, 0] != 0.0 or C.fvec[c, 1] != 0.0 or C.fvec[c, 2] != 0.0:
             torques(c, C.i[c], C.j[c], pos, radius, C.fvec, 0.0, 0.0, 0.0, C.tvec,
@@ -280,15 +277,12 @@ def _spin_contact_part(k0, k1, B, C, dt, law, scatter):
             C.tvec[c, 0] = 0.0
             C.tvec[c, 1] = 0.0
             C.tvec[c, 2] = 0.0
-    return touching
 
 
 @njit_loop
-def spin_contact_leaves(c0, c1, ptr, B, C, dt, law):
-    """:func:`sdec_cli.kernels.forces.contact_leaves` with free rotations (:func:`_spin_contact_part`);
-    returns how many contacts touch."""
-    touching = 0
+def spin_contact_torques(c0, c1, ptr, B, C):
+    """After the contact pass: the torques of the contacts of leaves c0 .. c1-1 (no moment:
+    never-linked pairs roll freely), 0 for those apart."""
     for c in range(c0, c1):
-        touching += _spin_contact_part(ptr[2 * c], ptr[2 * c + 1], B, C, dt, law, True)
-        touching += _spin_contact_part(ptr[2 * c + 1], ptr[2 * c + 2], B, C, dt, law, False)
-    return touching
+        _contact_torques(ptr[2 * c], ptr[2 * c + 1], True, B, C)
+        _contact_torques(ptr[2 * c + 1], ptr[2 * c + 2], False, B, C)

@@ -289,7 +289,7 @@ def test_the_compile_line_only_with_a_cold_cache(tmp_path, monkeypatch):
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(cache))
     assert not runlog.step_kernels_cached()
     (cache / "sdec_cli_x").mkdir(parents=True)
-    (cache / "sdec_cli_x" / "integrate.advance-446.py311.nbi").write_bytes(b"")
+    (cache / "sdec_cli_x" / "integrate.advance_variant-469.py311.nbi").write_bytes(b"")
     assert runlog.step_kernels_cached()
     monkeypatch.undo()
     from sdec_cli.commands import runner

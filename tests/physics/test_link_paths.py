@@ -163,7 +163,8 @@ def test_a_link_of_another_law_is_never_taken_as_the_papers():
     ref = links._make(np.copy(x) for x in links)
     forces.link_forces(b, ref, sim.dt, sim.law, 5)
     fast = b._replace(leaf_force=np.zeros_like(b.leaf_force))
-    forces.link_leaves(0, partition.LEAVES, g.links, fast, links, sim.dt, sim.law, 5)
+    # the step's pass of a mixed state (integrate.variant: the marker `mixed`)
+    forces.law_leaves(0, partition.LEAVES, g.links, fast, links, sim.dt, sim.law, 5)
     for got in (ref, links):
         for name in ("fn", "fs", "fvec", "d_min", "state", "soft"):
             a, w = getattr(got, name), getattr(before, name)
