@@ -42,16 +42,17 @@ def _copies(sim, links: bool, contacts: bool):
     return b, lk, c, g
 
 
-def seconds_alone(sim, steps: int, links: bool, contacts: bool) -> float:
-    """Wall seconds of ``steps`` steps of the step kernel on copies of the state, with the
-    links and the contacts only if asked (no pair at all: the integration alone)."""
+def seconds_alone(sim, steps: int, links: bool, contacts: bool, clock=time.perf_counter) -> float:
+    """Seconds of ``clock`` (wall by default) of ``steps`` steps of the step kernel on copies
+    of the state, with the links and the contacts only if asked (no pair at all: the
+    integration alone)."""
     b, lk, c, g = _copies(sim, links, contacts)
     law = sim.law._replace(trigger=1e300)  # never ask for a contact rebuild
     bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())
-    t0 = time.perf_counter()
+    t0 = clock()
     integrate.advance(steps, sim.dt, sim.state.clock.step, b, lk, c, g, law, bc,
                       sim.acc.copy(), get_num_threads())
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 def sample(sim, stepping_seconds: float) -> dict:

@@ -17,7 +17,8 @@ opening across the centre (the lateral extensometer: mean x-displacement of the 
 near x = +D/2 minus that near x = -D/2, both at mid height, |z - D/2| < D/8) and the
 horizontal and vertical stress at the centre (eq. 19, element stresses averaged over the
 elements within D/8 of the disc axis; the elastic solution gives sigma_x = 2 P / (pi D t),
-sigma_z = -6 P / (pi D t)).  Stops: the load below ``stop_post_peak`` of the peak after the
+sigma_z = -6 P / (pi D t) at the centre point, and 15/16 and -47/16 of 2 P / (pi D t) as the
+mean over that region, :data:`CENTRE_ELASTIC_X`).  Stops: the load below ``stop_post_peak`` of the peak after the
 peak, the platen displacement reaching ``stop_strain * D``, or the step limit.
 """
 
@@ -36,6 +37,12 @@ from sdec_cli.state import BOTTOM, SPECIMEN, TOP
 
 STRIP_HALF_WIDTH = 2.0   # platen layers span |x| <= this many mean radii of the loaded line
 CENTRE_RADIUS = 1 / 8    # centre stress: elements within D/8 of the disc axis
+# The elastic disc under two opposite line loads (Hertz's solution) is not uniform over that
+# region: the mean over a central circle of radius a R (R = D/2) is exactly (1 - a^2) 2P/(pi D t)
+# for sigma_x and -(3 - a^2) 2P/(pi D t) for sigma_z (the integral of the closed-form stresses),
+# so the region's mean of the elements is compared with 15/16 of the nominal for a = 1/4
+CENTRE_ELASTIC_X = 1.0 - (2 * CENTRE_RADIUS) ** 2
+CENTRE_ELASTIC_Z = -(3.0 - (2 * CENTRE_RADIUS) ** 2)
 BAND = 1 / 8             # crack pattern: links broken within +-D/8 of the loaded diameter
 EDGE = 0.5               # extensometer: elements whose surface is within 0.5 mean radii of the rim
 FIT_RANGE = (0.10, 0.40)  # load-displacement slope and centre stress ratios over this share of P_max
@@ -259,6 +266,11 @@ class Brazilian(PlatenProgramme):
             out["centre_stress_x_over_nominal"] = float(np.mean(sx / nom))
             out["centre_stress_z_over_nominal"] = float(np.mean(sz / nom))
         out.update(measures.brazilian(rows, self.nominal(p_max)))
+        out["centre_region_elastic_solution_x_over_nominal"] = CENTRE_ELASTIC_X
+        out["centre_region_elastic_solution_z_over_nominal"] = CENTRE_ELASTIC_Z
+        if "centre_stress_x_over_nominal_elastic" in out:
+            out["centre_stress_x_over_elastic_solution_elastic"] = (
+                out["centre_stress_x_over_nominal_elastic"] / CENTRE_ELASTIC_X)
         out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
         out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
         out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)

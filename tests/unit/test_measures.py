@@ -186,6 +186,29 @@ def test_brazilian_centre_stress_at_the_peak():
     assert math.isfinite(got["elastic_fit_points"])
 
 
+def test_the_elastic_discs_centre_region_mean():
+    """The Brazilian programme's elastic reference for its centre region (the elements within
+    D/8 of the axis): the closed-form stresses of a disc under two opposite line loads
+    (Hertz), averaged over that circle numerically, against the constants it uses."""
+    from sdec_cli.programmes import brazilian
+
+    r = 1.0
+    a = 2 * brazilian.CENTRE_RADIUS * r
+    xs = np.linspace(-a, a, 1601)
+    x, y = np.meshgrid(xs, xs)
+    inside = x * x + y * y <= a * a
+    x, y = x[inside], y[inside]
+    r1 = x * x + (r - y) ** 2
+    r2 = x * x + (r + y) ** 2
+    scale = 2.0 / math.pi  # 2P/(pi t), P = t = 1
+    sx = -scale * (x * x * (r - y) / r1 ** 2 + x * x * (r + y) / r2 ** 2 - 1 / (2 * r))
+    sz = -scale * ((r - y) ** 3 / r1 ** 2 + (r + y) ** 3 / r2 ** 2 - 1 / (2 * r))
+    nominal = 2.0 / (math.pi * 2 * r)
+    assert sx.mean() / nominal == pytest.approx(brazilian.CENTRE_ELASTIC_X, abs=2e-5)
+    assert sz.mean() / nominal == pytest.approx(brazilian.CENTRE_ELASTIC_Z, abs=2e-5)
+    assert brazilian.CENTRE_ELASTIC_X == pytest.approx(15 / 16, rel=1e-15)
+
+
 def test_result_lines_say_what_each_number_is():
     res = {"young_modulus_elastic_Pa": 32.94e9, "poisson_ratio_elastic": 0.1951,
            "elastic_fit_range_of_peak": [0.02, 0.1], "work_of_fracture_J_per_m2": 38.91,
