@@ -133,6 +133,10 @@ def test_a_run_past_the_peak_splits_the_disc_along_the_loaded_diameter():
     assert 0.2 < res["centre_stress_x_over_nominal_elastic"] < 0.6
     assert res["centre_stress_x_at_peak_elastic_Pa"] == pytest.approx(
         res["centre_stress_x_over_nominal_elastic"] * res["splitting_strength_Pa"], rel=1e-12)
+    # and beside the elastic disc's mean over the same region (15/16 of the nominal)
+    assert res["centre_region_elastic_solution_x_over_nominal"] == 15 / 16
+    assert res["centre_stress_x_over_elastic_solution_elastic"] == pytest.approx(
+        res["centre_stress_x_over_nominal_elastic"] * 16 / 15, rel=1e-12)
 
 
 def test_the_template_checks_and_a_box_is_refused(tmp_path):
