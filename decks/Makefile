@@ -9,6 +9,12 @@
 #                                 runs/tension-gauge-{1,2,3} (compression-calibrated.toml in
 #                                 gauge-controlled tension), then prints f_ct, f_t, f_ct / f_t
 #
+# Spalling test at three strain rates, about 30, 60 and 115 1/s (docs/spalling.md):
+#
+#   make -C decks spalling        runs/spalling/ (a batch over loading.pulse_duration: the
+#                                 pulse's fall), results.csv, then rear_velocity.png of each
+#                                 run and the spall strength against the pulse duration
+#
 # Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
 # RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true"),
 # THREADS (1: numba threads per run, since make -j runs several side by side; 0 every core).
@@ -82,3 +88,16 @@ $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 	@mkdir -p $(RUNS)
 	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet --set run.threads=$(THREADS) \
 		--set run.seed=$* $(TENSION_SET) $(SET)
+
+# ---- Spalling test: three falls of the pulse, three strain rates (docs/spalling.md) -----------
+# SPALL_PULSES: loading.pulse_duration values (rise 2 us: falls of 15.7, 7.9, 4.1 us);
+# WORKERS: jobs at a time (1: one after the other in this process)
+SPALL_PULSES ?= 17.7e-6,9.9e-6,6.1e-6
+WORKERS ?= 1
+.PHONY: spalling
+spalling: $(RUNS)/spalling/results.csv
+$(RUNS)/spalling/results.csv: spalling.toml
+	@mkdir -p $(RUNS)
+	$(SDEC) batch spalling.toml --grid loading.pulse_duration=$(SPALL_PULSES) -o $(RUNS)/spalling --workers $(WORKERS) --quiet $(SET)
+	for d in $(RUNS)/spalling/*/; do if [ -f $$d/summary.toml ]; then $(SDEC) plot $$d > /dev/null; fi; done
+	$(SDEC) plot $(RUNS)/spalling --x loading.pulse_duration --y spall_strength_Pa > /dev/null

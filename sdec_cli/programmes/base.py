@@ -26,7 +26,8 @@ anything is built; no numba is imported for them, so that ``sdec new``, ``sdec c
   (cached, checked) packing before the build, data only (positions, radii, groups; e.g. the
   Brazilian disc turned on its side with its own loading strips).  The specimen elements stay
   first and in their order, then the bottom platen, then the top platen; the specimen volume
-  (for the masses) stays the deck's;
+  (for the masses) stays the deck's; ``platens`` names the platens the result must have
+  (``("bottom",)``: the spalling test's rear face is free);
 * ``result_lines(summary)``: the lines ``sdec run`` ends with (``strength_name`` names the
   peak stress);
 * ``figures``, ``figures_for(summary, control, history)``, ``figure_columns``,
@@ -118,6 +119,7 @@ class Programme:
     name = ""
     keys: dict[str, Key] = {"strain_rate": STRAIN_RATE, "damping": DAMPING}
     controls: tuple[str, ...] = ("platen",)  # the servo modes (loading.control) it runs
+    platens: tuple[str, ...] = ("bottom", "top")  # the platens its specimen must have
     cycles = False  # whether it runs unloading-reloading cycles (loading.cycle_strain)
     quasistatic = True
     columns: tuple[str, ...] = ()

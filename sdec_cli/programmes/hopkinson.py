@@ -56,14 +56,17 @@ DYNAMIC_SPEED = 0.05  # a face moves at most this fraction of sqrt(E/rho) (synth
 
 KEYS = {
     "strain_rate": STRAIN_RATE, "damping": DAMPING,
-    "duration": Key(float, 200e-6, "physical time simulated (hopkinson)", "s", gt=0, le=0.01),
+    "duration": Key(float, 200e-6, "physical time simulated (hopkinson, spalling)", "s", gt=0,
+                    le=0.01),
     "velocity_file": Key(str, "", "CSV of measured face velocities (hopkinson): columns "
                          "time_s, v_input_m_per_s, v_output_m_per_s; empty: synthetic pulse",
                          file=True),
-    "pulse_rise_time": Key(float, 20e-6, "rise time of the synthetic pulse (hopkinson)", "s",
-                           gt=0, le=0.01),
+    "pulse_rise_time": Key(float, 20e-6, "rise time of the synthetic pulse (hopkinson: its "
+                           "fall time too; spalling: it then falls linearly to 0 at "
+                           "pulse_duration)", "s", gt=0, le=0.01),
     "pulse_duration": Key(float, 0.0, "length of the synthetic pulse, rise included "
-                          "(hopkinson); 0 lasts the whole run", "s", ge=0, le=0.01),
+                          "(hopkinson, spalling); 0 lasts the whole run (hopkinson only)", "s",
+                          ge=0, le=0.01),
     "bars": Key(bool, False, "hopkinson: couple the specimen to elastic input and output bars "
                 "(reflected and transmitted waves computed) instead of prescribing the face "
                 "velocities"),
@@ -72,8 +75,9 @@ KEYS = {
     "bar_density": Key(float, 7800.0, "density rho_B of the bars", "kg/m^3", ge=100, le=1e5),
     "bar_diameter": Key(float, 0.04, "diameter of the bars", "m", gt=0, le=10),
     "incident_strain_file": Key(str, "", "CSV of the incident strain pulse eps_i(t) at the "
-                                "input face (bars = true): columns time_s, incident_strain; "
-                                "empty: synthetic pulse for the strain rate", file=True),
+                                "input face (hopkinson with bars = true, spalling): columns "
+                                "time_s, incident_strain; empty: the synthetic pulse",
+                                file=True),
 }
 
 

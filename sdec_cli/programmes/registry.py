@@ -53,6 +53,14 @@ ENTRIES = (
                     "material": {"platen_links": "none"},
                     "loading": {"control": "cmod", "stop_strain": 0.02,
                                 "stop_post_peak": 0.05, "notch_to_depth": 0.5}}),
+    Entry("spalling", "spalling:Spalling", "spalling test: a compressive pulse from an elastic "
+          "input bar reflects as tension at the free rear face of a long cylinder",
+          template={"specimen": {"diameter": 0.010, "height": 0.050, "radius_min": 0.3e-3,
+                                 "radius_max": 0.7e-3, "elements": 3900, "compacity": 0.6},
+                    "loading": {"pulse_stress": 40e6, "pulse_rise_time": 2e-6,
+                                "pulse_duration": 9.9e-6, "duration": 50e-6,
+                                "bar_diameter": 0.010},
+                    "output": {"snapshot_every": 500, "history_every": 2}}),
 )
 
 REGISTRY = {e.name: e for e in ENTRIES}

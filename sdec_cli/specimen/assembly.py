@@ -160,18 +160,23 @@ def build_simulation(deck: Deck, log=None):
 
 
 def _check_platens(deck: Deck, packing) -> None:
-    """Every programme loads the specimen through its bottom and top platens (groups 1, 2)."""
+    """A programme loads the specimen through its bottom and top platens (groups 1, 2), or
+    the ones its ``platens`` names."""
+    from sdec_cli.programmes import programme_class
     from sdec_cli.state import BOTTOM, TOP
 
+    cls = programme_class(deck.loading.programme, strict=False)
+    wanted = cls.platens if cls is not None else ("bottom", "top")
     missing = [name for g, name in ((BOTTOM, "bottom"), (TOP, "top"))
-               if not np.any(packing.group == g)]
+               if name in wanted and not np.any(packing.group == g)]
     if missing:
         where = deck.specimen.packing_file or "the packing"
         raise DeckError(Problem("specimen.packing_file", f"{where}: no platen element in the "
                                 f"{' and '.join(missing)} platen (group 1 bottom, 2 top); the "
                                 f"{deck.loading.programme} programme loads the specimen "
-                                "through both platens: expected a packing written by `sdec "
-                                "pack`"))
+                                f"through the {' and '.join(wanted)} platen"
+                                f"{'s' if len(wanted) > 1 else ''}: expected a packing written "
+                                "by `sdec pack`"))
 
 
 def describe_build(deck: Deck, packing, origin: str, sim) -> dict:
