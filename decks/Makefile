@@ -90,9 +90,9 @@ $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 		--set run.seed=$* $(TENSION_SET) $(SET)
 
 # ---- Spalling test: three falls of the pulse, three strain rates (docs/spalling.md) -----------
-# SPALL_PULSES: loading.pulse_duration values (rise 2 us: falls of 15.7, 7.9, 4.1 us);
+# SPALL_PULSES: loading.pulse_duration values (rise 6 us: falls of 15.7, 7.9, 4.1 us);
 # WORKERS: jobs at a time (1: one after the other in this process)
-SPALL_PULSES ?= 17.7e-6,9.9e-6,6.1e-6
+SPALL_PULSES ?= 21.7e-6,13.9e-6,10.1e-6
 WORKERS ?= 1
 .PHONY: spalling
 spalling: $(RUNS)/spalling/results.csv

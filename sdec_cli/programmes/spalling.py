@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from sdec_cli import portable
 from sdec_cli.errors import Problem, g3
 from sdec_cli.programmes.base import DAMPING, Key, Programme, three, wave_speed
 from sdec_cli.programmes.hopkinson import (DYNAMIC_SPEED, INCIDENT_COLUMNS, KEYS as HOPKINSON,
@@ -121,6 +122,24 @@ def pulse_points(amplitude: float, rise: float, length: float, duration: float) 
 def fall_time(deck) -> float:
     """The synthetic pulse's fall, s."""
     return deck.loading.pulse_duration - deck.loading.pulse_rise_time
+
+
+def malvar_ross_dif(rate: float, compressive_strength: float = 50e6) -> float:
+    """Malvar & Ross (1998): the dynamic increase factor of the tensile strength at a strain
+    rate (1/s) for a compressive strength f'_c (Pa): delta = 1 / (1 + 8 f'_c / 10 MPa),
+    (rate / 1e-6)^delta up to 1 1/s, beta (rate / 1e-6)^(1/3) above, log10 beta = 6 delta - 2."""
+    delta = 1.0 / (1.0 + 8.0 * compressive_strength / 10e6)
+    ratio = rate / 1e-6
+    if rate <= 1.0:
+        return portable.pow_(ratio, delta)
+    return portable.pow_(10.0, 6.0 * delta - 2.0) * portable.cbrt_(ratio)
+
+
+def mc2010_dif(rate: float) -> float:
+    """fib Model Code 2010 (5.1-110): f_ctm,imp / f_ctm = (rate / 1e-6)^0.018 up to 10 1/s,
+    0.0062 (rate / 1e-6)^(1/3) above."""
+    ratio = rate / 1e-6
+    return portable.pow_(ratio, 0.018) if rate <= 10.0 else 0.0062 * portable.cbrt_(ratio)
 
 
 # --------------------------------------------------------------------------------------------
@@ -557,8 +576,13 @@ def summarise(rows, deck, sim, rear, planes: dict, stop_reason="") -> dict:
         out["max_tension_Pa"] = float(peak[k])
         out["max_tension_depth_m"] = float(depth[k])
         if found:
+            out["spall_plane_depth_m"] = found[0]["depth"]  # the first to form
             k = int(np.argmin(np.abs(depth - found[0]["depth"])))
             out.update(plane_rate(planes["time"], tension[:, k], young))
+            rate = out.get("spall_plane_strain_rate_per_s", 0.0)
+            if rate > 0:  # the tests' laws at the measured rate (f'_c = 50 MPa), for comparison
+                out["malvar_ross_dif_at_rate"] = malvar_ross_dif(rate)
+                out["mc2010_dif_at_rate"] = mc2010_dif(rate)
     shares, loose = fragments(sim)
     shares, loose = fragments(sim)
     out.update(fragments=len(shares), fragment_mass_shares=shares, loose_elements=loose)

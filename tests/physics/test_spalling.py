@@ -15,8 +15,8 @@ import pytest
 from sdec_cli.deck import parse_deck
 from sdec_cli.programmes import make_programme
 from sdec_cli.programmes.hopkinson import bar_properties
-from sdec_cli.programmes.spalling import (crossing_share, face_speed, impedances, pull_back,
-                                          summarise)
+from sdec_cli.programmes.spalling import (crossing_share, face_speed, impedances,
+                                          malvar_ross_dif, mc2010_dif, pull_back, summarise)
 from sdec_cli.specimen.assembly import build_simulation
 from sdec_cli.state import TOP
 
@@ -185,3 +185,14 @@ def test_summary_of_too_few_rows_is_short(elastic):
     deck, sim, prog, rows, h = elastic
     res = summarise(rows[:2], deck, sim, prog.rear, {}, "stopped")
     assert res["stop_reason"] == "stopped" and "spall_planes" not in res
+
+
+def test_the_rate_laws_give_the_values_the_issue_quotes():
+    # Malvar & Ross 1998 at f'_c = 50 MPa; fib Model Code 2010
+    for rate, dif in ((1.0, 1.40), (30.0, 4.35), (60.0, 5.49), (115.0, 6.81)):
+        assert malvar_ross_dif(rate) == pytest.approx(dif, abs=0.01), rate
+    for rate, dif in ((30.0, 1.93), (60.0, 2.43), (115.0, 3.02)):
+        assert mc2010_dif(rate) == pytest.approx(dif, abs=0.006), rate
+    # continuous where the branches meet
+    assert malvar_ross_dif(1.0 + 1e-9) == pytest.approx(malvar_ross_dif(1.0), rel=1e-3)
+    assert mc2010_dif(10.0 + 1e-9) == pytest.approx(mc2010_dif(10.0), rel=1e-2)
