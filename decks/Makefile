@@ -13,7 +13,8 @@
 #
 #   make -C decks spalling        runs/spalling/ (a batch over loading.pulse_duration: the
 #                                 pulse's fall), results.csv, then rear_velocity.png of each
-#                                 run and the spall strength against the pulse duration
+#                                 run, Novikov's spall strength and the tension measured at the
+#                                 spall plane against the pulse duration
 #
 # Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
 # RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true"),
@@ -100,4 +101,5 @@ $(RUNS)/spalling/results.csv: spalling.toml
 	@mkdir -p $(RUNS)
 	$(SDEC) batch spalling.toml --grid loading.pulse_duration=$(SPALL_PULSES) -o $(RUNS)/spalling --workers $(WORKERS) --quiet $(SET)
 	for d in $(RUNS)/spalling/*/; do if [ -f $$d/summary.toml ]; then $(SDEC) plot $$d > /dev/null; fi; done
-	$(SDEC) plot $(RUNS)/spalling --x loading.pulse_duration --y spall_strength_Pa > /dev/null
+	$(SDEC) plot $(RUNS)/spalling --x loading.pulse_duration --y result.spall_strength_Pa > /dev/null
+	$(SDEC) plot $(RUNS)/spalling --x loading.pulse_duration --y result.spall_plane_stress_Pa > /dev/null

@@ -178,14 +178,20 @@ def velocity_table(deck) -> np.ndarray:
 def incident_table(deck) -> np.ndarray:
     """BAR_COUPLED table (time, F_I) of the bar-coupled mode."""
     lp = deck.loading
-    bar = bar_properties(deck)
     if lp.incident_strain_file:
-        eps = read_table_csv(lp.incident_strain_file, INCIDENT_COLUMNS,
-                             "loading.incident_strain_file", lp.duration)
-    else:
-        amp = lp.strain_rate * deck.specimen.height / (2.0 * bar["celerity"])
-        eps = pulse_shape(amp, lp.pulse_rise_time, lp.pulse_duration, lp.duration)
+        return measured_incident(deck)
+    bar = bar_properties(deck)
+    amp = lp.strain_rate * deck.specimen.height / (2.0 * bar["celerity"])
+    eps = pulse_shape(amp, lp.pulse_rise_time, lp.pulse_duration, lp.duration)
     return np.column_stack([eps[:, 0], bar["rigidity"] * eps[:, 1]])
+
+
+def measured_incident(deck) -> np.ndarray:
+    """The table (time, F_I = E_B S_B eps_i) of ``loading.incident_strain_file`` (checked)."""
+    lp = deck.loading
+    eps = read_table_csv(lp.incident_strain_file, INCIDENT_COLUMNS,
+                         "loading.incident_strain_file", lp.duration)
+    return np.column_stack([eps[:, 0], bar_properties(deck)["rigidity"] * eps[:, 1]])
 
 
 def validate_inputs(deck) -> None:
@@ -217,10 +223,27 @@ def validate_inputs(deck) -> None:
 # --------------------------------------------------------------------------------------------
 # the programme
 
-class Hopkinson(Programme):
+class Timed(Programme):
+    """A dynamic programme that runs for ``loading.duration`` (hopkinson, spalling)."""
+
+    quasistatic = False
+
+    @classmethod
+    def physical_duration(cls, deck) -> float:
+        return deck.loading.duration
+
+    def update(self, row: dict) -> str:
+        if row["time_s"] >= self.deck.loading.duration - 0.5 * self.sim.dt:
+            return f"loading.duration = {self.deck.loading.duration:g} s reached"
+        return ""
+
+    def progress(self, row: dict) -> float:
+        return min(1.0, row["time_s"] / self.deck.loading.duration)
+
+
+class Hopkinson(Timed):
     name = "hopkinson"
     keys = KEYS
-    quasistatic = False
     strength_name = "dynamic compressive strength"
     figures = ("forces", "energy")
     figure_columns = {"forces": ("force_input_N", "force_output_N", "time_s", "links_broken",
@@ -235,10 +258,6 @@ class Hopkinson(Programme):
     @classmethod
     def validate_inputs(cls, deck) -> None:
         validate_inputs(deck)
-
-    @classmethod
-    def physical_duration(cls, deck) -> float:
-        return deck.loading.duration
 
     @classmethod
     def physics(cls, deck) -> list[Problem]:
@@ -292,7 +311,6 @@ class Hopkinson(Programme):
         super().__init__(deck, sim, spec)
         self.height = float(spec.height)
         self.section = specimen_section(spec)
-        self.duration = float(deck.loading.duration)
         self.bars = bool(deck.loading.bars)
         e = sim.state.elements
         n0, n1 = sim.n_spec, sim.n_spec + sim.n_bottom
@@ -345,14 +363,6 @@ class Hopkinson(Programme):
             row.update(force_incident_N=f_i, eps_incident=f_i / es,
                        eps_reflected=(f_in - f_i) / es, eps_transmitted=f_out / es)
         return row
-
-    def update(self, row: dict) -> str:
-        if row["time_s"] >= self.duration - 0.5 * self.sim.dt:
-            return f"loading.duration = {self.duration:g} s reached"
-        return ""
-
-    def progress(self, row: dict) -> float:
-        return min(1.0, row["time_s"] / self.duration)
 
     def status(self, row: dict) -> str:
         return (f"t {row['time_s'] * 1e6:7.2f} us  stress {row['stress_Pa'] / 1e6:8.3f} MPa  "

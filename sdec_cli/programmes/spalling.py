@@ -21,27 +21,25 @@ else acts on it), and the strain rate (the mean velocities of the slabs on eithe
 plane): the largest tension, its depth from the rear face and the strain rate there.
 
 Summary (:func:`summarise`): the wave speed C_0 from the pulse's travel to the rear face
-(half height to half height; sqrt(E/rho) of the deck when it cannot be timed), the pull-back velocity and
-Novikov's spall strength ``0.5 rho C_0 dv_pb``, the spall planes from the cracks (planes that
-at least half the links across them broke), the tension measured at the first one and its strain
-rate, the fragments (sets of elements still linked).
+(half height to half height; sqrt(E/rho) of the deck when it cannot be timed), the pull-back
+velocity and Novikov's spall strength ``0.5 rho C_0 dv_pb``, the spall planes from the cracks
+(planes that at least half the links across them broke), the tension measured at the first
+one and its strain rate, the fragments (sets of elements still linked).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from sdec_cli import portable
 from sdec_cli.errors import Problem, g3
-from sdec_cli.programmes.base import DAMPING, Key, Programme, three, wave_speed
-from sdec_cli.programmes.hopkinson import (DYNAMIC_SPEED, INCIDENT_COLUMNS, KEYS as HOPKINSON,
-                                           bar_properties, read_table_csv)
+from sdec_cli.programmes.base import DAMPING, Key, three, wave_speed
+from sdec_cli.programmes.hopkinson import (DYNAMIC_SPEED, KEYS as HOPKINSON, Timed,
+                                           bar_properties, measured_incident)
 from sdec_cli.state import BOTTOM, TOP
 
 MIN_SLENDERNESS = 2.0  # height / diameter: a 1-D wave needs a long specimen
-ROW_RESOLUTION = 5  # history rows at least per rise time and per transit time
+ROW_RESOLUTION = 5  # history rows at least per rise, per fall and per transit time
 REBOUND = 0.05  # a rise of the rear velocity by this share of its peak ends the pull-back
 MIN_FALL = 1.5  # pulse_duration over the rise at least: a fall of half the rise
 THROUGH_CRACK = 0.5  # a spall plane: at least this share of the links across it broke
@@ -102,11 +100,9 @@ def nominal_strain_rate(deck) -> float:
 def incident_table(deck) -> np.ndarray:
     """The BAR_COUPLED table (time, F_I): the synthetic pulse or the measured strain file."""
     lp = deck.loading
-    bar = bar_properties(deck)
     if lp.incident_strain_file:
-        eps = read_table_csv(lp.incident_strain_file, INCIDENT_COLUMNS,
-                             "loading.incident_strain_file", lp.duration)
-        return np.column_stack([eps[:, 0], bar["rigidity"] * eps[:, 1]])
+        return measured_incident(deck)
+    bar = bar_properties(deck)
     p = pulse_points(lp.pulse_stress, lp.pulse_rise_time, lp.pulse_duration, lp.duration)
     return np.column_stack([p[:, 0], bar["section"] * p[:, 1]])
 
@@ -145,10 +141,9 @@ def mc2010_dif(rate: float) -> float:
 # --------------------------------------------------------------------------------------------
 # the programme
 
-class Spalling(Programme):
+class Spalling(Timed):
     name = "spalling"
     keys = KEYS
-    quasistatic = False
     platens = ("bottom",)  # the rear face is free
     columns = COLUMNS
     figures = ("rear_velocity", "energy")
@@ -168,10 +163,6 @@ class Spalling(Programme):
     def validate_inputs(cls, deck) -> None:
         if deck.loading.incident_strain_file:
             incident_table(deck)
-
-    @classmethod
-    def physical_duration(cls, deck) -> float:
-        return deck.loading.duration
 
     @classmethod
     def physics(cls, deck) -> list[Problem]:
@@ -269,7 +260,6 @@ class Spalling(Programme):
         super().__init__(deck, sim, spec)
         self.height = float(spec.height)
         self.section = specimen_section(spec)
-        self.duration = float(deck.loading.duration)
         self.bar = bar_properties(deck)
         self.table = incident_table(deck)
         sim.set_table(self.table)
@@ -334,14 +324,6 @@ class Spalling(Programme):
         row.update(balance_row(sim))
         row["broken_fraction"] = row["links_broken"] / self.breakable
         return {c: row[c] for c in COLUMNS}
-
-    def update(self, row: dict) -> str:
-        if row["time_s"] >= self.duration - 0.5 * self.sim.dt:
-            return f"loading.duration = {self.duration:g} s reached"
-        return ""
-
-    def progress(self, row: dict) -> float:
-        return min(1.0, row["time_s"] / self.duration)
 
     def status(self, row: dict) -> str:
         return (f"t {row['time_s'] * 1e6:7.2f} us  bar {row['bar_stress_Pa'] / 1e6:7.2f} MPa  "
