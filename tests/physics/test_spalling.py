@@ -196,3 +196,24 @@ def test_the_rate_laws_give_the_values_the_issue_quotes():
     # continuous where the branches meet
     assert malvar_ross_dif(1.0 + 1e-9) == pytest.approx(malvar_ross_dif(1.0), rel=1e-3)
     assert mc2010_dif(10.0 + 1e-9) == pytest.approx(mc2010_dif(10.0), rel=1e-2)
+
+
+def test_the_platens_a_programme_needs():
+    """Spalling needs the bottom platen only; the other programmes both (assembly asks the
+    programme's ``platens``)."""
+    from sdec_cli.errors import DeckError
+    from sdec_cli.specimen.assembly import _check_platens
+    from sdec_cli.specimen.geometry import Packing
+
+    def packing(*groups):
+        g = np.array([0, 0] + list(groups), dtype=np.int8)
+        return Packing(pos=np.zeros((len(g), 3)), radius=np.ones(len(g)), group=g, seed=1)
+
+    spalling = make_deck(ELASTIC)
+    hopkinson = make_deck(ELASTIC, {"bars": True}, programme="hopkinson")
+    _check_platens(spalling, packing(1))
+    _check_platens(hopkinson, packing(1, 2))
+    with pytest.raises(DeckError, match="no platen element in the top platen"):
+        _check_platens(hopkinson, packing(1))
+    with pytest.raises(DeckError, match="through the bottom platen: expected"):
+        _check_platens(spalling, packing(2))
