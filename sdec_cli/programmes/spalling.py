@@ -91,12 +91,6 @@ def face_speed(deck) -> float:
     return 2.0 * deck.loading.pulse_stress * bar["section"] / (zb + zs)
 
 
-def nominal_strain_rate(deck) -> float:
-    """The rate of the reflected tension where it overtakes the pulse's linear fall: the
-    specimen's stress amplitude rho C V over the fall time, over E = rho C^2 (1/s)."""
-    return face_speed(deck) / (wave_speed(deck) * fall_time(deck))
-
-
 def incident_table(deck) -> np.ndarray:
     """The BAR_COUPLED table (time, F_I): the synthetic pulse or the measured strain file."""
     lp = deck.loading
@@ -156,8 +150,8 @@ class Spalling(Timed):
                  "never reflects as tension) whose peak moves the bar face at most "
                  f"{DYNAMIC_SPEED:.0%} of sqrt(E/rho); `duration` at least the pulse and two "
                  "transits of the specimen; a history row at least every "
-                 f"1/{ROW_RESOLUTION} of the rise time and of the transit; `run.mass_scaling` "
-                 "1; `pulse_*` need no `incident_strain_file`.",)
+                 f"1/{ROW_RESOLUTION} of the rise, of the fall and of the transit; "
+                 "`run.mass_scaling` 1; `pulse_*` need no `incident_strain_file`.",)
 
     @classmethod
     def validate_inputs(cls, deck) -> None:
