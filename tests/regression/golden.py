@@ -46,6 +46,15 @@ CASES = [
                                           "run.max_steps=8000"]),
     ("tiny-cyclic", "decks/tiny.toml", ["loading.cycle_strain=0.0005", "run.max_steps=8000"]),
     ("brazilian", "decks/brazilian.toml", ["specimen.elements=1500", "run.max_steps=4000"]),
+    # the kernel variants (integrate.variant): free rotations, the tail law, both
+    ("tiny-free-rotations", "decks/tiny.toml", ["material.rotations=\"free\""]),
+    ("tiny-tension-tail", "decks/tiny.toml", ["loading.programme=\"tension\"",
+                                              "material.softening_law=\"bilinear\"",
+                                              "loading.stop_strain=0.002",
+                                              "loading.stop_post_peak=0.3"]),
+    ("tiny-free-tail", "decks/tiny.toml", ["material.rotations=\"free\"",
+                                           "material.softening_law=\"bilinear\""]),
+    ("spalling", "decks/spalling.toml", []),
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
