@@ -58,7 +58,8 @@ CASES = [
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
-                "dissipated_J", "damping_dissipated_J", "broken_links_final")
+                "dissipated_J", "damping_dissipated_J", "broken_links_final",
+                "spall_strength_Pa", "spall_plane_stress_Pa")
 
 
 def machine() -> str:

@@ -43,7 +43,8 @@ def test_within_a_tenth_of_a_percent(case):
     for k in SUMMARY_KEYS:
         if k in ref["summary"]:
             assert res[k] == pytest.approx(ref["summary"][k], rel=1e-3, abs=1e-12), (name, k)
-    col = next(c for c in ("axial_stress_Pa", "stress_Pa", "splitting_stress_Pa") if c in hist)
+    col = next(c for c in ("axial_stress_Pa", "stress_Pa", "splitting_stress_Pa",
+                                 "max_tension_Pa") if c in hist)
     stress = np.asarray(ref["history"][col])
     got = np.asarray(hist[col])
     ipk = int(np.argmax(np.abs(stress)))
