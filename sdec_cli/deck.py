@@ -153,6 +153,19 @@ class Material:
     twisting_strength: float = key(1.0, "eta_t: twisting moment limit eta_t R_min F_s_max (its "
                                    "shear strength, eq. 13 or 16; rotations = \"free\")",
                                    ge=0, le=100)
+    rate_law: str = key("none", "strain-rate dependence of the link strength: none (the paper) "
+                        "or power (T and c times max(1, (r / rate_reference)^rate_exponent), r "
+                        "the link's filtered extension rate; the factor only grows, and only "
+                        "while the link is elastic: docs/model.md, \"Strain-rate law\")",
+                        choices=("none", "power"))
+    rate_reference: float = key(1.0, "rate_law = \"power\": the extension rate above which the "
+                                "strength rises (Malvar & Ross 1998 for f'c 50 MPa: 0.365 with "
+                                "exponent 1/3)", "1/s", gt=0, le=1e6)
+    rate_exponent: float = key(1.0 / 3.0, "rate_law = \"power\": exponent of the dynamic "
+                               "increase factor", gt=0, le=2)
+    rate_filter_time: float = key(0.0, "rate_law = \"power\": time constant of the first-order "
+                                  "filter of each link's extension rate (0: unfiltered)", "s",
+                                  ge=0, le=1)
 
 
 def _loading_class():
@@ -397,6 +410,13 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
                 out.append(Problem(f"material.{f.name}", f"{_g3(value)} has no effect with "
                                    "material.rotations = \"blocked\": set rotations = "
                                    f"\"free\", or remove {f.name}", file))
+    if m.rate_law == "none":
+        for name in ("rate_reference", "rate_exponent", "rate_filter_time"):
+            value, default = getattr(m, name), Material.__dataclass_fields__[name].default
+            if value != default:
+                out.append(Problem(f"material.{name}", f"{_g3(value)} has no effect with "
+                                   "material.rate_law = \"none\": set rate_law = \"power\", or "
+                                   f"remove {name}", file))
     if m.softening_law != "bilinear":
         for name in ("link_ductility", "knee_stress", "knee_opening"):
             value, default = getattr(m, name), Material.__dataclass_fields__[name].default

@@ -42,10 +42,11 @@ def _copies(sim, links: bool, contacts: bool):
     return b, lk, c, g
 
 
-def seconds_alone(sim, steps: int, links: bool, contacts: bool, clock=time.perf_counter) -> float:
-    """Seconds of ``clock`` (wall by default) of ``steps`` steps of the step kernel on copies
-    of the state, with the links and the contacts only if asked (no pair at all: the
-    integration alone)."""
+def seconds_alone(sim, steps: int, links: bool, contacts: bool, clock=None) -> float:
+    """Seconds of ``clock`` (wall, ``time.perf_counter``, by default) of ``steps`` steps of the
+    step kernel on copies of the state, with the links and the contacts only if asked (no pair
+    at all: the integration alone)."""
+    clock = clock or time.perf_counter
     b, lk, c, g = _copies(sim, links, contacts)
     law = sim.law._replace(trigger=1e300)  # never ask for a contact rebuild
     bc = sim.bc._replace(force=sim.bc.force.copy(), speed=sim.bc.speed.copy())

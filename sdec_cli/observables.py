@@ -26,9 +26,10 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
                    slip_work, law_id, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi,
-                   alpha, efac, knee_stress, knee_opening):
+                   alpha, efac, knee_stress, knee_opening, dif):
     """(stored, softening, rupture, slip, compaction) energy of the links and contacts; a
-    link's stored and dissipated energy by its law id (a closed switch over state.LAWS)."""
+    link's stored and dissipated energy by its law id (a closed switch over state.LAWS), with
+    its strength times its rate factor ``dif`` (no rows: 1)."""
     stored = 0.0
     soft_diss = 0.0
     comp_diss = 0.0
@@ -56,12 +57,14 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
                 stored += 0.5 * kn * (d0 - d) ** 2
             stored += shear
             continue
+        fmax = tensile[l] * area[l]
+        if dif.shape[0] > 0:
+            fmax *= dif[l]
         if law_id[l] == TAIL_LAW:
-            st, di = tail_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
-                                 d_min[l], soft[l], knee_stress, knee_opening)
+            st, di = tail_energy(d, d_eq[l], kn, fmax, beta[l], alpha, d_min[l], soft[l],
+                                 knee_stress, knee_opening)
         else:
-            st, di = cohesive_energy(d, d_eq[l], kn, tensile[l] * area[l], beta[l], alpha,
-                                     d_min[l], soft[l])
+            st, di = cohesive_energy(d, d_eq[l], kn, fmax, beta[l], alpha, d_min[l], soft[l])
         stored += st + shear
         if soft[l] > 0.0:
             comp = d_eq[l] - d_min[l]
@@ -93,7 +96,7 @@ def energies(state: State, law) -> dict:
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
         lk.rupture_work, lk.slip_work, lk.law_id, lk.breakable, lk.tensile, lk.beta, c.i, c.j,
         c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac, law.knee_stress,
-        law.knee_opening)
+        law.knee_opening, lk.dif)
     out = dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                compaction=comp)
     if law.rotations:

@@ -129,6 +129,14 @@ LAW_PARAMETERS = (
                  "tail law: force at the knee over T A"),
     LawParameter("knee_opening", float, False, 2.0 / 9.0, "deck",
                  "tail law: opening past the peak at the knee over the whole, beta x_p"),
+    LawParameter("rate_law", bool, False, False, "deck",
+                 "True: the strain-rate law raises the link strength (forces.rate_factor)"),
+    LawParameter("rate_reference", float, False, 1.0, "deck",
+                 "1/s, rate law: the strength rises above this filtered extension rate"),
+    LawParameter("rate_exponent", float, False, 1.0 / 3.0, "deck",
+                 "rate law: factor (rate / rate_reference)^rate_exponent"),
+    LawParameter("rate_filter_time", float, False, 0.0, "deck",
+                 "s, rate law: time constant of the first-order filter of the link's rate"),
 )
 
 # version of the checkpoint layout (state.h5; a newly declared array is a new layout): 2 since
@@ -137,8 +145,10 @@ LAW_PARAMETERS = (
 # pairs are in leaf order (partition.pair_order) and elements/leaf_force holds the leaf's part
 # of the pair forces, 5 since elements carry a kind (elements/kind) and links a law id
 # (links/law_id), 6 since elements may rotate (elements/angvel, torque, leaf_torque, inertia,
-# spin_damp_work; links/mr, mt, roll_work, tvec; contacts/tvec: rows 0 with rotations blocked)
-STATE_FORMAT = 6
+# spin_damp_work; links/mr, mt, roll_work, tvec; contacts/tvec: rows 0 with rotations blocked),
+# 7 since links may carry a filtered strain rate and a strength factor (links/rate, dif: rows 0
+# without the rate law)
+STATE_FORMAT = 7
 
 LINK_PARAMETERS = tuple(p for p in LAW_PARAMETERS if p.per_link)
 UNIFORM_PARAMETERS = tuple(p for p in LAW_PARAMETERS if not p.per_link)
@@ -182,12 +192,14 @@ def uniform_parameters(**given) -> "UniformLaw":
 def shortcuts(links) -> dict:
     """The kernel's ``Law`` fields that tell what all links share: ``per_link`` False and
     each per-link float parameter's value when every link has the same values (the paper's
-    law), else True; ``paper_only``: every link is of the paper's law (PAPER_LAW)."""
+    law), else True; ``paper_only``: every link is of the paper's law (PAPER_LAW) and no rate law
+    (links.dif has no rows)."""
     arrays = [getattr(links, p.name) for p in SHORTCUT_PARAMETERS]
     same = all(len(a) == 0 or bool(np.all(a == a[0])) for a in arrays)
     out = {p.name: float(a[0]) if len(a) else 0.0 for p, a in zip(SHORTCUT_PARAMETERS, arrays)}
     out["per_link"] = not same
-    out["paper_only"] = bool(np.all(links.law_id == PAPER_LAW))
+    # with the rate law every link goes through the scalar law-id switch (forces.law_leaves)
+    out["paper_only"] = bool(np.all(links.law_id == PAPER_LAW)) and len(links.dif) == 0
     return out
 
 
@@ -227,6 +239,10 @@ _LINK_STATE = (
     ("mt", "(m,) or (0,) float64, N m, twisting moment on b along n"),
     ("roll_work", "(m,) or (0,) float64, J, dissipated by rolling and twisting"),
     ("tvec", "(m, 3) or (0, 3) float64, N m, torque of the pair on b of the last step"),
+    # the strain-rate law (0 rows without it): the link's filtered extension rate and the
+    # factor of its strength, the largest the rate has given while the link was elastic
+    ("rate", "(m,) or (0,) float64, 1/s, filtered extension rate of the link"),
+    ("dif", "(m,) or (0,) float64, dynamic increase factor of the link strength (>= 1)"),
 )
 Links = make_dataclass(
     "Links", [(name, np.ndarray) for name, _ in _LINK_STATE]

@@ -31,8 +31,8 @@ from numba.np.arrayobj import make_array, populate_array
 from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.kernels.law_tail import tail_one
 from sdec_cli.kernels.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
-                           elastic_normal, limit_shear, link_update, pair_geometry, settle_link,
-                           shear_trial, store_link)
+                           elastic_normal, limit_shear, link_update, pair_geometry, rate_factor,
+                           settle_link, shear_trial, store_link)
 from sdec_cli.state import PAPER_LAW, TAIL_LAW
 
 # The links go through the loop in blocks of BLOCK: first the common case of every link of the
@@ -86,24 +86,24 @@ def link_value(values, l, uniform, per_link):
 @njit_inline
 def link_law(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, law_id, breakable, tensile, cohesion, beta,
-             broken_step, rupture_mode, law, step):
+             broken_step, rupture_mode, rate, dif, law, step):
     """The whole law of link l, by its law id (a closed switch over state.LAWS: a new law
     is its own function, called here); returns 1 if the link broke now, else 0."""
     if law_id[l] == PAPER_LAW:
         return link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                         fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                        broken_step, rupture_mode, law, step)
+                        broken_step, rupture_mode, rate, dif, law, step)
     if law_id[l] == TAIL_LAW:
         return tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft,
                         fn, slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta,
-                        broken_step, rupture_mode, law, step)
+                        broken_step, rupture_mode, rate, dif, law, step)
     return 0
 
 
 @njit_inline
 def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-             rupture_mode, law, step):
+             rupture_mode, rate, dif, law, step):
     """Update link l (the paper's law, state.PAPER_LAW) at the current positions; returns 1
     if it broke now, else 0.
 
@@ -129,6 +129,10 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     t_l = link_value(tensile, l, law.tensile, law.per_link)
     c_l = link_value(cohesion, l, law.cohesion, law.per_link)
     b_l = link_value(beta, l, law.beta, law.per_link)
+    if law.rate_law:
+        g = rate_factor(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law)
+        t_l *= g
+        c_l *= g
     fs0 = fs[l, 0]
     fs1 = fs[l, 1]
     fs2 = fs[l, 2]
@@ -185,7 +189,7 @@ def link_forces(B, L, dt, law, step):
         nbroke += link_law(l, pos, vel, radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
                            L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec,
                            L.law_id, L.breakable, L.tensile, L.cohesion, L.beta,
-                           L.broken_step, L.rupture_mode, law, step)
+                           L.broken_step, L.rupture_mode, L.rate, L.dif, law, step)
     return nbroke
 
 
@@ -350,7 +354,8 @@ def _link_range(l_start, l_end, scatter, buf, B, L, fsf, fvf, ff, dt, law, step)
             else:
                 nb += link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min,
                                soft, fn, slip_work, rupture_work, fvec, breakable, tensile,
-                               cohesion, beta, broken_step, rupture_mode, law, step)
+                               cohesion, beta, broken_step, rupture_mode, L.rate, L.dif, law,
+                               step)
         for k in range(n):
             l = np.uint64(l0 + k)
             a = np.uint64(3 * li[l])
@@ -379,7 +384,7 @@ def _law_range(l_start, l_end, scatter, B, L, dt, law, step):
         nb += link_law(l, B.pos, B.vel, B.radius, dt, L.i, L.j, L.d_eq, L.area, L.state, L.fs,
                        L.d_min, L.soft, L.fn, L.slip_work, L.rupture_work, L.fvec, L.law_id,
                        L.breakable, L.tensile, L.cohesion, L.beta, L.broken_step,
-                       L.rupture_mode, law, step)
+                       L.rupture_mode, L.rate, L.dif, law, step)
         if scatter:
             scatter_one(l, L.i, L.j, L.fvec, B.leaf_force)
         else:

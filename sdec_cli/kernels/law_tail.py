@@ -28,8 +28,8 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
 from sdec_cli.kernels.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
-                           limit_shear, link_update, pair_geometry, settle_link, shear_trial,
-                           single_link, store_link, zero_force_distance)
+                           limit_shear, link_update, pair_geometry, rate_factor, settle_link,
+                           shear_trial, single_link, store_link, zero_force_distance)
 
 
 def tail_energy_factor(ks: float, kw: float) -> float:
@@ -128,7 +128,7 @@ def tail_update(pax, pay, paz, pbx, pby, pbz, vax, vay, vaz, vbx, vby, vbz, dt, 
 @njit_inline
 def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft, fn,
              slip_work, rupture_work, fvec, breakable, tensile, cohesion, beta, broken_step,
-             rupture_mode, law, step):
+             rupture_mode, rate, dif, law, step):
     """Update link l of the tail law (:func:`sdec_cli.kernels.forces.link_one`'s arguments and
     bookkeeping); returns 1 if it broke now, else 0.  Its rupture mode is shear (2) when its
     sliding dissipated more than the normal energy it held at rupture, else tension (1); a
@@ -146,6 +146,10 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
             d0 = rsum
     fmax = tensile[l] * ar
     coh = cohesion[l] * ar
+    if law.rate_law:
+        g = rate_factor(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law)
+        fmax *= g
+        coh *= g
     b_l = beta[l]
     ks = law.knee_stress
     kw = law.knee_opening

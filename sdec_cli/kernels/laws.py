@@ -47,6 +47,7 @@ import math
 import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
+from sdec_cli.kernels.portable_kernels import pow1
 
 INTACT = 0      # cohesive, never past the tensile peak
 SOFTENING = 1   # cohesive, damaged: on or below the softening envelope
@@ -358,6 +359,38 @@ def cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s):
         area = 0.5 * fmax * x_p + 0.5 * (fmax + f_s) * (s - x_p)
         diss += area - 0.5 * f_s * s
     return stored, diss
+
+
+@njit_inline
+def rate_factor(l, pos, vel, a, b, de, was, s, rate, dif, dt, law):
+    """The strain-rate law (``law.rate_law``): the factor of link l's strength T and cohesion c.
+
+    The link's extension rate ``r = (v_b - v_a) . n / D_eq`` (at the current positions, the
+    step's velocities) goes through a first-order filter of time constant
+    ``law.rate_filter_time`` into ``rate[l]``; while the link is intact and has never softened,
+    its factor ``dif[l]`` becomes ``max(dif, (r / rate_reference)^rate_exponent)``, and is
+    kept from then on.  The factor only grows, and only on the elastic branch, whose force does
+    not depend on T: the peak of the link moves up, the law after it is the law of a link of
+    strength ``dif T`` throughout, and its energies are that law's (docs/model.md, "Strain-rate
+    law").  Returns ``dif[l]``."""
+    dx = pos[b, 0] - pos[a, 0]
+    dy = pos[b, 1] - pos[a, 1]
+    dz = pos[b, 2] - pos[a, 2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    r = ((vel[b, 0] - vel[a, 0]) * dx + (vel[b, 1] - vel[a, 1]) * dy
+         + (vel[b, 2] - vel[a, 2]) * dz) / (d * de)
+    tau = law.rate_filter_time
+    if tau > dt:
+        r = rate[l] + (dt / tau) * (r - rate[l])
+    rate[l] = r
+    g = dif[l]
+    if was == INTACT and s <= 0.0 and r > law.rate_reference:
+        up = pow1(r / law.rate_reference, law.rate_exponent)
+        if up > g:
+            g = up
+            dif[l] = g
+    return g
+
 
 
 def single_link(pa, pb, va, vb, dt, *, d_eq, kn, xi, fmax, coh, tan_i, tan_c, d0=None,

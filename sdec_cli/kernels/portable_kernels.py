@@ -23,6 +23,7 @@ for _f in (_p.exp_, _p.log_, _p.pow_, _p.cbrt_, _p._sin_poly, _p._cos_poly, _p._
     register_jitable(_f)
 
 _pow1 = njit(_p.pow_)
+pow1 = _pow1  # x^y of two scalars, for the kernels (the rate law)
 _exp1 = njit(_p.exp_)
 _log1 = njit(_p.log_)
 _sin1 = njit(_p.sin_)

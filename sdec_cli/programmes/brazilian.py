@@ -41,8 +41,9 @@ CENTRE_RADIUS = 1 / 8    # centre stress: elements within D/8 of the disc axis
 # region: the mean over a central circle of radius a R (R = D/2) is exactly (1 - a^2) 2P/(pi D t)
 # for sigma_x and -(3 - a^2) 2P/(pi D t) for sigma_z (the integral of the closed-form stresses),
 # so the region's mean of the elements is compared with 15/16 of the nominal for a = 1/4
-CENTRE_ELASTIC_X = 1.0 - (2 * CENTRE_RADIUS) ** 2
-CENTRE_ELASTIC_Z = -(3.0 - (2 * CENTRE_RADIUS) ** 2)
+_A = 2 * CENTRE_RADIUS  # the region's radius over D/2
+CENTRE_ELASTIC_X = 1.0 - _A * _A
+CENTRE_ELASTIC_Z = -(3.0 - _A * _A)
 BAND = 1 / 8             # crack pattern: links broken within +-D/8 of the loaded diameter
 EDGE = 0.5               # extensometer: elements whose surface is within 0.5 mean radii of the rim
 FIT_RANGE = (0.10, 0.40)  # load-displacement slope and centre stress ratios over this share of P_max

@@ -243,6 +243,7 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         d_min=d_eq.copy(), soft=np.zeros(m), fn=np.zeros(m), slip_work=np.zeros(m),
         rupture_work=np.zeros(m), fvec=np.zeros((m, 3)), broken_step=np.full(m, -1, np.int64),
         rupture_mode=np.zeros(m, np.int8), **rotation_arrays(m, material.rotations == "free"),
+        **rate_arrays(m, material.rate_law != "none"),
         **link_parameter_arrays(m, breakable=breakable, tensile=tensile, cohesion=cohesion,
                                 beta=beta, law_id=TAIL_LAW if material.softening_law ==
                                 "bilinear" else PAPER_LAW))
@@ -253,7 +254,9 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         g_shear=material.shear_fracture_energy, rotations=material.rotations == "free",
         beta_r=material.rolling_stiffness, eta_r=material.rolling_strength,
         beta_t=material.twisting_stiffness, eta_t=material.twisting_strength,
-        knee_stress=material.knee_stress, knee_opening=material.knee_opening)
+        knee_stress=material.knee_stress, knee_opening=material.knee_opening,
+        rate_law=material.rate_law != "none", rate_reference=material.rate_reference,
+        rate_exponent=material.rate_exponent, rate_filter_time=material.rate_filter_time)
     return links, law, report
 
 
@@ -263,6 +266,13 @@ def rotation_arrays(m: int, free: bool) -> dict:
     k = m if free else 0
     return dict(mr=np.zeros((k, 3)), mt=np.zeros(k), roll_work=np.zeros(k),
                 tvec=np.zeros((k, 3)))
+
+
+def rate_arrays(m: int, on: bool) -> dict:
+    """The links' arrays of the strain-rate law (state.Links rate, dif): m rows with the law
+    (rate 0, factor 1), none without it."""
+    k = m if on else 0
+    return dict(rate=np.zeros(k), dif=np.ones(k))
 
 
 def _affine_inversion(voigt, material):
