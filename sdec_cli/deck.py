@@ -166,6 +166,10 @@ class Material:
     rate_filter_time: float = key(0.0, "rate_law = \"power\": time constant of the first-order "
                                   "filter of each link's extension rate (0: unfiltered)", "s",
                                   ge=0, le=1)
+    rate_energy_exponent: float = key(2.0, "rate_law = \"power\": a raised link's energy to "
+                                      "rupture is its own times DIF^this: 2 (its softening "
+                                      "factor kept: peak force and extensions both raised), 1, "
+                                      "0 (its energy kept: a more brittle link)", ge=0, le=2)
 
 
 def _loading_class():
@@ -411,7 +415,8 @@ def _cross_checks(deck: Deck, file: str) -> list[Problem]:
                                    "material.rotations = \"blocked\": set rotations = "
                                    f"\"free\", or remove {f.name}", file))
     if m.rate_law == "none":
-        for name in ("rate_reference", "rate_exponent", "rate_filter_time"):
+        for name in ("rate_reference", "rate_exponent", "rate_filter_time",
+                     "rate_energy_exponent"):
             value, default = getattr(m, name), Material.__dataclass_fields__[name].default
             if value != default:
                 out.append(Problem(f"material.{name}", f"{_g3(value)} has no effect with "

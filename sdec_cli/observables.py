@@ -17,7 +17,7 @@ from sdec_cli.kernels import portable_kernels
 from sdec_cli._jit import njit
 from sdec_cli.kernels.forces import contact_stiffness
 from sdec_cli.kernels.law_tail import tail_energy
-from sdec_cli.kernels.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry
+from sdec_cli.kernels.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry, rate_beta
 from sdec_cli.state import PAPER_LAW, TAIL_LAW, State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
@@ -26,10 +26,11 @@ ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
 @njit
 def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupture_work,
                    slip_work, law_id, breakable, tensile, beta, ci, cj, cfs, cslip, kappa, xi,
-                   alpha, efac, knee_stress, knee_opening, dif):
+                   alpha, efac, knee_stress, knee_opening, dif, energy_exponent):
     """(stored, softening, rupture, slip, compaction) energy of the links and contacts; a
     link's stored and dissipated energy by its law id (a closed switch over state.LAWS), with
-    its strength times its rate factor ``dif`` (no rows: 1)."""
+    its strength times its rate factor ``dif`` (no rows: 1) and its softening factor that of
+    the rate law (laws.rate_beta with ``energy_exponent``)."""
     stored = 0.0
     soft_diss = 0.0
     comp_diss = 0.0
@@ -58,13 +59,16 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
             stored += shear
             continue
         fmax = tensile[l] * area[l]
+        b_l = beta[l]
+        tail = 0.5 * (knee_stress + knee_opening) if law_id[l] == TAIL_LAW else 0.0
         if dif.shape[0] > 0:
             fmax *= dif[l]
+            b_l = rate_beta(b_l, dif[l], energy_exponent, tail)
         if law_id[l] == TAIL_LAW:
-            st, di = tail_energy(d, d_eq[l], kn, fmax, beta[l], alpha, d_min[l], soft[l],
+            st, di = tail_energy(d, d_eq[l], kn, fmax, b_l, alpha, d_min[l], soft[l],
                                  knee_stress, knee_opening)
         else:
-            st, di = cohesive_energy(d, d_eq[l], kn, fmax, beta[l], alpha, d_min[l], soft[l])
+            st, di = cohesive_energy(d, d_eq[l], kn, fmax, b_l, alpha, d_min[l], soft[l])
         stored += st + shear
         if soft[l] > 0.0:
             comp = d_eq[l] - d_min[l]
@@ -96,7 +100,7 @@ def energies(state: State, law) -> dict:
         e.pos, e.radius, lk.i, lk.j, lk.d_eq, lk.area, lk.state, lk.fs, lk.d_min, lk.soft,
         lk.rupture_work, lk.slip_work, lk.law_id, lk.breakable, lk.tensile, lk.beta, c.i, c.j,
         c.fs, c.slip_work, law.kappa, law.xi, law.alpha, law.efac, law.knee_stress,
-        law.knee_opening, lk.dif)
+        law.knee_opening, lk.dif, law.rate_energy_exponent)
     out = dict(elastic=stored, softening=soft, rupture=rupt, slip=slip + c.retired_slip,
                compaction=comp)
     if law.rotations:

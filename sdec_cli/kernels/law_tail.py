@@ -28,7 +28,8 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
 from sdec_cli.kernels.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
-                           limit_shear, link_update, pair_geometry, rate_factor, settle_link,
+                           limit_shear, link_update, pair_geometry, rate_beta, rate_factor,
+                           settle_link,
                            shear_trial, single_link, store_link, zero_force_distance)
 
 
@@ -146,11 +147,13 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
             d0 = rsum
     fmax = tensile[l] * ar
     coh = cohesion[l] * ar
+    b_l = beta[l]
     if law.rate_law:
         g = rate_factor(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law)
         fmax *= g
         coh *= g
-    b_l = beta[l]
+        b_l = rate_beta(b_l, g, law.rate_energy_exponent,
+                        0.5 * (law.knee_stress + law.knee_opening))
     ks = law.knee_stress
     kw = law.knee_opening
     fs0 = fs[l, 0]

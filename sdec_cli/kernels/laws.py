@@ -362,6 +362,24 @@ def cohesive_energy(d, d_eq, kn, fmax, beta, alpha, d_min, s):
 
 
 @njit_inline
+def rate_beta(beta, g, k, tail):
+    """The softening factor of a link whose strength is raised by ``g`` (the rate law) such that
+    its energy to rupture is its own times ``g^k``: the paper's law (``tail`` 0) dissipates
+    ``F_max^2 (beta + 1) / (2 K_n)``, so ``beta + 1`` scales as ``g^(k - 2)``; the tail law's
+    energy is ``F_max x_p (1/2 + a beta)`` with ``a = tail`` (law_tail.tail_energy_factor), so
+    ``1/2 + a beta`` scales as ``g^(k - 2)``.  Never below 0 (a brittle link: its energy then
+    only ``F_max x_p / 2``)."""
+    if g == 1.0 or k == 2.0:
+        return beta
+    f = pow1(g, k - 2.0)
+    if tail > 0.0:
+        b = ((0.5 + tail * beta) * f - 0.5) / tail
+    else:
+        b = (beta + 1.0) * f - 1.0
+    return b if b > 0.0 else 0.0
+
+
+@njit_inline
 def rate_factor(l, pos, vel, a, b, de, was, s, rate, dif, dt, law):
     """The strain-rate law (``law.rate_law``): the factor of link l's strength T and cohesion c.
 

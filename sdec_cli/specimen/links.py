@@ -256,7 +256,8 @@ def build_links(pos, radius, group, material, volume: float, interior_mask=None,
         beta_t=material.twisting_stiffness, eta_t=material.twisting_strength,
         knee_stress=material.knee_stress, knee_opening=material.knee_opening,
         rate_law=material.rate_law != "none", rate_reference=material.rate_reference,
-        rate_exponent=material.rate_exponent, rate_filter_time=material.rate_filter_time)
+        rate_exponent=material.rate_exponent, rate_filter_time=material.rate_filter_time,
+        rate_energy_exponent=material.rate_energy_exponent)
     return links, law, report
 
 

@@ -80,3 +80,31 @@ def test_a_deck_without_the_law_has_no_rate_arrays_and_the_papers_path():
         assert sim.law.rate_law is (rate_law == "power")
         if rate_law == "power":
             assert np.all(lk.dif == 1.0) and np.all(lk.rate == 0.0)
+
+
+def test_the_energy_exponent_sets_the_softening_factor():
+    """laws.rate_beta by hand.  Paper's law, beta 9 (energy F^2 (beta + 1) / 2 K_n), g = 2:
+    k = 2 keeps beta (energy x 4), k = 1 gives (10 / 2) - 1 = 4 (energy x 2), k = 0 gives
+    10 / 4 - 1 = 1.5 (energy kept).  Tail law, a = 0.15, beta 20 (energy F x_p (1/2 + a
+    beta) = 3.5 F x_p), k = 0: 1/2 + a beta' = 3.5 / 4, beta' = 2.5.  A factor that would go
+    below 0 stops at 0."""
+    from sdec_cli.kernels.laws import cohesive_energy, rate_beta
+
+    assert rate_beta(9.0, 2.0, 2.0, 0.0) == 9.0
+    assert rate_beta(9.0, 2.0, 1.0, 0.0) == pytest.approx(4.0, rel=1e-14)
+    assert rate_beta(9.0, 2.0, 0.0, 0.0) == pytest.approx(1.5, rel=1e-14)
+    assert rate_beta(20.0, 2.0, 0.0, 0.15) == pytest.approx(2.5, rel=1e-13)
+    assert rate_beta(0.5, 4.0, 0.0, 0.0) == 0.0
+    assert rate_beta(9.0, 1.0, 0.0, 0.0) == 9.0
+    # the energy to rupture of the paper's law (laws.cohesive_energy at rupture): kept at k 0
+    kn, fmax, d_eq = 1e6, 2.0, 1e-3
+
+    def to_rupture(f, beta):
+        x_end = (beta + 1.0) * f / kn
+        return sum(cohesive_energy(d_eq + x_end * (1 - 1e-12), d_eq, kn, f, beta, 1.0, d_eq,
+                                   x_end * (1 - 1e-12)))
+
+    e0 = to_rupture(fmax, 9.0)
+    assert e0 == pytest.approx(0.5 * fmax ** 2 * 10.0 / kn, rel=1e-9)
+    assert to_rupture(2 * fmax, rate_beta(9.0, 2.0, 0.0, 0.0)) == pytest.approx(e0, rel=1e-9)
+    assert to_rupture(2 * fmax, rate_beta(9.0, 2.0, 1.0, 0.0)) == pytest.approx(2 * e0, rel=1e-9)
