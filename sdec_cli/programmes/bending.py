@@ -65,6 +65,11 @@ FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the 
 # drove the nose into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
 RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's
+# the secant is the run's own once the CMOD has reached this share of its target at the end
+# of the ramp (control_rate x d x ramp_time / 2, the servo time constant at least): before,
+# the nose indents while the beam has not yet bent, the secant is near 0 and the nose was
+# driven at its speed limit into the beam (a load spike of its own, then vibration)
+SECANT_FROM = 0.1
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
@@ -72,6 +77,11 @@ HANDBOOK_TOLERANCE = 0.02  # compared with the run when S/d is within 2 % of it
 SHEAR_FACTOR = 5.0 / 6.0  # Timoshenko's shear coefficient of a rectangle
 FIRST_CRACKS = 10         # where the crack starts: the first broken links
 SIMPSON = 200             # intervals of the notch-compliance integral
+# the start-up: the nose's first contact makes a load peak of its own, the beam's inertia,
+# before the beam bends (on free rotations it stopped the run at 1000 steps as the "peak");
+# a row counts as the peak only after the ramp and once the supports bear at least this
+# share of the nose's load (force_imbalance at most 1 - it)
+STARTUP_SUPPORT_SHARE = 0.5
 
 SPAN = Key(float, 0.0, "beam: distance S between the two supports along x, centred; 0 is four "
            "beam depths (4 x specimen.height)", "m", ge=0, le=10)
@@ -263,6 +273,20 @@ def notch_compliance(g: Beam, young: float) -> float:
     return 4.5 * math.pi * g.span * g.span * integral / (young * g.width * g.depth * g.depth)
 
 
+def lefm_shape(alpha: float) -> float:
+    """g(a/d) of the energy release rate G = sigma_N^2 d g / E' (K_I = sigma_N sqrt(d)
+    sqrt(g)), g = pi alpha F(alpha)^2, sigma_N = 1.5 P S / (b d^2), S/d = 4."""
+    f = srawley_f(alpha)
+    return math.pi * alpha * f * f
+
+
+def size_effect_fracture_energy(fit: dict, alpha: float, young: float) -> float:
+    """The G_f that a fit of Bazant's law (:func:`measures.size_effect_fit`) implies, J/m^2:
+    its large-size asymptote is LEFM, sigma_N = sqrt(E G_f / (g d)), so G_f = g(alpha) /
+    (E C) with C the slope of 1 / sigma_N^2 against d."""
+    return lefm_shape(alpha) / (young * fit["slope_per_Pa2_m"])
+
+
 def flexural_period(g: Beam, young: float, density: float) -> float:
     """The first flexural period of the simply supported beam (Euler-Bernoulli), s:
     2 pi / omega_1, omega_1 = (pi / S)^2 sqrt(E I / (rho b d)) = (pi / S)^2 d sqrt(E / rho) /
@@ -276,6 +300,22 @@ def nominal_strength(load: float, g: Beam, ligament: bool = False) -> float:
     """1.5 P S / (b d^2), or on the ligament 1.5 P S / (b (d - a_0)^2), Pa."""
     h = g.ligament if ligament else g.depth
     return 1.5 * load * g.span / (g.width * h * h)
+
+
+def past_startup(row: dict, ramp_time: float) -> bool:
+    """Whether a history row is past the start-up: after the ramp, and the supports bear at
+    least STARTUP_SUPPORT_SHARE of the nose's load (the beam bends; before, the nose's load
+    is the beam's inertia)."""
+    return (row["time_s"] >= ramp_time
+            and row["force_imbalance"] <= 1.0 - STARTUP_SUPPORT_SHARE)
+
+
+def peak_index(rows: list[dict], ramp_time: float) -> int:
+    """The row of the peak load past the start-up (:func:`past_startup`); of all rows when
+    none is past it."""
+    load = [r["load_N"] for r in rows]
+    past = [k for k, r in enumerate(rows) if past_startup(r, ramp_time)]
+    return max(past or range(len(rows)), key=load.__getitem__)
 
 
 def work_of_fracture(load, deflection) -> float:
@@ -422,6 +462,9 @@ class Bending(PlatenProgramme):
                               / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
                                  + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
         self.servo = servo.CmodServo(self, deck, spec) if ld.control == "cmod" else None
+        if self.servo:
+            self.secant_from = SECANT_FROM * self.servo.rate * g.depth * max(
+                0.5 * ld.ramp_time, self.servo.time)
         self.control_every = self.servo.every if self.servo else 0
         self.peak = 0.0
         self.peak_row: dict | None = None
@@ -456,7 +499,7 @@ class Bending(PlatenProgramme):
         e = self.sim.state.elements
         nose = float(e.pos0[self.nose, 2].mean() - e.pos[self.nose, 2].mean())
         hand = self.control_ratio
-        if nose <= 0.0 or cmod <= 0.0:
+        if nose <= 0.0 or cmod <= self.secant_from:
             return hand
         return min(max(cmod / nose, hand * RATIO_RANGE[0]), hand * RATIO_RANGE[1])
 
@@ -500,6 +543,9 @@ class Bending(PlatenProgramme):
         """The stop measure in units of stop_strain: deflection / d or CMOD / d."""
         key = "cmod_m" if self.control_mode == "cmod" else "deflection_m"
         return row[key] / self.g.depth
+
+    def peak_counts(self, row: dict) -> bool:
+        return past_startup(row, self.deck.loading.ramp_time)
 
     def update(self, row: dict) -> str:
         stop = self.post_peak_stop(row)
@@ -615,7 +661,7 @@ class Bending(PlatenProgramme):
             return out
         load = np.array([r["load_N"] for r in rows])
         defl = np.array([r["deflection_m"] for r in rows])
-        ipk = int(np.argmax(load))
+        ipk = peak_index(rows, self.deck.loading.ramp_time)
         pk = rows[ipk]
         p_max = float(load[ipk])
         work = work_of_fracture(load, defl)

@@ -154,12 +154,17 @@ class PlatenProgramme(Programme):
     def needs(cls, deck) -> dict[str, tuple[bool, str]]:
         return servo.needs(deck, cls.servo_always)
 
+    def peak_counts(self, row: dict) -> bool:
+        """Whether ``row`` may be the peak of the post-peak stop (every row; a programme with
+        a start-up transient says which rows are past it)."""
+        return True
+
     def post_peak_stop(self, row: dict) -> str:
         """Track the peak of ``row["load_N"]`` (``self.peak``, ``self.peak_row``, set by the
-        programme); the stop reason once the load is below loading.stop_post_peak of the
-        peak after it, else ''."""
+        programme) over the rows that :meth:`peak_counts`; the stop reason once the load is
+        below loading.stop_post_peak of the peak after it, else ''."""
         load = row["load_N"]
-        if load > self.peak:
+        if load > self.peak and self.peak_counts(row):
             self.peak = load
             self.peak_row = row
         lp = self.deck.loading

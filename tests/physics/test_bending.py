@@ -250,3 +250,50 @@ def test_cmod_control_follows_its_rate_and_resumes_to_the_bit(tmp_path):
     for row in late:
         target = rate * (row["time_s"] - 0.5e-4)
         assert row["cmod_m"] == pytest.approx(target, rel=0.12), row["step"]
+
+
+def _rows(table):
+    """History rows from (step, time_s, load_N, force_imbalance) tuples."""
+    return [dict(step=s, time_s=t, load_N=p, force_imbalance=f, deflection_m=0.0, cmod_m=0.0)
+            for s, t, p, f in table]
+
+
+# the start of a free-rotation run of decks/bending.toml under CMOD control before the
+# start-up guard (time step 9.5e-8 s, ramp 5e-4 s): the nose's first contact makes a load of
+# its own, the supports bearing nothing, and the load falls to nothing by step 1000
+STARTUP = [(0, 0.0, 0.0, 0.0), (200, 1.9e-5, 20.98, 1.0), (400, 3.8e-5, 15.17, 1.0),
+           (600, 5.7e-5, 8.854, 1.0), (800, 7.6e-5, 3.2, 1.0), (1000, 9.5e-5, 0.2342, 0.931)]
+# then the beam bends, past the ramp, peaks and softens
+BENDING = [(6000, 5.7e-4, 30.0, 0.05), (8000, 7.6e-4, 90.0, 0.02), (10000, 9.5e-4, 60.0, 0.1),
+           (12000, 1.14e-3, 4.0, 0.2)]
+
+
+def _programme(**loading):
+    prog = object.__new__(bd.Bending)
+    prog.deck = _deck(ramp_time=5e-4, stop_post_peak=0.05, **loading)
+    prog.peak, prog.peak_row = 0.0, None
+    prog.control_mode, prog.g = "cmod", bd.beam(prog.deck)
+    return prog
+
+
+def test_the_start_up_transient_is_not_the_peak():
+    """The post-peak stop and the summary's peak skip the start-up (before the ramp ends, or
+    while the supports bear under half the nose's load): the run of the table stopped at step
+    1000 with its "peak" of 21 N; it now goes on to the beam's peak and stops after it."""
+    prog = _programme()
+    stops = [prog.update(r) for r in _rows(STARTUP)]
+    assert not any(stops) and prog.peak_row is None
+    # the plain peak tracking (every row counts) stops at step 1000: what the guard changes
+    plain = _programme()
+    plain.peak_counts = lambda row: True
+    assert [bool(plain.post_peak_stop(r)) for r in _rows(STARTUP)][-1]
+    stops = [prog.update(r) for r in _rows(BENDING)]
+    assert stops[:3] == ["", "", ""] and "below 0.05 of the peak" in stops[3]
+    assert prog.peak == 90.0 and prog.peak_row["step"] == 8000
+    rows = _rows(STARTUP + BENDING)
+    assert bd.peak_index(rows, 5e-4) == 7
+    assert bd.peak_index(_rows(STARTUP), 5e-4) == 1  # none past the start-up: all rows
+    # a row after the ramp whose supports bear under half the nose's load does not count
+    assert not bd.past_startup(dict(time_s=1e-3, force_imbalance=0.6), 5e-4)
+    assert bd.past_startup(dict(time_s=1e-3, force_imbalance=0.4), 5e-4)
+    assert not bd.past_startup(dict(time_s=4e-4, force_imbalance=0.0), 5e-4)
