@@ -60,16 +60,21 @@ MOUTH_WINDOW = 3.0       # CMOD: elements within this many mean radii of the mou
 YOKE = 1 / 8             # yoke deflection: elements within d/8 of its points
 BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span plane
 FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
+# ... on the rows past the start-up whose supports and nose carry the same load within this
+# share (a vibrating beam's load is not its elastic response: the start-up of a free-rotation
+# run under CMOD control gave compliances 1.33 and 1.29 times the handbook's, 1.18 and 1.15
+# on the quasistatic rows of the same beam)
+FIT_IMBALANCE = 0.1
 # the servo's time constant by default: half the beam's first flexural period (the CMOD
 # answers the nose no faster; four wave transits over d, as in tension, with a fast rate,
 # drove the nose into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
 RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's
-# the secant is the run's own once the CMOD has reached this share of its target at the end
-# of the ramp (control_rate x d x ramp_time / 2, the servo time constant at least): before,
-# the nose indents while the beam has not yet bent, the secant is near 0 and the nose was
-# driven at its speed limit into the beam (a load spike of its own, then vibration)
-SECANT_FROM = 0.1
+# the secant is the run's own after this many servo time constants (the beam's response
+# time): before, the nose indents while the beam has not yet bent, the secant is near 0, and
+# on free rotations the nose was driven at its speed limit into the beam (a load spike of
+# its own at step 200, then vibration)
+SECANT_FROM = 1.0
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
@@ -79,8 +84,9 @@ FIRST_CRACKS = 10         # where the crack starts: the first broken links
 SIMPSON = 200             # intervals of the notch-compliance integral
 # the start-up: the nose's first contact makes a load peak of its own, the beam's inertia,
 # before the beam bends (on free rotations it stopped the run at 1000 steps as the "peak");
-# a row counts as the peak only after the ramp and once the supports bear at least this
-# share of the nose's load (force_imbalance at most 1 - it)
+# a row counts as the peak only after half the beam's first flexural period (the time it
+# takes to answer the nose) and once the supports bear at least this share of the nose's
+# load (force_imbalance at most 1 - it)
 STARTUP_SUPPORT_SHARE = 0.5
 
 SPAN = Key(float, 0.0, "beam: distance S between the two supports along x, centred; 0 is four "
@@ -302,20 +308,32 @@ def nominal_strength(load: float, g: Beam, ligament: bool = False) -> float:
     return 1.5 * load * g.span / (g.width * h * h)
 
 
-def past_startup(row: dict, ramp_time: float) -> bool:
-    """Whether a history row is past the start-up: after the ramp, and the supports bear at
-    least STARTUP_SUPPORT_SHARE of the nose's load (the beam bends; before, the nose's load
-    is the beam's inertia)."""
-    return (row["time_s"] >= ramp_time
+def past_startup(row: dict, settle: float) -> bool:
+    """Whether a history row is past the start-up: at least ``settle`` seconds in (half the
+    first flexural period: :meth:`Bending.settle_time`), and the supports bear at least
+    STARTUP_SUPPORT_SHARE of the nose's load (the beam bends; before, the nose's load is the
+    beam's inertia)."""
+    return (row["time_s"] >= settle
             and row["force_imbalance"] <= 1.0 - STARTUP_SUPPORT_SHARE)
 
 
-def peak_index(rows: list[dict], ramp_time: float) -> int:
+def peak_index(rows: list[dict], settle: float) -> int:
     """The row of the peak load past the start-up (:func:`past_startup`); of all rows when
     none is past it."""
     load = [r["load_N"] for r in rows]
-    past = [k for k, r in enumerate(rows) if past_startup(r, ramp_time)]
+    past = [k for k, r in enumerate(rows) if past_startup(r, settle)]
     return max(past or range(len(rows)), key=load.__getitem__)
+
+
+def fit_rows(rows: list[dict], ipk: int, settle: float) -> np.ndarray:
+    """The rows of the elastic fit: on the rising branch up to the peak ``ipk``, past the
+    start-up, quasistatic (force_imbalance at most FIT_IMBALANCE) and with the load within
+    FIT_RANGE of the peak's."""
+    p_max = rows[ipk]["load_N"]
+    lo, hi = FIT_RANGE[0] * p_max, FIT_RANGE[1] * p_max
+    return np.array([k for k in range(ipk + 1)
+                     if lo <= rows[k]["load_N"] <= hi and past_startup(rows[k], settle)
+                     and rows[k]["force_imbalance"] <= FIT_IMBALANCE], dtype=np.int64)
 
 
 def work_of_fracture(load, deflection) -> float:
@@ -401,12 +419,17 @@ class Bending(PlatenProgramme):
                 "notch_width": (deck.loading.notch_to_depth > 0, "loading.notch_to_depth > 0")}
 
     @classmethod
-    def servo_time(cls, deck) -> float:
-        """The servo's time constant: loading.control_time, or half the beam's first flexural
-        period (of the scaled masses), s."""
+    def settle_time(cls, deck) -> float:
+        """Half the beam's first flexural period (of the scaled masses), s: how long it takes
+        to answer the nose."""
         m = deck.material
-        return deck.loading.control_time or SERVO_PERIODS * flexural_period(
-            beam(deck), m.young_modulus, m.density * deck.run.mass_scaling)
+        return SERVO_PERIODS * flexural_period(beam(deck), m.young_modulus,
+                                               m.density * deck.run.mass_scaling)
+
+    @classmethod
+    def servo_time(cls, deck) -> float:
+        """The servo's time constant: loading.control_time, or :meth:`settle_time`, s."""
+        return deck.loading.control_time or cls.settle_time(deck)
 
     @classmethod
     def physical_duration(cls, deck) -> float:
@@ -462,9 +485,8 @@ class Bending(PlatenProgramme):
                               / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
                                  + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
         self.servo = servo.CmodServo(self, deck, spec) if ld.control == "cmod" else None
-        if self.servo:
-            self.secant_from = SECANT_FROM * self.servo.rate * g.depth * max(
-                0.5 * ld.ramp_time, self.servo.time)
+        self.secant_from = SECANT_FROM * self.servo.time if self.servo else 0.0
+        self.settle = self.settle_time(deck)
         self.control_every = self.servo.every if self.servo else 0
         self.peak = 0.0
         self.peak_row: dict | None = None
@@ -499,7 +521,7 @@ class Bending(PlatenProgramme):
         e = self.sim.state.elements
         nose = float(e.pos0[self.nose, 2].mean() - e.pos[self.nose, 2].mean())
         hand = self.control_ratio
-        if nose <= 0.0 or cmod <= self.secant_from:
+        if nose <= 0.0 or cmod <= 0.0 or self.sim.time < self.secant_from:
             return hand
         return min(max(cmod / nose, hand * RATIO_RANGE[0]), hand * RATIO_RANGE[1])
 
@@ -545,7 +567,7 @@ class Bending(PlatenProgramme):
         return row[key] / self.g.depth
 
     def peak_counts(self, row: dict) -> bool:
-        return past_startup(row, self.deck.loading.ramp_time)
+        return past_startup(row, self.settle)
 
     def update(self, row: dict) -> str:
         stop = self.post_peak_stop(row)
@@ -604,9 +626,9 @@ class Bending(PlatenProgramme):
         the deck's E, nu and with the affine (Voigt) estimate of the built specimen."""
         g = self.g
         p_max = float(load[ipk])
-        rise = np.arange(ipk + 1)
-        sel = rise[(load[rise] >= FIT_RANGE[0] * p_max) & (load[rise] <= FIT_RANGE[1] * p_max)]
-        out: dict = {"fit_range_of_peak": list(FIT_RANGE), "fit_points": int(len(sel))}
+        sel = fit_rows(rows, ipk, self.settle)
+        out: dict = {"fit_range_of_peak": list(FIT_RANGE), "fit_points": int(len(sel)),
+                     "fit_force_imbalance_max": FIT_IMBALANCE}
         if len(sel) < 3 or p_max <= 0:
             return out
         fit = {}
@@ -661,7 +683,7 @@ class Bending(PlatenProgramme):
             return out
         load = np.array([r["load_N"] for r in rows])
         defl = np.array([r["deflection_m"] for r in rows])
-        ipk = peak_index(rows, self.deck.loading.ramp_time)
+        ipk = peak_index(rows, self.settle)
         pk = rows[ipk]
         p_max = float(load[ipk])
         work = work_of_fracture(load, defl)

@@ -265,3 +265,38 @@ def brazilian(rows: list[dict], splitting_strength: float) -> dict:
         out["centre_stress_x_over_nominal_elastic"] = fit["ratio"]
         out["centre_stress_x_at_peak_elastic_Pa"] = fit["ratio"] * splitting_strength
     return out
+
+
+def size_effect_fit(depth, strength, tensile_strength: float | None = None) -> dict:
+    """Bazant's size effect law ``sigma_N = B f_t / sqrt(1 + d / d_0)`` fitted to nominal
+    strengths ``strength`` (Pa) of geometrically similar specimens of sizes ``depth`` (m, one
+    value per specimen: seeds repeat a size): the least-squares line of ``1 / sigma_N^2``
+    against d, ``Y = A + C d``, gives ``B f_t = 1 / sqrt(A)`` and ``d_0 = A / C``; its
+    R^2 (of that line), the brittleness number ``d / d_0`` of each distinct size and, with
+    ``tensile_strength``, B.  Fewer than two sizes, or a line that is not
+    ``A > 0, C > 0`` (no size effect, or a slope LEFM cannot have): only ``sizes`` and a
+    ``note``."""
+    d = np.asarray(depth, dtype=float).ravel()
+    s = np.asarray(strength, dtype=float).ravel()
+    sizes = sorted({float(v) for v in d})
+    out: dict = {"sizes_m": sizes, "points": int(len(d))}
+    if len(sizes) < 2 or len(d) != len(s) or not np.all(s > 0):
+        out["note"] = "needs two sizes at least and positive strengths"
+        return out
+    y = 1.0 / (s * s)
+    c = portable.slope(d, y)
+    a = float(np.mean(y)) - c * float(np.mean(d))
+    if not (c > 0 and a > 0):
+        out.update(note=f"1/sigma_N^2 = {a:.4g} + {c:.4g} d: no positive intercept and slope",
+                   intercept=a, slope=c)
+        return out
+    res = y - (a + c * d)
+    tot = y - float(np.mean(y))
+    ss_tot = float(np.sum(tot * tot))
+    b_ft = 1.0 / float(np.sqrt(a))
+    out.update(intercept_per_Pa2=a, slope_per_Pa2_m=c, B_ft_Pa=b_ft, d0_m=a / c,
+               r_squared=1.0 - float(np.sum(res * res)) / ss_tot if ss_tot > 0 else 1.0,
+               brittleness=[v * c / a for v in sizes])
+    if tensile_strength:
+        out["B"] = b_ft / tensile_strength
+    return out

@@ -259,13 +259,17 @@ def _rows(table):
 
 
 # the start of a free-rotation run of decks/bending.toml under CMOD control before the
-# start-up guard (time step 9.5e-8 s, ramp 5e-4 s): the nose's first contact makes a load of
-# its own, the supports bearing nothing, and the load falls to nothing by step 1000
+# start-up guard (time step 9.5e-8 s, half the first flexural period 9.7e-5 s): the nose's
+# first contact makes a load of its own, the supports bearing nothing, and the load falls to
+# nothing by step 1000
 STARTUP = [(0, 0.0, 0.0, 0.0), (200, 1.9e-5, 20.98, 1.0), (400, 3.8e-5, 15.17, 1.0),
            (600, 5.7e-5, 8.854, 1.0), (800, 7.6e-5, 3.2, 1.0), (1000, 9.5e-5, 0.2342, 0.931)]
-# then the beam bends, past the ramp, peaks and softens
+# then the beam bends, peaks and softens
 BENDING = [(6000, 5.7e-4, 30.0, 0.05), (8000, 7.6e-4, 90.0, 0.02), (10000, 9.5e-4, 60.0, 0.1),
            (12000, 1.14e-3, 4.0, 0.2)]
+
+
+SETTLE = 9.7e-5  # half the first flexural period of decks/bending.toml's beam, s
 
 
 def _programme(**loading):
@@ -273,13 +277,15 @@ def _programme(**loading):
     prog.deck = _deck(ramp_time=5e-4, stop_post_peak=0.05, **loading)
     prog.peak, prog.peak_row = 0.0, None
     prog.control_mode, prog.g = "cmod", bd.beam(prog.deck)
+    prog.settle = SETTLE
     return prog
 
 
 def test_the_start_up_transient_is_not_the_peak():
-    """The post-peak stop and the summary's peak skip the start-up (before the ramp ends, or
-    while the supports bear under half the nose's load): the run of the table stopped at step
-    1000 with its "peak" of 21 N; it now goes on to the beam's peak and stops after it."""
+    """The post-peak stop and the summary's peak skip the start-up (before half the first
+    flexural period, or while the supports bear under half the nose's load): the run of the
+    table stopped at step 1000 with its "peak" of 21 N; it now goes on to the beam's peak and
+    stops after it."""
     prog = _programme()
     stops = [prog.update(r) for r in _rows(STARTUP)]
     assert not any(stops) and prog.peak_row is None
@@ -291,9 +297,24 @@ def test_the_start_up_transient_is_not_the_peak():
     assert stops[:3] == ["", "", ""] and "below 0.05 of the peak" in stops[3]
     assert prog.peak == 90.0 and prog.peak_row["step"] == 8000
     rows = _rows(STARTUP + BENDING)
-    assert bd.peak_index(rows, 5e-4) == 7
-    assert bd.peak_index(_rows(STARTUP), 5e-4) == 1  # none past the start-up: all rows
-    # a row after the ramp whose supports bear under half the nose's load does not count
-    assert not bd.past_startup(dict(time_s=1e-3, force_imbalance=0.6), 5e-4)
-    assert bd.past_startup(dict(time_s=1e-3, force_imbalance=0.4), 5e-4)
-    assert not bd.past_startup(dict(time_s=4e-4, force_imbalance=0.0), 5e-4)
+    assert bd.peak_index(rows, SETTLE) == 7
+    assert bd.peak_index(_rows(STARTUP), SETTLE) == 1  # none past the start-up: all rows
+    # a row whose supports bear under half the nose's load does not count, nor one too early
+    assert not bd.past_startup(dict(time_s=1e-3, force_imbalance=0.6), SETTLE)
+    assert bd.past_startup(dict(time_s=1e-3, force_imbalance=0.4), SETTLE)
+    assert not bd.past_startup(dict(time_s=5e-5, force_imbalance=0.0), SETTLE)
+    deck = load_deck(ROOT / "decks" / "bending.toml")
+    assert bd.Bending.settle_time(deck) == pytest.approx(SETTLE, rel=0.01)
+
+
+def test_the_elastic_fit_takes_the_quasistatic_rows_past_the_start_up():
+    """Of the rising rows within 10-40 % of the peak, those of the start-up or of a beam
+    vibrating (supports and nose out of balance by over 10 %) are left out."""
+    table = STARTUP + [(6000, 5.7e-4, 12.0, 0.05), (7000, 6.6e-4, 20.0, 0.3),
+                       (8000, 7.6e-4, 30.0, 0.02), (9000, 8.6e-4, 50.0, 0.01),
+                       (10000, 9.5e-4, 100.0, 0.0), (11000, 1.05e-3, 30.0, 0.0)]
+    rows = _rows(table)
+    ipk = bd.peak_index(rows, SETTLE)
+    assert ipk == 10
+    # rows 1 (21 N, the start-up) and 7 (20 N, imbalance 0.3) are in the load window too
+    assert list(bd.fit_rows(rows, ipk, SETTLE)) == [6, 8]

@@ -197,3 +197,36 @@ def test_result_lines_say_what_each_number_is():
         "work of fracture 38.9 J/m2 (stress against gauge opening, to 0.00 of the peak); split: "
         "bulk 7.5, crack 21.4, sliding 10.2, damping 6.9 J/m2"]
     assert m.result_lines({}) == []
+
+
+def test_size_effect_fit_recovers_bazants_law_from_synthetic_strengths():
+    """sigma_N = B f_t / sqrt(1 + d / d_0) at three sizes, three 'seeds' each with a scatter
+    of +-1 %: B, d_0, the brittleness numbers and R^2 come back; without the scatter exactly;
+    one size, or strengths growing with size, give no fit."""
+    from sdec_cli.programmes import bending as bd
+
+    ft, b, d0 = 5e6, 1.2, 0.025
+    sizes = np.array([0.01, 0.02, 0.04])
+    exact = b * ft / np.sqrt(1.0 + sizes / d0)
+    fit = m.size_effect_fit(sizes, exact, tensile_strength=ft)
+    assert fit["B"] == pytest.approx(b, rel=1e-9)
+    assert fit["d0_m"] == pytest.approx(d0, rel=1e-9)
+    assert fit["brittleness"] == pytest.approx(list(sizes / d0), rel=1e-9)
+    assert fit["r_squared"] == pytest.approx(1.0, abs=1e-12)
+    depth = np.repeat(sizes, 3)
+    noisy = np.repeat(exact, 3) * np.tile([0.99, 1.0, 1.01], 3)
+    fit = m.size_effect_fit(depth, noisy, tensile_strength=ft)
+    assert fit["points"] == 9 and fit["sizes_m"] == list(sizes)
+    assert fit["B"] == pytest.approx(b, rel=0.02)
+    assert fit["d0_m"] == pytest.approx(d0, rel=0.1)
+    assert 0.95 < fit["r_squared"] < 1.0
+    # the G_f the fit implies: g(alpha) / (E C), C = (1 + 0) / ((B f_t)^2 d_0) here
+    young, alpha = 30e9, 1.0 / 3.0
+    exact_fit = m.size_effect_fit(sizes, exact)
+    assert exact_fit["slope_per_Pa2_m"] == pytest.approx(1.0 / ((b * ft) ** 2 * d0), rel=1e-9)
+    g = math.pi * alpha * bd.srawley_f(alpha) ** 2
+    assert bd.lefm_shape(alpha) == pytest.approx(g)
+    assert bd.size_effect_fracture_energy(exact_fit, alpha, young) == pytest.approx(
+        g * (b * ft) ** 2 * d0 / young, rel=1e-9)
+    assert "note" in m.size_effect_fit([0.02, 0.02], [3e6, 3.1e6])
+    assert "note" in m.size_effect_fit(sizes, exact[::-1])
