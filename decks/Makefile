@@ -9,8 +9,15 @@
 #                                 runs/tension-gauge-{1,2,3} (compression-calibrated.toml in
 #                                 gauge-controlled tension), then prints f_ct, f_t, f_ct / f_t
 #
+# Size effect of notched beams in three-point bending, free rotations (docs/bending.md):
+#
+#   make -C decks bending         runs/bending-{10,20,40}-{1,2,3} (bending.toml at d = 10, 20,
+#                                 40 mm, b 10 mm, L 4.5 d, S 4 d, a_0 d/3, the same elements;
+#                                 seeds 1 2 3), then the fit of Bazant's law and its figure
+#                                 runs/bending-size-effect.png (size_effect.py)
+#
 # Variables: PYTHON (python3), SDEC (sdec if installed, else $(PYTHON) -m sdec_cli), RUNS (../runs),
-# RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian), SET (more overrides, e.g. SET="--set loading.bars=true"),
+# RATES (350 500 700, in 1/s), SEEDS (1 2 3, brazilian and bending), DEPTHS (10 20 40, in mm, bending), SET (more overrides, e.g. SET="--set loading.bars=true"),
 # THREADS (1: numba threads per run, since make -j runs several side by side; 0 every core).
 # A run folder is complete when its summary.toml exists (written last, atomically), so an
 # interrupted or failed run is redone by the next `make`.
@@ -82,3 +89,23 @@ $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 	@mkdir -p $(RUNS)
 	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet --set run.threads=$(THREADS) \
 		--set run.seed=$* $(TENSION_SET) $(SET)
+
+# ---- Notched beams d = DEPTHS mm (b 10 mm), seeds $(SEEDS): Bazant's size effect ------------
+# geometrically similar in the plane (L 4.5 d, S 4 d, a_0 d/3: the deck's); the servo's time
+# constant scales with d (0.4 ms at 20 mm); stopped at 0.7 of the peak (the peak is what the
+# fit takes); one run at a time is enough for 2 cores (the 40 mm beam: ~19 000 elements)
+DEPTHS ?= 10 20 40
+BEAMS := $(foreach d,$(DEPTHS),$(foreach s,$(SEEDS),$(RUNS)/bending-$(d)-$(s)/summary.toml))
+BEND_SET := --set material.rotations=free --set loading.stop_post_peak=0.7
+
+.PHONY: bending
+bending: $(BEAMS)
+	$(PYTHON) size_effect.py --figure $(RUNS)/bending-size-effect.png $(dir $(BEAMS))
+
+$(RUNS)/bending-%/summary.toml: bending.toml
+	@mkdir -p $(RUNS)
+	d=$(word 1,$(subst -, ,$*)); s=$(word 2,$(subst -, ,$*)); \
+	$(SDEC) run bending.toml -o $(RUNS)/bending-$* --force --quiet --set run.threads=$(THREADS) \
+		--set run.seed=$$s --set specimen.height=$$(awk "BEGIN{print $$d/1000}") \
+		--set specimen.width=$$(awk "BEGIN{print 4.5*$$d/1000}") \
+		--set loading.control_time=$$(awk "BEGIN{print 0.02*$$d/1000}") $(BEND_SET) $(SET)
