@@ -697,6 +697,11 @@ class Bending(PlatenProgramme):
                    strain_at_peak=float(defl[ipk] / g.depth),
                    work_of_fracture_J=work,
                    fracture_energy_J_per_m2=work / (g.width * g.ligament) if g.ligament else 0.0,
+                   # the same with the beam's own deflection: without the work that indents
+                   # the beam under the nose and on the supports
+                   fracture_energy_yoke_J_per_m2=(work_of_fracture(
+                       load, np.array([r["yoke_deflection_m"] for r in rows]))
+                       / (g.width * g.ligament)) if g.ligament else 0.0,
                    fracture_energy_end=f"end of run, load {lowest:.3f} of the peak",
                    lowest_load_after_peak_over_peak=lowest,
                    final_deflection_m=float(defl[-1]), final_cmod_m=float(rows[-1]["cmod_m"]))
@@ -751,7 +756,9 @@ def draw_figure(name: str, plt, h: dict, run_dir, res: dict) -> str:
 
     col, label = FIGURE_AXES[name]
     load = list(h["load_N"])
-    ipk = max(range(len(load)), key=load.__getitem__)
+    times = list(h.get("time_s", ()))
+    ipk = (times.index(res["peak_time_s"]) if res.get("peak_time_s") in times  # past the start-up
+           else max(range(len(load)), key=load.__getitem__))
     x = [v * 1e6 for v in h[col]]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     gf = res.get("fracture_energy_J_per_m2")
