@@ -710,6 +710,11 @@ class Bending(PlatenProgramme):
         stored = max(pk["elastic_J"], 1e-300)
         out["kinetic_after_peak_over_elastic_at_peak"] = float(
             max(r["kinetic_J"] for r in after) / stored)
+        controlled = "cmod_m" if self.control_mode == "cmod" else "deflection_m"
+        out.update(measures.followed(
+            np.array([r[controlled] for r in rows]), load,
+            np.array([r["kinetic_J"] for r in rows]), pk["elastic_J"], ipk, p_max,
+            "CMOD" if self.control_mode == "cmod" else "deflection"))
         out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
         out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
         out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)
