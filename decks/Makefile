@@ -12,7 +12,7 @@
 # Size effect of notched beams in three-point bending, free rotations (docs/bending.md):
 #
 #   make -C decks bending         runs/bending-{10,20,40}-{1,2,3} (bending.toml at d = 10, 20,
-#                                 40 mm, b 10 mm, L 4.5 d, S 4 d, a_0 d/3, the same elements;
+#                                 40 mm, b 20 mm, L 4.5 d, S 4 d, a_0 d/3, the same elements;
 #                                 seeds 1 2 3), then the fit of Bazant's law and its figure
 #                                 runs/bending-size-effect.png (size_effect.py)
 #
@@ -90,13 +90,15 @@ $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 	$(SDEC) run compression-calibrated.toml -o $(RUNS)/tension-gauge-$* --force --quiet --set run.threads=$(THREADS) \
 		--set run.seed=$* $(TENSION_SET) $(SET)
 
-# ---- Notched beams d = DEPTHS mm (b 10 mm), seeds $(SEEDS): Bazant's size effect ------------
-# geometrically similar in the plane (L 4.5 d, S 4 d, a_0 d/3: the deck's); the servo's time
-# constant scales with d (0.4 ms at 20 mm); stopped at 0.7 of the peak (the peak is what the
-# fit takes); one run at a time is enough for 2 cores (the 40 mm beam: ~19 000 elements)
+# ---- Notched beams d = DEPTHS mm (b 20 mm), seeds $(SEEDS): Bazant's size effect ------------
+# geometrically similar in the plane (L 4.5 d, S 4 d, a_0 d/3: the deck's), 20 mm wide (a
+# 10 mm deep beam 10 mm wide does not pack at the deck's compacity); the servo's time constant
+# scales with d (0.4 ms at 20 mm); stopped at 0.7 of the peak (the peak is what the fit
+# takes); one run at a time is enough for 2 cores (the 40 mm beam: ~37 000 elements)
 DEPTHS ?= 10 20 40
 BEAMS := $(foreach d,$(DEPTHS),$(foreach s,$(SEEDS),$(RUNS)/bending-$(d)-$(s)/summary.toml))
-BEND_SET := --set material.rotations=free --set loading.stop_post_peak=0.7
+BEND_SET := --set material.rotations=free --set loading.stop_post_peak=0.7 \
+	--set specimen.depth=0.02
 
 .PHONY: bending
 bending: $(BEAMS)
