@@ -93,11 +93,12 @@ $(RUNS)/tension-gauge-%/summary.toml: compression-calibrated.toml
 # ---- Notched beams d = DEPTHS mm (b 20 mm), seeds $(SEEDS): Bazant's size effect ------------
 # geometrically similar in the plane (L 4.5 d, S 4 d, a_0 d/3: the deck's), 20 mm wide (a
 # 10 mm deep beam 10 mm wide does not pack at the deck's compacity); the servo's time constant
-# scales with d (0.4 ms at 20 mm); stopped at 0.7 of the peak (the peak is what the fit
-# takes); one run at a time is enough for 2 cores (the 40 mm beam: ~37 000 elements)
+# scales with d (0.4 ms at 20 mm); stopped at 0.7 of the peak or a CMOD of 0.002 d (twice
+# the CMOD at the peak of the smallest beam; the peak is what the fit takes); one run at a time is enough for 2 cores (the 40 mm beam: ~37 000 elements)
 DEPTHS ?= 10 20 40
 BEAMS := $(foreach d,$(DEPTHS),$(foreach s,$(SEEDS),$(RUNS)/bending-$(d)-$(s)/summary.toml))
 BEND_SET := --set material.rotations=free --set loading.stop_post_peak=0.7 \
+	--set loading.stop_strain=0.002 \
 	--set specimen.depth=0.02
 
 .PHONY: bending
