@@ -59,18 +59,26 @@ def main(argv=None) -> int:
             print("no matplotlib: no figure", file=sys.stderr)
             return 0
         fig, ax = plt.subplots(figsize=(6, 4.5))
-        ax.loglog([1e3 * v for v in depth], [v / 1e6 for v in strength], "ko", label="beams")
+        ax.semilogx([1e3 * v for v in depth], [v / 1e6 for v in strength], "ko", label="beams")
         lo, hi = min(depth) / 2, max(depth) * 2
         xs = [lo * (hi / lo) ** (k / 60) for k in range(61)]
-        ax.loglog([1e3 * x for x in xs],
+        ax.semilogx([1e3 * x for x in xs],
                   [fit["B_ft_Pa"] / math.sqrt(1 + x / fit["d0_m"]) / 1e6 for x in xs], "C0-",
                   label=f"Bazant: d_0 = {1e3 * fit['d0_m']:.3g} mm, R$^2$ = "
                         f"{fit['r_squared']:.3f}")
-        ax.loglog([1e3 * x for x in xs], [fit["B_ft_Pa"] / 1e6] * len(xs), "C1:",
+        ax.semilogx([1e3 * x for x in xs], [fit["B_ft_Pa"] / 1e6] * len(xs), "C1:",
                   label="strength criterion")
-        ax.loglog([1e3 * x for x in xs],
-                  [fit["B_ft_Pa"] * math.sqrt(fit["d0_m"] / x) / 1e6 for x in xs], "C2:",
-                  label="LEFM (slope -1/2)")
+        lefm = [x for x in xs if fit["d0_m"] / x < 2.25]  # below 1.5 B f_t
+        if lefm:
+            ax.semilogx([1e3 * x for x in lefm],
+                      [fit["B_ft_Pa"] * math.sqrt(fit["d0_m"] / x) / 1e6 for x in lefm], "C2:",
+                      label="LEFM (slope -1/2)")
+        from matplotlib.ticker import NullFormatter, ScalarFormatter
+        ax.set_xticks([1e3 * v for v in fit["sizes_m"]])
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        top = max(max(strength), fit["B_ft_Pa"]) / 1e6
+        ax.set_ylim(0.0, 1.3 * top)
         ax.set_xlabel("beam depth d [mm]")
         ax.set_ylabel("nominal strength 1.5 P S / (b d$^2$) [MPa]")
         ax.grid(alpha=0.3, which="both")
