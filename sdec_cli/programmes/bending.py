@@ -571,7 +571,9 @@ class Bending(PlatenProgramme):
 
     def update(self, row: dict) -> str:
         stop = self.post_peak_stop(row)
-        if stop:
+        # a nose off the beam (no load at all: the servo backed it off, and brings it back) is
+        # not the post-peak; it stopped a 20 mm beam at step 14 800 before its peak
+        if stop and row["load_N"] > 0.0:
             return stop
         ld = self.deck.loading
         if self._reached(row) >= ld.stop_strain:

@@ -293,8 +293,10 @@ def test_the_start_up_transient_is_not_the_peak():
     plain = _programme()
     plain.peak_counts = lambda row: True
     assert [bool(plain.post_peak_stop(r)) for r in _rows(STARTUP)][-1]
-    stops = [prog.update(r) for r in _rows(BENDING)]
-    assert stops[:3] == ["", "", ""] and "below 0.05 of the peak" in stops[3]
+    # after the peak, the nose off the beam for a row (no load at all) is not the post-peak
+    off = BENDING[:2] + [(9000, 8.6e-4, 0.0, 1.0)] + BENDING[2:]
+    stops = [prog.update(r) for r in _rows(off)]
+    assert stops[:4] == ["", "", "", ""] and "below 0.05 of the peak" in stops[4]
     assert prog.peak == 90.0 and prog.peak_row["step"] == 8000
     rows = _rows(STARTUP + BENDING)
     assert bd.peak_index(rows, SETTLE) == 7
