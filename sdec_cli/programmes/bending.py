@@ -571,9 +571,10 @@ class Bending(PlatenProgramme):
 
     def update(self, row: dict) -> str:
         stop = self.post_peak_stop(row)
-        # a nose off the beam (no load at all: the servo backed it off, and brings it back) is
-        # not the post-peak; it stopped a 20 mm beam at step 14 800 before its peak
-        if stop and row["load_N"] > 0.0:
+        # nor is the post-peak a row whose supports do not bear (the nose off the beam, no
+        # load at all, or bouncing back onto it: the servo backed it off and brings it back);
+        # they stopped a 20 mm beam at step 15 400 before its peak
+        if stop and row["load_N"] > 0.0 and self.peak_counts(row):
             return stop
         ld = self.deck.loading
         if self._reached(row) >= ld.stop_strain:

@@ -293,10 +293,11 @@ def test_the_start_up_transient_is_not_the_peak():
     plain = _programme()
     plain.peak_counts = lambda row: True
     assert [bool(plain.post_peak_stop(r)) for r in _rows(STARTUP)][-1]
-    # after the peak, the nose off the beam for a row (no load at all) is not the post-peak
-    off = BENDING[:2] + [(9000, 8.6e-4, 0.0, 1.0)] + BENDING[2:]
+    # after the peak, the nose off the beam (no load at all) and back onto it (the supports
+    # not bearing yet) is not the post-peak
+    off = BENDING[:2] + [(8400, 8e-4, 0.0, 1.0), (8600, 8.2e-4, 3.0, 0.96)] + BENDING[2:]
     stops = [prog.update(r) for r in _rows(off)]
-    assert stops[:4] == ["", "", "", ""] and "below 0.05 of the peak" in stops[4]
+    assert stops[:5] == [""] * 5 and "below 0.05 of the peak" in stops[5]
     assert prog.peak == 90.0 and prog.peak_row["step"] == 8000
     rows = _rows(STARTUP + BENDING)
     assert bd.peak_index(rows, SETTLE) == 7
