@@ -62,8 +62,8 @@ BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span p
 FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
 # ... on the rows past the start-up whose supports and nose carry the same load within this
 # share (a vibrating beam's load is not its elastic response: the start-up of a free-rotation
-# run under CMOD control gave compliances 1.33 and 1.29 times the handbook's, 1.18 and 1.15
-# on the quasistatic rows of the same beam)
+# run under CMOD control gave compliances 1.33 and 1.29 times the handbook's, the quasistatic
+# rows of the same beam under deflection control 1.17 and 1.14)
 FIT_IMBALANCE = 0.1
 # the servo's time constant by default: half the beam's first flexural period (the CMOD
 # answers the nose no faster; four wave transits over d, as in tension, with a fast rate,
