@@ -60,11 +60,21 @@ MOUTH_WINDOW = 3.0       # CMOD: elements within this many mean radii of the mou
 YOKE = 1 / 8             # yoke deflection: elements within d/8 of its points
 BAND = 1 / 4             # crack path: broken links within d/4 of the mid-span plane
 FIT_RANGE = (0.10, 0.40)  # elastic compliances over this share of P_max on the rising branch
+# ... on the rows past the start-up whose supports and nose carry the same load within this
+# share (a vibrating beam's load is not its elastic response: the start-up of a free-rotation
+# run under CMOD control gave compliances 1.33 and 1.29 times the handbook's, the quasistatic
+# rows of the same beam under deflection control 1.17 and 1.14)
+FIT_IMBALANCE = 0.1
 # the servo's time constant by default: half the beam's first flexural period (the CMOD
 # answers the nose no faster; four wave transits over d, as in tension, with a fast rate,
 # drove the nose into the beam while the CMOD lagged)
 SERVO_PERIODS = 0.5
 RATIO_RANGE = (1e-3, 10.0)  # the secant CMOD / nose ratio within these times the handbook's
+# the secant is the run's own after this many servo time constants (the beam's response
+# time): before, the nose indents while the beam has not yet bent, the secant is near 0, and
+# on free rotations the nose was driven at its speed limit into the beam (a load spike of
+# its own at step 200, then vibration)
+SECANT_FROM = 1.0
 NOTCH_MARGIN = 1.05       # derived notch width: this times the longest link, 2 gamma R_max
 SPAN_PER_DEPTH = 4.0      # derived span: four depths (the handbook's S/d)
 HANDBOOK_SPAN = 4.0       # the handbook formulas are those of S/d = 4
@@ -72,6 +82,12 @@ HANDBOOK_TOLERANCE = 0.02  # compared with the run when S/d is within 2 % of it
 SHEAR_FACTOR = 5.0 / 6.0  # Timoshenko's shear coefficient of a rectangle
 FIRST_CRACKS = 10         # where the crack starts: the first broken links
 SIMPSON = 200             # intervals of the notch-compliance integral
+# the start-up: the nose's first contact makes a load peak of its own, the beam's inertia,
+# before the beam bends (on free rotations it stopped the run at 1000 steps as the "peak");
+# a row counts as the peak only after half the beam's first flexural period (the time it
+# takes to answer the nose) and once the supports bear at least this share of the nose's
+# load (force_imbalance at most 1 - it)
+STARTUP_SUPPORT_SHARE = 0.5
 
 SPAN = Key(float, 0.0, "beam: distance S between the two supports along x, centred; 0 is four "
            "beam depths (4 x specimen.height)", "m", ge=0, le=10)
@@ -263,6 +279,20 @@ def notch_compliance(g: Beam, young: float) -> float:
     return 4.5 * math.pi * g.span * g.span * integral / (young * g.width * g.depth * g.depth)
 
 
+def lefm_shape(alpha: float) -> float:
+    """g(a/d) of the energy release rate G = sigma_N^2 d g / E' (K_I = sigma_N sqrt(d)
+    sqrt(g)), g = pi alpha F(alpha)^2, sigma_N = 1.5 P S / (b d^2), S/d = 4."""
+    f = srawley_f(alpha)
+    return math.pi * alpha * f * f
+
+
+def size_effect_fracture_energy(fit: dict, alpha: float, young: float) -> float:
+    """The G_f that a fit of Bazant's law (:func:`measures.size_effect_fit`) implies, J/m^2:
+    its large-size asymptote is LEFM, sigma_N = sqrt(E G_f / (g d)), so G_f = g(alpha) /
+    (E C) with C the slope of 1 / sigma_N^2 against d."""
+    return lefm_shape(alpha) / (young * fit["slope_per_Pa2_m"])
+
+
 def flexural_period(g: Beam, young: float, density: float) -> float:
     """The first flexural period of the simply supported beam (Euler-Bernoulli), s:
     2 pi / omega_1, omega_1 = (pi / S)^2 sqrt(E I / (rho b d)) = (pi / S)^2 d sqrt(E / rho) /
@@ -276,6 +306,34 @@ def nominal_strength(load: float, g: Beam, ligament: bool = False) -> float:
     """1.5 P S / (b d^2), or on the ligament 1.5 P S / (b (d - a_0)^2), Pa."""
     h = g.ligament if ligament else g.depth
     return 1.5 * load * g.span / (g.width * h * h)
+
+
+def past_startup(row: dict, settle: float) -> bool:
+    """Whether a history row is past the start-up: at least ``settle`` seconds in (half the
+    first flexural period: :meth:`Bending.settle_time`), and the supports bear at least
+    STARTUP_SUPPORT_SHARE of the nose's load (the beam bends; before, the nose's load is the
+    beam's inertia)."""
+    return (row["time_s"] >= settle
+            and row["force_imbalance"] <= 1.0 - STARTUP_SUPPORT_SHARE)
+
+
+def peak_index(rows: list[dict], settle: float) -> int:
+    """The row of the peak load past the start-up (:func:`past_startup`); of all rows when
+    none is past it."""
+    load = [r["load_N"] for r in rows]
+    past = [k for k, r in enumerate(rows) if past_startup(r, settle)]
+    return max(past or range(len(rows)), key=load.__getitem__)
+
+
+def fit_rows(rows: list[dict], ipk: int, settle: float) -> np.ndarray:
+    """The rows of the elastic fit: on the rising branch up to the peak ``ipk``, past the
+    start-up, quasistatic (force_imbalance at most FIT_IMBALANCE) and with the load within
+    FIT_RANGE of the peak's."""
+    p_max = rows[ipk]["load_N"]
+    lo, hi = FIT_RANGE[0] * p_max, FIT_RANGE[1] * p_max
+    return np.array([k for k in range(ipk + 1)
+                     if lo <= rows[k]["load_N"] <= hi and past_startup(rows[k], settle)
+                     and rows[k]["force_imbalance"] <= FIT_IMBALANCE], dtype=np.int64)
 
 
 def work_of_fracture(load, deflection) -> float:
@@ -361,12 +419,17 @@ class Bending(PlatenProgramme):
                 "notch_width": (deck.loading.notch_to_depth > 0, "loading.notch_to_depth > 0")}
 
     @classmethod
-    def servo_time(cls, deck) -> float:
-        """The servo's time constant: loading.control_time, or half the beam's first flexural
-        period (of the scaled masses), s."""
+    def settle_time(cls, deck) -> float:
+        """Half the beam's first flexural period (of the scaled masses), s: how long it takes
+        to answer the nose."""
         m = deck.material
-        return deck.loading.control_time or SERVO_PERIODS * flexural_period(
-            beam(deck), m.young_modulus, m.density * deck.run.mass_scaling)
+        return SERVO_PERIODS * flexural_period(beam(deck), m.young_modulus,
+                                               m.density * deck.run.mass_scaling)
+
+    @classmethod
+    def servo_time(cls, deck) -> float:
+        """The servo's time constant: loading.control_time, or :meth:`settle_time`, s."""
+        return deck.loading.control_time or cls.settle_time(deck)
 
     @classmethod
     def physical_duration(cls, deck) -> float:
@@ -422,6 +485,8 @@ class Bending(PlatenProgramme):
                               / (timoshenko_compliance(g, 1.0, deck.material.poisson_ratio)
                                  + notch_compliance(g, 1.0))) if g.notch > 0 else 1.0
         self.servo = servo.CmodServo(self, deck, spec) if ld.control == "cmod" else None
+        self.secant_from = SECANT_FROM * self.servo.time if self.servo else 0.0
+        self.settle = self.settle_time(deck)
         self.control_every = self.servo.every if self.servo else 0
         self.peak = 0.0
         self.peak_row: dict | None = None
@@ -456,7 +521,7 @@ class Bending(PlatenProgramme):
         e = self.sim.state.elements
         nose = float(e.pos0[self.nose, 2].mean() - e.pos[self.nose, 2].mean())
         hand = self.control_ratio
-        if nose <= 0.0 or cmod <= 0.0:
+        if nose <= 0.0 or cmod <= 0.0 or self.sim.time < self.secant_from:
             return hand
         return min(max(cmod / nose, hand * RATIO_RANGE[0]), hand * RATIO_RANGE[1])
 
@@ -501,9 +566,15 @@ class Bending(PlatenProgramme):
         key = "cmod_m" if self.control_mode == "cmod" else "deflection_m"
         return row[key] / self.g.depth
 
+    def peak_counts(self, row: dict) -> bool:
+        return past_startup(row, self.settle)
+
     def update(self, row: dict) -> str:
         stop = self.post_peak_stop(row)
-        if stop:
+        # nor is the post-peak a row whose supports do not bear (the nose off the beam, no
+        # load at all, or bouncing back onto it: the servo backed it off and brings it back);
+        # they stopped a 20 mm beam at step 15 400 before its peak
+        if stop and row["load_N"] > 0.0 and self.peak_counts(row):
             return stop
         ld = self.deck.loading
         if self._reached(row) >= ld.stop_strain:
@@ -558,9 +629,9 @@ class Bending(PlatenProgramme):
         the deck's E, nu and with the affine (Voigt) estimate of the built specimen."""
         g = self.g
         p_max = float(load[ipk])
-        rise = np.arange(ipk + 1)
-        sel = rise[(load[rise] >= FIT_RANGE[0] * p_max) & (load[rise] <= FIT_RANGE[1] * p_max)]
-        out: dict = {"fit_range_of_peak": list(FIT_RANGE), "fit_points": int(len(sel))}
+        sel = fit_rows(rows, ipk, self.settle)
+        out: dict = {"fit_range_of_peak": list(FIT_RANGE), "fit_points": int(len(sel)),
+                     "fit_force_imbalance_max": FIT_IMBALANCE}
         if len(sel) < 3 or p_max <= 0:
             return out
         fit = {}
@@ -615,7 +686,7 @@ class Bending(PlatenProgramme):
             return out
         load = np.array([r["load_N"] for r in rows])
         defl = np.array([r["deflection_m"] for r in rows])
-        ipk = int(np.argmax(load))
+        ipk = peak_index(rows, self.settle)
         pk = rows[ipk]
         p_max = float(load[ipk])
         work = work_of_fracture(load, defl)
@@ -629,6 +700,11 @@ class Bending(PlatenProgramme):
                    strain_at_peak=float(defl[ipk] / g.depth),
                    work_of_fracture_J=work,
                    fracture_energy_J_per_m2=work / (g.width * g.ligament) if g.ligament else 0.0,
+                   # the same with the beam's own deflection: without the work that indents
+                   # the beam under the nose and on the supports
+                   fracture_energy_yoke_J_per_m2=(work_of_fracture(
+                       load, np.array([r["yoke_deflection_m"] for r in rows]))
+                       / (g.width * g.ligament)) if g.ligament else 0.0,
                    fracture_energy_end=f"end of run, load {lowest:.3f} of the peak",
                    lowest_load_after_peak_over_peak=lowest,
                    final_deflection_m=float(defl[-1]), final_cmod_m=float(rows[-1]["cmod_m"]))
@@ -637,6 +713,11 @@ class Bending(PlatenProgramme):
         stored = max(pk["elastic_J"], 1e-300)
         out["kinetic_after_peak_over_elastic_at_peak"] = float(
             max(r["kinetic_J"] for r in after) / stored)
+        controlled = "cmod_m" if self.control_mode == "cmod" else "deflection_m"
+        out.update(measures.followed(
+            np.array([r[controlled] for r in rows]), load,
+            np.array([r["kinetic_J"] for r in rows]), pk["elastic_J"], ipk, p_max,
+            "CMOD" if self.control_mode == "cmod" else "deflection"))
         out["force_imbalance_at_peak"] = float(pk["force_imbalance"])
         out["kinetic_to_elastic_at_peak"] = float(pk["kinetic_to_elastic"])
         out["quasistatic"] = bool(pk["force_imbalance"] < 0.1 and pk["kinetic_to_elastic"] < 0.05)
@@ -683,7 +764,9 @@ def draw_figure(name: str, plt, h: dict, run_dir, res: dict) -> str:
 
     col, label = FIGURE_AXES[name]
     load = list(h["load_N"])
-    ipk = max(range(len(load)), key=load.__getitem__)
+    times = list(h.get("time_s", ()))
+    ipk = (times.index(res["peak_time_s"]) if res.get("peak_time_s") in times  # past the start-up
+           else max(range(len(load)), key=load.__getitem__))
     x = [v * 1e6 for v in h[col]]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     gf = res.get("fracture_energy_J_per_m2")
