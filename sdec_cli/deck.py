@@ -166,10 +166,11 @@ class Material:
     rate_filter_time: float = key(0.0, "rate_law = \"power\": time constant of the first-order "
                                   "filter of each link's extension rate (0: unfiltered)", "s",
                                   ge=0, le=1)
-    rate_energy_exponent: float = key(2.0, "rate_law = \"power\": a raised link's energy to "
+    rate_energy_exponent: float = key(1.0, "rate_law = \"power\": a raised link's energy to "
                                       "rupture is its own times DIF^this: 2 (its softening "
-                                      "factor kept: peak force and extensions both raised), 1, "
-                                      "0 (its energy kept: a more brittle link)", ge=0, le=2)
+                                      "factor kept: peak force and extensions both raised; "
+                                      "no spall plane separates, docs/spalling.md), 1, 0 (its "
+                                      "energy kept: a more brittle link)", ge=0, le=2)
 
 
 def _loading_class():

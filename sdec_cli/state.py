@@ -137,7 +137,7 @@ LAW_PARAMETERS = (
                  "rate law: factor (rate / rate_reference)^rate_exponent"),
     LawParameter("rate_filter_time", float, False, 0.0, "deck",
                  "s, rate law: time constant of the first-order filter of the link's rate"),
-    LawParameter("rate_energy_exponent", float, False, 2.0, "deck",
+    LawParameter("rate_energy_exponent", float, False, 1.0, "deck",
                  "rate law: the link's energy to rupture times DIF^this (2: a stronger link)"),
 )
 
