@@ -55,6 +55,9 @@ CASES = [
     ("tiny-free-tail", "decks/tiny.toml", ["material.rotations=\"free\"",
                                            "material.softening_law=\"bilinear\""]),
     ("spalling", "decks/spalling.toml", []),
+    ("spalling-rate-law", "decks/spalling.toml", ["material.rate_law=\"power\"",
+                                                  "material.rate_filter_time=1e-6",
+                                                  "loading.pulse_duration=13.9e-6"]),
 ]
 
 SUMMARY_KEYS = ("peak_stress_Pa", "strain_at_peak", "young_modulus_Pa", "poisson_ratio",
