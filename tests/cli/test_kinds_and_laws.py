@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from sdec_cli.kernels import integrate
 from sdec_cli.cli import cli
-from sdec_cli.state import (KINDS, LAW_PARAMETERS, LAWS, LINK_PARAMETERS, Links,
+from sdec_cli.state import (STATE_FORMAT, KINDS, LAW_PARAMETERS, LAWS, LINK_PARAMETERS, Links,
                             UNIFORM_PARAMETERS, link_parameter_arrays, uniform_parameters)
 from sdec_cli.io.writers import read_state_h5, write_state_h5
 
@@ -80,7 +80,7 @@ def test_a_checkpoint_of_state_format_4_is_refused(tmp_path, checkpoint):
 
     r, touched = _resume_with(tmp_path, checkpoint, change)
     assert r.exit_code == 2, r.output
-    assert "state format 4" in r.output and "reads format 6 only" in r.output
+    assert "state format 4" in r.output and f"reads format {STATE_FORMAT} only" in r.output
     assert not touched
 
 

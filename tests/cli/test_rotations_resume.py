@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from sdec_cli.cli import cli
+from sdec_cli.state import STATE_FORMAT
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = str(ROOT / "decks" / "tiny.toml")
@@ -42,7 +43,7 @@ def test_a_free_rotation_run_resumes_to_the_bit(tmp_path):
     assert (out / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
     a, aa = arrays(out / "state.h5")
     b, ba = arrays(ref / "state.h5")
-    assert aa == ba and aa["state_format"] == 6
+    assert aa == ba and aa["state_format"] == STATE_FORMAT
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
