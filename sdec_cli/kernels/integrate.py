@@ -34,8 +34,7 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline, pjit, prange
 from sdec_cli.kernels.forces import contact_leaves, law_leaves, link_leaves
-from sdec_cli.kernels.rotations import (spin_contact_shear, spin_contact_torques,
-                                       spin_link_shear, spin_link_torques)
+from sdec_cli.kernels.rotations import spin_contact_leaves, spin_link_leaves
 from sdec_cli.state import SHORTCUT_PARAMETERS, UNIFORM_PARAMETERS, Links
 from sdec_cli.kernels.team import barrier, cycles
 
@@ -624,17 +623,18 @@ def advance_variant(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts, spin, mi
             # its leaf only, which no other thread writes
             for r in range(r0, r1):
                 c0, c1 = part_range(leaves, team, r)
-                if spin is not None:  # free rotations: the spins' shear (rotations.py)
-                    spin_link_shear(c0, c1, lranges, B, L, dt, law)
-                    spin_contact_shear(c0, c1, cranges, B, C, dt, law)
-                if paper is not None:  # vectorised blocks of the paper's law
-                    broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
-                if mixed is not None:  # each link through the law of its law id
-                    broken[r] += law_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
-                touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
-                if spin is not None:  # their moments and torques
-                    spin_link_torques(c0, c1, lranges, B, L, dt, law)
-                    spin_contact_torques(c0, c1, cranges, B, C)
+                if spin is not None:  # free rotations: the spins' shear, the law, the
+                    # moments and torques, block by block (rotations.py)
+                    broken[r] += spin_link_leaves(c0, c1, lranges, B, L, dt, law,
+                                                  step0 + s + 1, paper)
+                    touching[r] = spin_contact_leaves(c0, c1, cranges, B, C, dt, law)
+                else:
+                    if paper is not None:  # vectorised blocks of the paper's law
+                        broken[r] += link_leaves(c0, c1, lranges, B, L, dt, law,
+                                                 step0 + s + 1)
+                    if mixed is not None:  # each link through the law of its law id
+                        broken[r] += law_leaves(c0, c1, lranges, B, L, dt, law, step0 + s + 1)
+                    touching[r] = contact_leaves(c0, c1, cranges, B, C, dt, law)
             if not solo:
                 meeting += 1
                 mine += barrier(counter, meeting, team)

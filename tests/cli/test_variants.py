@@ -49,8 +49,7 @@ def test_a_run_compiles_only_its_variant(tmp_path, sets, markers):
 
 
 # the passes each marker selects (spin, mixed, paper: integrate.Variant)
-SELECTED = {"spin": {"spin_elements", "spin_link_shear", "spin_contact_shear",
-                     "spin_link_torques", "spin_contact_torques"},
+SELECTED = {"spin": {"spin_elements", "spin_link_leaves", "spin_contact_leaves"},
             "mixed": {"law_leaves"}, "paper": {"link_leaves"}}
 
 
