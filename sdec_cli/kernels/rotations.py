@@ -139,15 +139,24 @@ def apart(a, b, pos, d0):
 
 
 @njit_inline
-def clip(m2, limit, k):
-    """(scale, plastic work) of a moment of squared size m2 at its strength ``limit``: scale 1
-    and no work within it; a zero stiffness k holds no moment (scale 0, no work)."""
+def clip(m2, limit, k, pre):
+    """(scale, plastic work) of a trial moment of squared size m2 at its strength ``limit``:
+    scale 1 and no work within it; a zero stiffness k holds no moment (scale 0, no work).
+    ``pre``: the product of the moment before the step (carried to the current normal) with
+    the trial one.  The work is that of the moments the pair applied, the trapezoid of the
+    one before and the one after the step over the relative rotation ``(pre - trial) / k``,
+    less the change of the spring's energy: ``(pre + new) . (trial - new) / (2 k)``, with new
+    = scale x trial; it is what the leapfrog's kinetic energy (``1/2 I w_{n-1/2} .
+    w_{n+1/2}``) changes by (docs/model.md, "Free rotations").  Sliding at the strength it is
+    the strength times the plastic rotation; a moment whose strength is 0 (an open contact)
+    takes no work whatever the rotation."""
     if k <= 0.0:
         return 0.0, 0.0
     lim = limit if limit > 0.0 else 0.0
     if m2 <= lim * lim:
         return 1.0, 0.0
-    return lim / math.sqrt(m2), 0.5 * (m2 - lim * lim) / k
+    sc = lim / math.sqrt(m2)
+    return sc, (1.0 - sc) * (pre + sc * m2) / (2.0 * k)
 
 
 @njit_inline
@@ -203,7 +212,8 @@ def moment_trial(wx, wy, wz, ux, uy, uz, d, du, t0, t1, t2, ra, rb, ks, mr0, mr1
     ``mt_l`` minus ``K_t`` times its normal part; the rolling strength ``eta_r R_min (T A +
     F_n)`` (intact) or ``eta_r R_min F_n``, the twisting one ``eta_t R_min`` times the shear
     strength (docs/model.md, "Free rotations").  Returns ``(M_r (3), M_t, n (3), |M_r|^2, K_r,
-    K_t, rolling strength, twisting strength)``.  No jump: it vectorises."""
+    K_t, rolling strength, twisting strength, M_r before . M_r, M_t before x M_t)``.  No jump:
+    it vectorises."""
     r0, r1, r2, inv = rotate_core(mr0, mr1, mr2, ux, uy, uz, wx, wy, wz, du, d)
     nx = wx * inv
     ny = wy * inv
@@ -227,25 +237,25 @@ def moment_trial(wx, wy, wz, ux, uy, uz, d, du, t0, t1, t2, ra, rb, ks, mr0, mr1
     roll_lim = er * (t_area + f_n if st == INTACT else f_n)
     twist_lim = et * f_n * law.tan_c if st == BROKEN else et * (c_area + f_n * law.tan_i)
     return (m0, m1, m2, tw, nx, ny, nz, m0 * m0 + m1 * m1 + m2 * m2, kr, kt, roll_lim,
-            twist_lim)
+            twist_lim, r0 * m0 + r1 * m1 + r2 * m2, mt_l * tw)
 
 
 @njit_inline
 def link_moment(l, a, b, pos, vel, angvel, radius, dt, ks, state, breakable, fn, mr, mt,
                 roll_work, t_area, c_area, law):
     """Advance the moment of link l (of a on b) over the step at the current positions, after
-    its force (:func:`moment_trial`), each part clipped at its strength (the energy the clip
-    removes into ``roll_work``; a glued platen link is elastic); returns the moment vector
+    its force (:func:`moment_trial`), each part clipped at its strength (its plastic work,
+    :func:`clip`, into ``roll_work``; a glued platen link is elastic); returns the moment vector
     (m0, m1, m2)."""
     wx, wy, wz, ux, uy, uz, d, du = branches(a, b, pos, vel, dt)
-    m0, m1, m2, tw, nx, ny, nz, mr2, kr, kt, roll_lim, twist_lim = moment_trial(
+    m0, m1, m2, tw, nx, ny, nz, mr2, kr, kt, roll_lim, twist_lim, pr, pt = moment_trial(
         wx, wy, wz, ux, uy, uz, d, du, (angvel[b, 0] - angvel[a, 0]) * dt,
         (angvel[b, 1] - angvel[a, 1]) * dt, (angvel[b, 2] - angvel[a, 2]) * dt, radius[a],
         radius[b], ks, mr[l, 0], mr[l, 1], mr[l, 2], mt[l], state[l], fn[l], t_area, c_area,
         law)
     if breakable[l]:
-        sr, wr = clip(mr2, roll_lim, kr)
-        st_, wt = clip(tw * tw, twist_lim, kt)
+        sr, wr = clip(mr2, roll_lim, kr, pr)
+        st_, wt = clip(tw * tw, twist_lim, kt, pt)
         m0 *= sr
         m1 *= sr
         m2 *= sr
@@ -331,7 +341,7 @@ def _moment_block(l0, n, gbuf, sbuf, mbuf, abuf, d_eq, area, state, breakable, f
         d = gbuf[_D * BLOCK + uk]
         ra = sbuf[_RA * BLOCK + uk]
         rb = sbuf[_RB * BLOCK + uk]
-        m0, m1, m2, tw, nx, ny, nz, mr2, kr, kt, roll_lim, twist_lim = moment_trial(
+        m0, m1, m2, tw, nx, ny, nz, mr2, kr, kt, roll_lim, twist_lim, _, _ = moment_trial(
             wx, wy, wz, gbuf[_UX * BLOCK + uk], gbuf[_UY * BLOCK + uk], gbuf[_UZ * BLOCK + uk],
             d, gbuf[_DU * BLOCK + uk], sbuf[_T0 * BLOCK + uk], sbuf[_T1 * BLOCK + uk],
             sbuf[_T2 * BLOCK + uk], ra, rb, ks, mrf[3 * l], mrf[3 * l + 1], mrf[3 * l + 2],

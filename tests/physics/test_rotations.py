@@ -19,6 +19,8 @@ import pytest
 from sdec_cli.observables import (element_stress, energies, kinetic_energy,
                                   rotational_kinetic_energy)
 
+from sdec_cli.kernels.laws import BROKEN
+
 from test_engine import STRONG, cubic_lattice, make_sim
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -87,7 +89,9 @@ def test_rolling_moment_stops_at_its_strength_and_books_the_plastic_work():
     # the work of the moment at its limit over the plastic rotation (within K_r dtheta / 2
     # per step: 1e-3 of it)
     plastic = limit * (theta - limit / k0)
-    assert lk.roll_work[0] == pytest.approx(plastic, rel=2e-3)
+    # the work of the applied moments (the trapezoid over each step): the plastic work to
+    # 1e-6 (the booking of the spring's trial energy was 1e-3 above it, K_r dtheta / 2 a step)
+    assert lk.roll_work[0] == pytest.approx(plastic, rel=1e-6)
     en = energies(sim.state, sim.law)
     assert en["moment"] == pytest.approx(0.5 * limit * limit / k0, rel=1e-9)
 
@@ -110,7 +114,25 @@ def test_twisting_moment_and_its_limit_from_the_shear_strength():
     assert np.abs(lk.mr[0]).max() < 1e-12 * k0 * theta and np.abs(lk.fvec[0]).max() == 0.0
     sim.advance(600)
     assert lk.mt[0] == pytest.approx(-limit, rel=1e-12)
-    assert lk.roll_work[0] == pytest.approx(limit * (610 * dtheta - limit / k0), rel=5e-3)
+    assert lk.roll_work[0] == pytest.approx(limit * (610 * dtheta - limit / k0), rel=1e-5)
+
+
+def test_an_open_contact_that_rolls_takes_no_moment_and_no_work():
+    """A broken link whose elements are apart lets go of its moment: turning its elements
+    against each other applies no torque, so it dissipates nothing (the booking of each step's
+    trial spring energy, K_r dtheta^2 / 2, made work out of nothing: the energy books of free
+    rotations after a rupture were off by many times the work done)."""
+    sim = pair()
+    e, lk = sim.state.elements, sim.state.links
+    lk.state[0] = BROKEN
+    e.pos[1, 0] += 0.1 * R  # apart: an open contact
+    w = 50.0
+    e.angvel[0] = (0, -w, w)
+    e.angvel[1] = (w, w, 0)
+    sim.advance(300)
+    assert np.abs(lk.mr[0]).max() == 0.0 and lk.mt[0] == 0.0
+    assert np.abs(e.torque).max() == 0.0
+    assert lk.roll_work[0] == 0.0
 
 
 def test_a_shear_force_makes_the_torques_of_its_lever_arms():
@@ -306,3 +328,40 @@ def test_free_rotations_give_the_same_bits_on_1_2_and_16_threads():
     assert runs["1"] == runs["2"] == runs["16"]
     states = runs["1"][1]
     assert states[1] + states[2] > 0 and runs["1"][2] > 0  # links broke, moments slipped
+
+
+def shaken_books(material, steps=2000):
+    """(largest relative change of the books, roll work / energy given) of a specimen given
+    random velocities and spins, without damping, over ``steps`` steps: links break, moments
+    reach their strengths, broken pairs open and keep turning."""
+    sim = specimen(dict(FREE, tensile_strength=3e6, cohesion=6e6, **material))
+    e = sim.state.elements
+    rng = np.random.default_rng(2)
+    e.vel[:] = rng.standard_normal(e.vel.shape) * 2.0
+    e.angvel[:] = rng.standard_normal(e.angvel.shape) * 3e3
+
+    def total():
+        en = energies(sim.state, sim.law)
+        return (kinetic_energy(sim.state, sim.dt) + rotational_kinetic_energy(sim.state, sim.dt)
+                + sum(en[k] for k in ("elastic", "moment", "slip", "rolling", "rupture",
+                                      "softening", "compaction")))
+
+    e0 = total()
+    worst = 0.0
+    for _ in range(steps // 100):
+        sim.advance(100)
+        worst = max(worst, abs(total() - e0) / e0)
+    assert np.sum(sim.state.links.state == BROKEN) > 0.5 * sim.state.links.m
+    return worst, sim.state.links.roll_work.sum() / e0
+
+
+def test_a_shaken_specimen_keeps_its_books_with_moments_as_without():
+    """What the specimen holds and has dissipated stays the energy it was given, with the
+    moment springs and the shear rupture as closely as without moment springs (what is left
+    is the translational law's own O(du) terms of a violent shaking); booking the energy a
+    clip took from the trial moment made it more than 20 times the energy given."""
+    springs, rolled = shaken_books({"shear_fracture_energy": 5.0})
+    none, _ = shaken_books({"shear_fracture_energy": 5.0, "rolling_stiffness": 0.0,
+                            "twisting_stiffness": 0.0})
+    assert rolled > 0.0  # moments did slip
+    assert springs < 1.5 * none + 0.02, (springs, none)
