@@ -35,9 +35,9 @@ def prov_text(deck) -> str:
 PROGRESS_EVERY = 0.05  # without a tty, a progress line every this fraction of the run
 PROGRESS_SECONDS = 5.0  # ... and at least every this many seconds (also when it does not move)
 # the kernels' first compilation (packing and step), measured: a whole `sdec run decks/tiny.toml`
-# with an empty cache 87-89 s on 2 cores (the paper's law, rotations blocked); a variant of the
-# step kernel compiles on its first use (integrate.variant): free rotations +44 s, the tail law
-# +41 s, both +29 s (benchmarks/results.md, "First compilation")
+# with an empty cache 72-89 s on 2 cores (the paper's law, rotations blocked); a variant of the
+# step kernel compiles on its first use (integrate.variant): the tail law +41 s, free rotations
+# +130 s since their block pass (rotations.spin_link_leaves, 112 s of it) (benchmarks/results.md)
 COMPILE_SECONDS = 90
 _ETA = re.compile(r"ETA <= (\S+) s")
 
