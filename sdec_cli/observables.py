@@ -16,8 +16,9 @@ from sdec_cli import portable
 from sdec_cli.kernels import portable_kernels
 from sdec_cli._jit import njit
 from sdec_cli.kernels.forces import contact_stiffness
-from sdec_cli.kernels.law_tail import tail_energy
-from sdec_cli.kernels.laws import BROKEN, SOFTENING, cohesive_energy, pair_geometry, rate_beta
+from sdec_cli.kernels.law_tail import tail_energy, tail_energy_factor
+from sdec_cli.kernels.laws import (BROKEN, SOFTENING, cohesive_energy, pair_geometry,
+                                   rate_beta)
 from sdec_cli.state import PAPER_LAW, TAIL_LAW, State
 
 ENERGY_KEYS = ("elastic", "softening", "rupture", "slip", "compaction")
@@ -60,7 +61,7 @@ def _pair_energies(pos, radius, li, lj, d_eq, area, state, fs, d_min, soft, rupt
             continue
         fmax = tensile[l] * area[l]
         b_l = beta[l]
-        tail = 0.5 * (knee_stress + knee_opening) if law_id[l] == TAIL_LAW else 0.0
+        tail = tail_energy_factor(knee_stress, knee_opening) if law_id[l] == TAIL_LAW else 0.0
         if dif.shape[0] > 0:
             fmax *= dif[l]
             b_l = rate_beta(b_l, dif[l], energy_exponent, tail)

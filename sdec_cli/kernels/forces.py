@@ -31,8 +31,7 @@ from numba.np.arrayobj import make_array, populate_array
 from sdec_cli._jit import njit, njit_inline, njit_loop
 from sdec_cli.kernels.law_tail import tail_one
 from sdec_cli.kernels.laws import (BROKEN, INTACT, SOFTENING, break_in_shear, cohesive_energy,
-                           elastic_normal, limit_shear, link_update, pair_geometry, rate_beta,
-                           rate_factor,
+                           elastic_normal, limit_shear, link_update, pair_geometry, rate_raised,
                            settle_link, shear_trial, store_link)
 from sdec_cli.state import PAPER_LAW, TAIL_LAW
 
@@ -131,10 +130,8 @@ def link_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     c_l = link_value(cohesion, l, law.cohesion, law.per_link)
     b_l = link_value(beta, l, law.beta, law.per_link)
     if law.rate_law:
-        g = rate_factor(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law)
-        t_l *= g
-        c_l *= g
-        b_l = rate_beta(b_l, g, law.rate_energy_exponent, 0.0)
+        t_l, c_l, b_l = rate_raised(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law,
+                                    t_l, c_l, b_l, 0.0)
     fs0 = fs[l, 0]
     fs1 = fs[l, 1]
     fs2 = fs[l, 2]

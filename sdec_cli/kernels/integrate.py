@@ -683,6 +683,16 @@ def advance_variant(nsteps, dt, step0, B, L, C, A, law, bc, acc, parts, spin, mi
     return DONE, nsteps, alone
 
 
+@njit_inline
+def split_spring(k_along, k_across, vx, vy, vz, nx, ny, nz):
+    """A link's spring on a vector v split along its normal n: ``k_across v + (k_along -
+    k_across) (v . n) n`` (its force, K_n and K_s, or its moment, K_t and K_r)."""
+    vn = vx * nx + vy * ny + vz * nz
+    return (k_across * vx + (k_along - k_across) * vn * nx,
+            k_across * vy + (k_along - k_across) * vn * ny,
+            k_across * vz + (k_along - k_across) * vn * nz)
+
+
 @njit
 def _apply_stiffness(x, y, li, lj, kn, ks, nrm, free):
     """y = K x for the link stiffness blocks (free DOFs only; prescribed elements clamp)."""
@@ -696,10 +706,7 @@ def _apply_stiffness(x, y, li, lj, kn, ks, nrm, free):
         dx = x[b, 0] - x[a, 0]
         dy = x[b, 1] - x[a, 1]
         dz = x[b, 2] - x[a, 2]
-        dn = dx * nx + dy * ny + dz * nz
-        fx = ks[l] * dx + (kn[l] - ks[l]) * dn * nx
-        fy = ks[l] * dy + (kn[l] - ks[l]) * dn * ny
-        fz = ks[l] * dz + (kn[l] - ks[l]) * dn * nz
+        fx, fy, fz = split_spring(kn[l], ks[l], dx, dy, dz, nx, ny, nz)
         if free[b]:
             y[b, 0] += fx
             y[b, 1] += fy
@@ -836,10 +843,7 @@ def _link_block6(x, l, a, b, nrm, arm_a, arm_b, kn, ks, kr, kt, y, free):
     dx = x[b, 0] - x[a, 0] - (cy * nz - cz * ny)
     dy = x[b, 1] - x[a, 1] - (cz * nx - cx * nz)
     dz = x[b, 2] - x[a, 2] - (cx * ny - cy * nx)
-    dn = dx * nx + dy * ny + dz * nz
-    fx = ks[l] * dx + (kn[l] - ks[l]) * dn * nx
-    fy = ks[l] * dy + (kn[l] - ks[l]) * dn * ny
-    fz = ks[l] * dz + (kn[l] - ks[l]) * dn * nz
+    fx, fy, fz = split_spring(kn[l], ks[l], dx, dy, dz, nx, ny, nz)
     # d delta / d th_b = l_b [n]x: its transpose on f is l_b f x n (l_a for a)
     gx = fy * nz - fz * ny
     gy = fz * nx - fx * nz
@@ -847,10 +851,7 @@ def _link_block6(x, l, a, b, nrm, arm_a, arm_b, kn, ks, kr, kt, y, free):
     tx = x[b, 3] - x[a, 3]
     ty = x[b, 4] - x[a, 4]
     tz = x[b, 5] - x[a, 5]
-    tn = tx * nx + ty * ny + tz * nz
-    mx = kr[l] * tx + (kt[l] - kr[l]) * tn * nx
-    my = kr[l] * ty + (kt[l] - kr[l]) * tn * ny
-    mz = kr[l] * tz + (kt[l] - kr[l]) * tn * nz
+    mx, my, mz = split_spring(kt[l], kr[l], tx, ty, tz, nx, ny, nz)
     if free[b]:
         y[b, 0] += fx
         y[b, 1] += fy

@@ -28,11 +28,12 @@ import numpy as np
 
 from sdec_cli._jit import njit, njit_inline
 from sdec_cli.kernels.laws import (BROKEN, SOFTENING, break_in_shear, cohesive_energy, cohesive_normal,
-                           limit_shear, link_update, pair_geometry, rate_beta, rate_factor,
+                           limit_shear, link_update, pair_geometry, rate_raised,
                            settle_link,
                            shear_trial, single_link, store_link, zero_force_distance)
 
 
+@njit
 def tail_energy_factor(ks: float, kw: float) -> float:
     """Area under the envelope g over u in [0, 1]: the softening energy is ``T w`` times it."""
     return 0.5 * (ks + kw)
@@ -149,11 +150,9 @@ def tail_one(l, pos, vel, radius, dt, li, lj, d_eq, area, state, fs, d_min, soft
     coh = cohesion[l] * ar
     b_l = beta[l]
     if law.rate_law:
-        g = rate_factor(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law)
-        fmax *= g
-        coh *= g
-        b_l = rate_beta(b_l, g, law.rate_energy_exponent,
-                        0.5 * (law.knee_stress + law.knee_opening))
+        fmax, coh, b_l = rate_raised(l, pos, vel, a, b, de, was, soft[l], rate, dif, dt, law,
+                                     fmax, coh, b_l, tail_energy_factor(law.knee_stress,
+                                                                        law.knee_opening))
     ks = law.knee_stress
     kw = law.knee_opening
     fs0 = fs[l, 0]

@@ -380,6 +380,16 @@ def rate_beta(beta, g, k, tail):
 
 
 @njit_inline
+def rate_raised(l, pos, vel, a, b, de, was, s, rate, dif, dt, law, strength, cohesion, beta,
+                tail):
+    """The strength, cohesion and softening factor of link l under the rate law: both times
+    its factor (:func:`rate_factor`), the softening factor by :func:`rate_beta` (``tail`` as
+    there)."""
+    g = rate_factor(l, pos, vel, a, b, de, was, s, rate, dif, dt, law)
+    return strength * g, cohesion * g, rate_beta(beta, g, law.rate_energy_exponent, tail)
+
+
+@njit_inline
 def rate_factor(l, pos, vel, a, b, de, was, s, rate, dif, dt, law):
     """The strain-rate law (``law.rate_law``): the factor of link l's strength T and cohesion c.
 
